@@ -1,0 +1,149 @@
+"""Flown against planned: the figures a rehearsal is judged by (pure; no sockets, no clocks).
+
+Input is telemetry as it arrived (per drone: show-time stamps and show-frame positions)
+and the planned trajectories; output is a JSON-ready dict.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+from scipy.spatial import cKDTree
+
+from .model import Trajectories
+
+
+@dataclass(frozen=True)
+class FlownTrack:
+    """One drone's telemetry: ``t_s`` (M,) show seconds, ``positions`` (M, 3) show-frame metres."""
+
+    drone_id: int  # 1-based
+    t_s: np.ndarray
+    positions: np.ndarray
+    finished: bool  # landed and disarmed at the end (or mission complete)
+
+
+def planned_at(plan: Trajectories, drone: int, t_s: np.ndarray) -> np.ndarray:
+    """Planned position of drone (0-based) at show times ``t_s``, linear between keyframes."""
+    p = plan.positions[drone]
+    t = np.clip(t_s, plan.t[0], plan.t[-1])
+    return np.stack([np.interp(t, plan.t, p[:, k]) for k in range(3)], axis=1)
+
+
+def _resample(track: FlownTrack, grid: np.ndarray) -> np.ndarray:
+    """Track positions on ``grid`` (NaN outside the telemetry's time span or across gaps)."""
+    out = np.full((len(grid), 3), np.nan)
+    if len(track.t_s) < 2:
+        return out
+    order = np.argsort(track.t_s)
+    t, p = track.t_s[order], track.positions[order]
+    inside = (grid >= t[0]) & (grid <= t[-1])
+    for k in range(3):
+        out[inside, k] = np.interp(grid[inside], t, p[:, k])
+    # a telemetry gap longer than 2 s is not bridged: a dead drone must not be invented
+    idx = np.searchsorted(t, grid[inside], side="right")
+    idx = np.clip(idx, 1, len(t) - 1)
+    gap = (t[idx] - t[idx - 1]) > 2.0
+    rows = np.flatnonzero(inside)[gap]
+    out[rows] = np.nan
+    return out
+
+
+def compare(
+    plan: Trajectories,
+    tracks: list[FlownTrack],
+    *,
+    arrival_tolerance_m: float,
+    grid_step_s: float = 0.5,
+) -> dict:
+    """Per-drone deviation, flown minimum separation, per-display arrival error, unfinished drones."""
+    n = plan.positions.shape[0]
+    per_drone = []
+    for tr in tracks:
+        if len(tr.t_s) == 0:
+            per_drone.append(
+                {"drone": tr.drone_id, "samples": 0, "max_dev_m": None, "rms_dev_m": None}
+            )
+            continue
+        dev = np.linalg.norm(tr.positions - planned_at(plan, tr.drone_id - 1, tr.t_s), axis=1)
+        per_drone.append(
+            {
+                "drone": tr.drone_id,
+                "samples": int(len(tr.t_s)),
+                "max_dev_m": float(dev.max()),
+                "rms_dev_m": float(np.sqrt(np.mean(dev * dev))),
+                "max_dev_at_s": float(tr.t_s[int(np.argmax(dev))]),
+            }
+        )
+
+    grid = np.arange(plan.t[0], plan.t[-1] + 1e-9, grid_step_s)
+    flown = np.full((n, len(grid), 3), np.nan)
+    for tr in tracks:
+        flown[tr.drone_id - 1] = _resample(tr, grid)
+
+    # flown minimum separation over the whole show, airborne drones only (on the ground the
+    # launch grid spacing is what it is)
+    best = (np.inf, -1, -1, 0.0)
+    for k in range(len(grid)):
+        p = flown[:, k]
+        ok = np.isfinite(p[:, 0]) & (p[:, 2] > 0.5)
+        idx = np.flatnonzero(ok)
+        if len(idx) < 2:
+            continue
+        d, j = cKDTree(p[idx]).query(p[idx], k=2)
+        m = int(np.argmin(d[:, 1]))
+        if d[m, 1] < best[0]:
+            best = (float(d[m, 1]), int(idx[m]), int(idx[j[m, 1]]), float(grid[k]))
+
+    arrivals = []
+    for seg_i, seg in enumerate(plan.segments):
+        if seg.kind != "transition":
+            continue
+        hold_end = seg.t_end_s
+        nxt = plan.segments[seg_i + 1] if seg_i + 1 < len(plan.segments) else None
+        if nxt is not None and nxt.kind == "hold":
+            hold_end = nxt.t_end_s
+        goal = plan.positions[:, seg.k_end]
+        window = (grid >= seg.t_start_s) & (grid <= hold_end)
+        gk = np.flatnonzero(window)
+        arrived_at = np.full(n, np.nan)
+        final_err = np.full(n, np.nan)
+        for i in range(n):
+            err = np.linalg.norm(flown[i, gk] - goal[i], axis=1)
+            if not np.isfinite(err).any():
+                continue
+            within = np.flatnonzero(err <= arrival_tolerance_m)
+            if len(within):
+                arrived_at[i] = grid[gk[within[0]]]
+            final_err[i] = float(np.nanmin(err[-max(1, len(err) // 10) :]))
+        late = np.isnan(arrived_at)
+        arrivals.append(
+            {
+                "segment": seg.name,
+                "planned_arrival_s": float(seg.t_end_s),
+                "last_arrival_s": None if late.all() else float(np.nanmax(arrived_at)),
+                "arrival_delay_s": None
+                if late.all()
+                else float(np.nanmax(arrived_at) - seg.t_end_s),
+                "drones_not_arrived": [int(i + 1) for i in np.flatnonzero(late)],
+                "max_error_m": None
+                if not np.isfinite(final_err).any()
+                else float(np.nanmax(final_err)),
+            }
+        )
+
+    devs = [d["max_dev_m"] for d in per_drone if d["max_dev_m"] is not None]
+    rms = [d["rms_dev_m"] for d in per_drone if d["rms_dev_m"] is not None]
+    return {
+        "drones": per_drone,
+        "max_deviation_m": float(max(devs)) if devs else None,
+        "rms_deviation_m": float(np.sqrt(np.mean(np.square(rms)))) if rms else None,
+        "min_separation_m": None if not np.isfinite(best[0]) else best[0],
+        "min_separation_at": None
+        if not np.isfinite(best[0])
+        else {"drones": [best[1] + 1, best[2] + 1], "t_s": best[3]},
+        "arrivals": arrivals,
+        "unfinished": [tr.drone_id for tr in tracks if not tr.finished],
+        "telemetry_samples": int(sum(len(tr.t_s) for tr in tracks)),
+    }
