@@ -104,6 +104,8 @@ class Apf:
     converge_m: float  # arrival tolerance
     max_iterations: int | None  # None = derived from distance and step
     seed: int
+    schedule: str = "fixed"  # "fixed" (constant step, shrinking near goal) | "paper" (l·decay^k)
+    path_tolerance_m: float | None = None  # path thinning tolerance; None = 5% of min separation
 
 
 @dataclass(frozen=True)
@@ -144,6 +146,7 @@ class Wind:
     gust_s: float  # correlation time of the wind
     runs: int
     seed: int
+    track_omega_rad_s: float = 1.5  # position-hold bandwidth of the drones' controller
 
 
 @dataclass(frozen=True)
@@ -521,9 +524,12 @@ def _choreography(root: _Node) -> Choreography:
             "converge_m",
             "max_iterations",
             "seed",
+            "schedule",
+            "path_tolerance_m",
         },
     )
     step = a.number("step_m", 0.5, gt=0.0)
+    path_tol = a.child("path_tolerance_m").value
     max_it = a.child("max_iterations").value
     return Choreography(
         objective=c.choice("objective", ("squared", "distance", "bottleneck"), "squared"),
@@ -541,6 +547,10 @@ def _choreography(root: _Node) -> Choreography:
             converge_m=a.number("converge_m", 0.05, gt=0.0),
             max_iterations=None if max_it is None else a.integer("max_iterations", ge=1),
             seed=a.integer("seed", 0, ge=0),
+            schedule=a.choice("schedule", ("fixed", "paper"), "fixed"),
+            path_tolerance_m=None
+            if path_tol is None
+            else a.number("path_tolerance_m", gt=0.0),
         ),
         sample_s=c.number("sample_s", 0.5, gt=0.0, le=10.0),
     )
@@ -658,7 +668,7 @@ def load_show(path: str | Path) -> Show:
             "formation.spacing_m",
         )
     timing = root.section("timing", {"start_utc"}, required=True)
-    wind = root.section("wind", {"max_force_ms2", "gust_s", "runs", "seed"})
+    wind = root.section("wind", {"max_force_ms2", "gust_s", "runs", "seed", "track_omega_rad_s"})
     rep = root.section(
         "report", {"enabled", "animation", "animation_fps", "animation_seconds", "flight_time_s"}
     )
@@ -688,6 +698,7 @@ def load_show(path: str | Path) -> Show:
             gust_s=wind.number("gust_s", 3.0, gt=0.0),
             runs=wind.integer("runs", 20, ge=1, le=10_000),
             seed=wind.integer("seed", 0, ge=0),
+            track_omega_rad_s=wind.number("track_omega_rad_s", 1.5, gt=0.0, le=20.0),
         ),
         report=ReportSettings(
             enabled=rep.boolean("enabled", True),
