@@ -1,0 +1,179 @@
+"""Write a mission set: ``drone_NNNN.waypoints``, ``drone_NNNN.plan``, ``fence.plan`` and
+``manifest.json`` (written last, with the SHA-256 of every file).
+
+Every file goes through ``fsio.atomic_write_*``; the CLI writes the whole set into a staged
+folder that replaces the old set in one rename, so a failed build leaves the previous set whole.
+"""
+
+from __future__ import annotations
+
+import hashlib
+from pathlib import Path
+
+import numpy as np
+
+from ..config import Show
+from ..errors import ShowgenError
+from ..fsio import atomic_write_json, atomic_write_text
+from ..model import DroneMission, MissionItem
+from . import geodesy
+from .manifest import (
+    MANIFEST_NAME,
+    MANIFEST_VERSION,
+    DroneEntry,
+    FenceEntry,
+    GeoPoint,
+    Manifest,
+    manifest_to_dict,
+    network_of,
+    networks_of,
+)
+from .qgcplan import FencePolygon, fence_items, format_plan, plan_to_dict
+from .wpl import format_waypoints
+
+FENCE_FILE = "fence.plan"
+
+
+def drone_file_stem(drone_id: int) -> str:
+    return f"drone_{drone_id:04d}"
+
+
+def launch_point(show: Show, mission: DroneMission) -> GeoPoint:
+    """The drone's launch slot in WGS84, int32 × 1e7 exact (ArduPilot: its home item)."""
+    if show.mission.dialect == "ardupilot" and mission.items and mission.items[0].frame == 0:
+        h = mission.items[0]
+        return GeoPoint(h.x / 1e7, h.y / 1e7, float(h.z))
+    lat, lon, alt = geodesy.enu_to_geodetic(show.site, mission.waypoints[:1])
+    return GeoPoint(
+        int(geodesy.to_e7(lat)[0]) / 1e7,
+        int(geodesy.to_e7(lon)[0]) / 1e7,
+        geodesy.f32(float(alt[0])),
+    )
+
+
+def fence_polygons(show: Show) -> tuple[FencePolygon, ...]:
+    """The show's geofence polygon in WGS84 (lat, lon), int32 × 1e7 exact."""
+    poly = np.array(show.limits.geofence.polygon_en_m, dtype=float)
+    enu = np.column_stack([poly, np.zeros(len(poly))])
+    lat, lon, _ = geodesy.enu_to_geodetic(show.site, enu)
+    la, lo = geodesy.to_e7(lat), geodesy.to_e7(lon)
+    return (
+        FencePolygon(
+            True, tuple((int(a) / 1e7, int(b) / 1e7) for a, b in zip(la, lo, strict=True))
+        ),
+    )
+
+
+def _check(show: Show, missions: tuple[DroneMission, ...]) -> None:
+    if not missions:
+        raise ShowgenError("no missions to write; the show has no drones")
+    per_net = show.fleet.drones_per_network
+    for i, m in enumerate(missions):
+        if m.drone_id != i + 1:
+            raise ShowgenError(
+                f"mission {i} belongs to drone {m.drone_id}, expected drone {i + 1}: "
+                "missions must be in drone order 1..N"
+            )
+        if (m.network, m.sysid) != network_of(m.drone_id, per_net):
+            raise ShowgenError(
+                f"drone {m.drone_id}: network {m.network}, sysid {m.sysid} do not follow "
+                f"fleet.drones_per_network = {per_net}"
+            )
+        if not m.items:
+            raise ShowgenError(f"drone {m.drone_id}: mission has no items")
+        if len(m.items) > show.mission.capacity_items:
+            raise ShowgenError(
+                f"drone {m.drone_id}: {len(m.items)} mission items exceed "
+                f"mission.capacity_items = {show.mission.capacity_items}"
+            )
+
+
+def write_mission_set(folder: Path, show: Show, missions: tuple[DroneMission, ...]) -> None:
+    """Write every drone's ``.waypoints`` and ``.plan``, ``fence.plan``, then ``manifest.json``."""
+    folder = Path(folder)
+    missions = tuple(missions)
+    _check(show, missions)
+    dialect = show.mission.dialect
+    speed = show.limits.max_speed_h_ms
+    polygons = fence_polygons(show)
+    origin = GeoPoint(show.site.lat_deg, show.site.lon_deg, show.site.alt_amsl_m)
+
+    fence_text = format_plan(
+        plan_to_dict(
+            (),
+            dialect=dialect,
+            home=origin,
+            cruise_speed_ms=speed,
+            hover_speed_ms=speed,
+            fence_polygons=polygons,
+        )
+    )
+    atomic_write_text(folder / FENCE_FILE, fence_text)
+    fence = FenceEntry(
+        FENCE_FILE, len(fence_items(polygons)), hashlib.sha256(fence_text.encode()).hexdigest()
+    )
+
+    drones = []
+    for m in missions:
+        stem = drone_file_stem(m.drone_id)
+        launch = launch_point(show, m)
+        texts = {
+            f"{stem}.waypoints": format_waypoints(m.items),
+            f"{stem}.plan": format_plan(
+                plan_to_dict(
+                    m.items,
+                    dialect=dialect,
+                    home=launch,
+                    cruise_speed_ms=speed,
+                    hover_speed_ms=speed,
+                    fence_polygons=polygons,
+                )
+            ),
+        }
+        sha = {}
+        for name, text in texts.items():
+            data = text.encode("utf-8")
+            atomic_write_text(folder / name, text)
+            sha[name] = hashlib.sha256(data).hexdigest()
+        drones.append(
+            DroneEntry(
+                id=m.drone_id,
+                network=m.network,
+                sysid=m.sysid,
+                launch=launch,
+                files={"waypoints": f"{stem}.waypoints", "plan": f"{stem}.plan"},
+                items=len(m.items),
+                sha256=sha,
+            )
+        )
+    manifest = Manifest(
+        version=MANIFEST_VERSION,
+        show=show.name,
+        start_utc=show.timing.start_utc,
+        dialect=dialect,
+        drones_per_network=show.fleet.drones_per_network,
+        origin=origin,
+        networks=networks_of(len(missions), show.fleet.drones_per_network),
+        drones=tuple(drones),
+        fence=fence,
+    )
+    atomic_write_json(folder / MANIFEST_NAME, manifest_to_dict(manifest))
+
+
+def read_fence(folder: Path, manifest: Manifest) -> tuple[MissionItem, ...]:
+    """The mission set's geofence as MAV_MISSION_TYPE_FENCE items (empty if it has none).
+
+    Call ``verify_files`` first: this reads the file the manifest names, unchecked.
+    """
+    from .qgcplan import read_plan
+
+    if manifest.fence is None:
+        return ()
+    plan = read_plan(Path(folder) / manifest.fence.file)
+    items = fence_items(plan.fence_polygons, plan.fence_circles)
+    if len(items) != manifest.fence.items:
+        raise ShowgenError(
+            f"{Path(folder) / manifest.fence.file}: {len(items)} fence items, the manifest "
+            f"says {manifest.fence.items}; rebuild the mission set"
+        )
+    return items

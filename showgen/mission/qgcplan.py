@@ -1,0 +1,363 @@
+"""QGroundControl ``.plan`` files (JSON): the same mission as the ``.waypoints`` file.
+
+Layout as QGC writes it: ``{"fileType": "Plan", "version": 1, "groundStation": ...,
+"mission": {"version": 2, "firmwareType", "vehicleType", "cruiseSpeed", "hoverSpeed",
+"plannedHomePosition": [lat, lon, alt_amsl], "items": [SimpleItem ...]},
+"geoFence": {"version": 2, "polygons": [...], "circles": [...]},
+"rallyPoints": {"version": 2, "points": []}}``.
+
+On ArduPilot the home item (seq 0) is not an item of the plan: it is
+``plannedHomePosition``, which QGC (and MAVSDK's import) put back at seq 0 on upload.
+NaN parameters are written as ``null`` (as QGC does). Lat/lon are ``x / 1e7`` as JSON
+doubles, which round back to the same int32.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from ..errors import ShowgenError
+from ..model import MissionItem
+from .manifest import GeoPoint
+
+PLAN_VERSION = 1
+PLAN_MISSION_VERSION = 2
+PLAN_GEOFENCE_VERSION = 2
+PLAN_RALLY_VERSION = 2
+GROUND_STATION = "showgen"
+MAV_AUTOPILOT_ARDUPILOTMEGA = 3
+MAV_AUTOPILOT_PX4 = 12
+MAV_TYPE_QUADROTOR = 2
+FIRMWARE_TYPE = {"ardupilot": MAV_AUTOPILOT_ARDUPILOTMEGA, "px4": MAV_AUTOPILOT_PX4}
+# Frames whose x/y are latitude/longitude (degrees × 1e7 on the wire).
+GLOBAL_FRAMES = frozenset({0, 3, 5, 6, 10, 11})
+MAV_FRAME_GLOBAL = 0
+MAV_CMD_NAV_WAYPOINT = 16
+
+
+@dataclass(frozen=True)
+class FencePolygon:
+    inclusion: bool
+    vertices: tuple[tuple[float, float], ...]  # (lat_deg, lon_deg)
+
+
+@dataclass(frozen=True)
+class FenceCircle:
+    inclusion: bool
+    center: tuple[float, float]  # (lat_deg, lon_deg)
+    radius_m: float
+
+
+@dataclass(frozen=True)
+class QgcPlan:
+    """A read ``.plan``: its items as the wire carries them (ArduPilot: home at seq 0)."""
+
+    dialect: str
+    vehicle_type: int
+    cruise_speed_ms: float
+    hover_speed_ms: float
+    planned_home: GeoPoint
+    items: tuple[MissionItem, ...]
+    fence_polygons: tuple[FencePolygon, ...]
+    fence_circles: tuple[FenceCircle, ...]
+
+
+def _jf(v: float) -> float | None:
+    f = float(np.float32(v))
+    return None if math.isnan(f) else f
+
+
+def home_item(home: GeoPoint) -> MissionItem:
+    """ArduPilot's seq 0: home at the launch slot, frame GLOBAL, altitude AMSL."""
+    return MissionItem(
+        seq=0,
+        frame=MAV_FRAME_GLOBAL,
+        command=MAV_CMD_NAV_WAYPOINT,
+        current=1,
+        autocontinue=1,
+        param1=0.0,
+        param2=0.0,
+        param3=0.0,
+        param4=0.0,
+        x=int(round(home.lat_deg * 1e7)),
+        y=int(round(home.lon_deg * 1e7)),
+        z=float(np.float32(home.alt_amsl_m)),
+    )
+
+
+def _simple_item(it: MissionItem, jump_id: int) -> dict[str, Any]:
+    glob = it.frame in GLOBAL_FRAMES
+    x = it.x / 1e7 if glob else float(it.x)
+    y = it.y / 1e7 if glob else float(it.y)
+    d: dict[str, Any] = {}
+    if glob:
+        d["AMSLAltAboveTerrain"] = None
+        d["Altitude"] = _jf(it.z)
+        d["AltitudeMode"] = 1 if it.frame in (3, 6) else 2
+    d.update(
+        {
+            "autoContinue": bool(it.autocontinue),
+            "command": int(it.command),
+            "doJumpId": jump_id,
+            "frame": int(it.frame),
+            "params": [
+                _jf(it.param1),
+                _jf(it.param2),
+                _jf(it.param3),
+                _jf(it.param4),
+                x,
+                y,
+                _jf(it.z),
+            ],
+            "type": "SimpleItem",
+        }
+    )
+    return d
+
+
+def plan_to_dict(
+    items: tuple[MissionItem, ...],
+    *,
+    dialect: str,
+    home: GeoPoint,
+    cruise_speed_ms: float,
+    hover_speed_ms: float,
+    fence_polygons: tuple[FencePolygon, ...] = (),
+    fence_circles: tuple[FenceCircle, ...] = (),
+) -> dict[str, Any]:
+    """The QGC plan JSON object of one drone's mission (``items`` as on the wire)."""
+    if dialect not in FIRMWARE_TYPE:
+        raise ShowgenError(f"dialect {dialect!r} must be one of {', '.join(FIRMWARE_TYPE)}")
+    body = list(items)
+    if dialect == "ardupilot" and body:
+        if body[0].seq != 0 or body[0].frame != MAV_FRAME_GLOBAL:
+            raise ShowgenError("an ArduPilot mission must start with its home item at seq 0")
+        planned = [body[0].x / 1e7, body[0].y / 1e7, _jf(body[0].z)]
+        body = body[1:]
+    else:
+        planned = [home.lat_deg, home.lon_deg, _jf(home.alt_amsl_m)]
+    return {
+        "fileType": "Plan",
+        "geoFence": {
+            "circles": [
+                {
+                    "circle": {"center": [c.center[0], c.center[1]], "radius": c.radius_m},
+                    "inclusion": c.inclusion,
+                    "version": 1,
+                }
+                for c in fence_circles
+            ],
+            "polygons": [
+                {"inclusion": p.inclusion, "polygon": [[a, b] for a, b in p.vertices], "version": 1}
+                for p in fence_polygons
+            ],
+            "version": PLAN_GEOFENCE_VERSION,
+        },
+        "groundStation": GROUND_STATION,
+        "mission": {
+            "cruiseSpeed": float(cruise_speed_ms),
+            "firmwareType": FIRMWARE_TYPE[dialect],
+            "globalPlanAltitudeMode": 1,
+            "hoverSpeed": float(hover_speed_ms),
+            "items": [_simple_item(it, i + 1) for i, it in enumerate(body)],
+            "plannedHomePosition": planned,
+            "vehicleType": MAV_TYPE_QUADROTOR,
+            "version": PLAN_MISSION_VERSION,
+        },
+        "rallyPoints": {"points": [], "version": PLAN_RALLY_VERSION},
+        "version": PLAN_VERSION,
+    }
+
+
+def format_plan(plan: dict[str, Any]) -> str:
+    return json.dumps(plan, indent=4, sort_keys=True, allow_nan=False) + "\n"
+
+
+# ---------------------------------------------------------------- reading
+
+
+class _Bad(Exception):
+    pass
+
+
+def _need(obj: Any, key: str, where: str) -> Any:
+    if not isinstance(obj, dict) or key not in obj:
+        raise _Bad(f"{where}: '{key}' is missing")
+    return obj[key]
+
+
+def _version(obj: Any, want: int, where: str) -> None:
+    v = _need(obj, "version", where)
+    if v != want:
+        raise _Bad(f"{where}.version is {v!r}, this showgen reads version {want}")
+
+
+def _pf(v: Any, where: str) -> float:
+    if v is None:
+        return float("nan")
+    if isinstance(v, bool) or not isinstance(v, int | float):
+        raise _Bad(f"{where}: {v!r} is not a number")
+    return float(np.float32(v))
+
+
+def _item(d: Any, seq: int, where: str) -> MissionItem:
+    if _need(d, "type", where) != "SimpleItem":
+        raise _Bad(f"{where}: type {d['type']!r} not supported (only SimpleItem)")
+    params = _need(d, "params", where)
+    if not isinstance(params, list) or len(params) != 7:
+        raise _Bad(f"{where}: params must be a list of 7 values")
+    frame = _need(d, "frame", where)
+    command = _need(d, "command", where)
+    if not all(isinstance(v, int) and not isinstance(v, bool) for v in (frame, command)):
+        raise _Bad(f"{where}: frame and command must be whole numbers")
+    for k in (4, 5):
+        if params[k] is not None and (
+            isinstance(params[k], bool) or not isinstance(params[k], int | float)
+        ):
+            raise _Bad(f"{where}: params[{k}] {params[k]!r} is not a number")
+    if frame in GLOBAL_FRAMES:
+        x = int(round(float(params[4] or 0.0) * 1e7))
+        y = int(round(float(params[5] or 0.0) * 1e7))
+    else:
+        x, y = int(params[4] or 0), int(params[5] or 0)
+    return MissionItem(
+        seq=seq,
+        frame=frame,
+        command=command,
+        current=1 if seq == 0 else 0,
+        autocontinue=1 if _need(d, "autoContinue", where) else 0,
+        param1=_pf(params[0], where),
+        param2=_pf(params[1], where),
+        param3=_pf(params[2], where),
+        param4=_pf(params[3], where),
+        x=x,
+        y=y,
+        z=_pf(params[6], where),
+    )
+
+
+def parse_plan(data: Any) -> QgcPlan:
+    """A QGC plan JSON object -> QgcPlan; raises ShowgenError-free ``_Bad`` via read_plan."""
+    if not isinstance(data, dict) or data.get("fileType") != "Plan":
+        raise _Bad("fileType must be 'Plan' (a QGroundControl plan)")
+    _version(data, PLAN_VERSION, "plan")
+    mission = _need(data, "mission", "plan")
+    _version(mission, PLAN_MISSION_VERSION, "mission")
+    fw = _need(mission, "firmwareType", "mission")
+    dialects = {v: k for k, v in FIRMWARE_TYPE.items()}
+    if fw not in dialects:
+        raise _Bad(f"mission.firmwareType {fw!r} is neither ArduPilot (3) nor PX4 (12)")
+    dialect = dialects[fw]
+    home_raw = _need(mission, "plannedHomePosition", "mission")
+    if not isinstance(home_raw, list) or len(home_raw) != 3:
+        raise _Bad("mission.plannedHomePosition must be [lat, lon, alt]")
+    home = GeoPoint(float(home_raw[0]), float(home_raw[1]), _pf(home_raw[2], "plannedHome"))
+    raw_items = _need(mission, "items", "mission")
+    if not isinstance(raw_items, list):
+        raise _Bad("mission.items must be a list")
+    items: list[MissionItem] = []
+    if dialect == "ardupilot" and raw_items:
+        items.append(home_item(home))
+    for i, d in enumerate(raw_items):
+        items.append(_item(d, len(items), f"mission.items[{i}]"))
+    fence = _need(data, "geoFence", "plan")
+    _version(fence, PLAN_GEOFENCE_VERSION, "geoFence")
+    polygons = tuple(
+        FencePolygon(
+            bool(p.get("inclusion", True)),
+            tuple((float(a), float(b)) for a, b in _need(p, "polygon", "geoFence.polygons")),
+        )
+        for p in fence.get("polygons", [])
+    )
+    circles = tuple(
+        FenceCircle(
+            bool(c.get("inclusion", True)),
+            (float(c["circle"]["center"][0]), float(c["circle"]["center"][1])),
+            float(c["circle"]["radius"]),
+        )
+        for c in fence.get("circles", [])
+    )
+    _version(_need(data, "rallyPoints", "plan"), PLAN_RALLY_VERSION, "rallyPoints")
+    return QgcPlan(
+        dialect=dialect,
+        vehicle_type=int(mission.get("vehicleType", MAV_TYPE_QUADROTOR)),
+        cruise_speed_ms=float(mission.get("cruiseSpeed", 0.0)),
+        hover_speed_ms=float(mission.get("hoverSpeed", 0.0)),
+        planned_home=home,
+        items=tuple(items),
+        fence_polygons=polygons,
+        fence_circles=circles,
+    )
+
+
+def read_plan(path: str | Path) -> QgcPlan:
+    """Read a ``.plan`` file; ShowgenError names the file and what is wrong."""
+    path = Path(path)
+    try:
+        data = json.loads(path.read_text(encoding="utf-8"))
+    except (OSError, UnicodeDecodeError) as exc:
+        raise ShowgenError(f"{path}: cannot be read ({exc})") from None
+    except json.JSONDecodeError as exc:
+        raise ShowgenError(f"{path}: not valid JSON (line {exc.lineno}: {exc.msg})") from None
+    try:
+        return parse_plan(data)
+    except (_Bad, KeyError, TypeError, ValueError) as exc:
+        raise ShowgenError(f"{path}: {exc}; rebuild the mission set") from None
+
+
+MAV_MISSION_TYPE_FENCE = 1
+MAV_CMD_NAV_FENCE_POLYGON_VERTEX_INCLUSION = 5001
+MAV_CMD_NAV_FENCE_POLYGON_VERTEX_EXCLUSION = 5002
+MAV_CMD_NAV_FENCE_CIRCLE_INCLUSION = 5003
+MAV_CMD_NAV_FENCE_CIRCLE_EXCLUSION = 5004
+
+
+def fence_items(
+    polygons: tuple[FencePolygon, ...], circles: tuple[FenceCircle, ...] = ()
+) -> tuple[MissionItem, ...]:
+    """The geofence as MAV_MISSION_TYPE_FENCE items (what the uploader sends), the way
+    QGC and MAVSDK translate a plan's geoFence: polygon vertices carry the vertex count in
+    param1, circles their radius. Altitude limits are not items: set FENCE_ALT_MAX."""
+    out: list[MissionItem] = []
+
+    def add(command: int, p1: float, lat: float, lon: float) -> None:
+        out.append(
+            MissionItem(
+                seq=len(out),
+                frame=MAV_FRAME_GLOBAL,
+                command=command,
+                current=0,
+                autocontinue=1,
+                param1=float(np.float32(p1)),
+                param2=0.0,
+                param3=0.0,
+                param4=0.0,
+                x=int(round(lat * 1e7)),
+                y=int(round(lon * 1e7)),
+                z=0.0,
+                mission_type=MAV_MISSION_TYPE_FENCE,
+            )
+        )
+
+    for p in polygons:
+        cmd = (
+            MAV_CMD_NAV_FENCE_POLYGON_VERTEX_INCLUSION
+            if p.inclusion
+            else MAV_CMD_NAV_FENCE_POLYGON_VERTEX_EXCLUSION
+        )
+        for lat, lon in p.vertices:
+            add(cmd, len(p.vertices), lat, lon)
+    for c in circles:
+        cmd = (
+            MAV_CMD_NAV_FENCE_CIRCLE_INCLUSION
+            if c.inclusion
+            else MAV_CMD_NAV_FENCE_CIRCLE_EXCLUSION
+        )
+        add(cmd, c.radius_m, c.center[0], c.center[1])
+    return tuple(out)

@@ -1,0 +1,239 @@
+"""Mission-set files: QGC WPL 110, QGC .plan, manifest.json, SHA-256 checks, atomic writes."""
+
+from __future__ import annotations
+
+import dataclasses
+import json
+import math
+from pathlib import Path
+
+import numpy as np
+import pytest
+from pymavlink import mavwp
+
+from showgen.config import load_show
+from showgen.errors import ShowgenError
+from showgen.fsio import staged_folder
+from showgen.mission import export as export_mod
+from showgen.mission import (
+    format_waypoints,
+    parse_waypoints,
+    read_fence,
+    read_manifest,
+    read_plan,
+    read_waypoints,
+    verify_files,
+    write_mission_set,
+)
+from showgen.model import DroneMission, MissionItem
+
+ROOT = Path(__file__).resolve().parents[1]
+
+
+def _show(dialect: str = "ardupilot", per_net: int = 250):
+    show = load_show(ROOT / "show.yaml")
+    return dataclasses.replace(
+        show,
+        mission=dataclasses.replace(show.mission, dialect=dialect),
+        fleet=dataclasses.replace(show.fleet, drones_per_network=per_net),
+    )
+
+
+def _items(k: int, dialect: str = "ardupilot") -> tuple[MissionItem, ...]:
+    """A small hand-made mission with awkward values: NaN, negative lon, float32 fractions."""
+    rows = []
+    if dialect == "ardupilot":
+        rows.append((0, 16, 0.0, 0.0, 0.0, 0.0, 307503000 + k, 1039306000 - k, 500.123))
+    rows += [
+        (6, 22, 0.0, 0.0, 0.0, float("nan"), 307503000 + k, 1039306000 - k, 5.0 + k),
+        (2, 93, -1.0, 20.0, 0.0, 3.0, 0, 0, 0.0),
+        (2, 178, 1.0, 3.7, -1.0, 0.0, 0, 0, 0.0),
+        (6, 16, 1.0, 0.0, 0.0, float("nan"), -307503001 - k, -1799999999, 45.678),
+        (6, 21, 0.0, 0.0, 0.0, float("nan"), 307503000 + k, 1039306000 - k, 0.0),
+    ]
+    return tuple(
+        MissionItem(
+            seq=i,
+            frame=f,
+            command=c,
+            current=1 if i == 0 else 0,
+            autocontinue=1,
+            param1=float(np.float32(a)),
+            param2=float(np.float32(b)),
+            param3=float(np.float32(cc)),
+            param4=float(np.float32(d)),
+            x=x,
+            y=y,
+            z=float(np.float32(z)),
+        )
+        for i, (f, c, a, b, cc, d, x, y, z) in enumerate(rows)
+    )
+
+
+def _missions(n: int, per_net: int, dialect: str = "ardupilot") -> tuple[DroneMission, ...]:
+    out = []
+    for k in range(n):
+        d = k + 1
+        out.append(
+            DroneMission(
+                drone_id=d,
+                network=(d - 1) // per_net,
+                sysid=(d - 1) % per_net + 1,
+                waypoints_t=np.array([0.0, 10.0]),
+                waypoints=np.array([[k * 3.0, 0.0, 0.0], [k * 3.0, 0.0, 5.0]]),
+                items=_items(k, dialect),
+            )
+        )
+    return tuple(out)
+
+
+def _same(a: MissionItem, b: MissionItem) -> bool:
+    for f in dataclasses.fields(MissionItem):
+        u, v = getattr(a, f.name), getattr(b, f.name)
+        if isinstance(u, float) and math.isnan(u):
+            if not (isinstance(v, float) and math.isnan(v)):
+                return False
+        elif u != v:
+            return False
+    return True
+
+
+def test_waypoints_text_round_trips_every_field_and_keeps_7_decimals():
+    items = _items(3)
+    text = format_waypoints(items)
+    lines = text.splitlines()
+    assert lines[0] == "QGC WPL 110"
+    assert all(len(line.split("\t")) == 12 for line in lines[1:])
+    assert lines[5].split("\t")[8] == "-30.7503004"
+    assert lines[5].split("\t")[9] == "-179.9999999"
+    back = parse_waypoints(text)
+    assert len(back) == len(items) and all(_same(a, b) for a, b in zip(items, back, strict=True))
+
+
+def test_waypoints_reader_rejects_bad_header_and_short_lines(tmp_path):
+    p = tmp_path / "x.waypoints"
+    p.write_text("QGC WPL 100\n")
+    with pytest.raises(ShowgenError, match="QGC WPL 110"):
+        read_waypoints(p)
+    p.write_text("QGC WPL 110\n0\t1\t0\t16\t0\t0\n")
+    with pytest.raises(ShowgenError, match=r"x.waypoints:2: 6 columns"):
+        read_waypoints(p)
+
+
+@pytest.mark.parametrize("dialect", ["ardupilot", "px4"])
+def test_mission_set_reads_back_exactly(tmp_path, dialect):
+    show = _show(dialect, per_net=2)
+    missions = _missions(5, 2, dialect)
+    write_mission_set(tmp_path, show, missions)
+    man = read_manifest(tmp_path)
+    verify_files(tmp_path, man)
+    assert man.dialect == dialect and man.show == show.name
+    assert [(n.network, n.first_sysid, n.last_sysid) for n in man.networks] == [
+        (0, 1, 2),
+        (1, 1, 2),
+        (2, 1, 1),
+    ]
+    assert [(d.id, d.network, d.sysid) for d in man.drones] == [
+        (1, 0, 1),
+        (2, 0, 2),
+        (3, 1, 1),
+        (4, 1, 2),
+        (5, 2, 1),
+    ]
+    for m, e in zip(missions, man.drones, strict=True):
+        assert e.items == len(m.items)
+        wp = read_waypoints(tmp_path / e.files["waypoints"])
+        plan = read_plan(tmp_path / e.files["plan"])
+        assert all(_same(a, b) for a, b in zip(m.items, wp, strict=True)) and len(wp) == len(
+            m.items
+        )
+        assert all(_same(a, b) for a, b in zip(m.items, plan.items, strict=True))
+        assert len(plan.items) == len(m.items) and plan.dialect == dialect
+        if dialect == "ardupilot":
+            assert (round(e.launch.lat_deg * 1e7), round(e.launch.lon_deg * 1e7)) == (
+                m.items[0].x,
+                m.items[0].y,
+            )
+    fence = read_fence(tmp_path, man)
+    assert len(fence) == 4 and all(f.command == 5001 and f.param1 == 4.0 for f in fence)
+
+
+def test_pymavlink_loads_every_waypoints_file_unchanged(tmp_path):
+    show = _show()
+    missions = _missions(3, 250)
+    write_mission_set(tmp_path, show, missions)
+    for m in missions:
+        loader = mavwp.MAVWPLoader()
+        n = loader.load(str(tmp_path / f"drone_{m.drone_id:04d}.waypoints"))
+        assert n == len(m.items)
+        for it in m.items:
+            w = loader.wp(it.seq)
+            got = MissionItem(
+                seq=w.seq,
+                frame=w.frame,
+                command=w.command,
+                current=w.current,
+                autocontinue=w.autocontinue,
+                param1=float(np.float32(w.param1)),
+                param2=float(np.float32(w.param2)),
+                param3=float(np.float32(w.param3)),
+                param4=float(np.float32(w.param4)),
+                x=int(round(w.x * 1e7)),
+                y=int(round(w.y * 1e7)),
+                z=float(np.float32(w.z)),
+            )
+            assert _same(it, got), (it, got)
+
+
+def test_manifest_version_and_tampering_are_named(tmp_path):
+    show = _show()
+    write_mission_set(tmp_path, show, _missions(3, 250))
+    man = read_manifest(tmp_path)
+    p = tmp_path / "drone_0002.plan"
+    p.write_text(p.read_text().replace('"cruiseSpeed"', '"cruiseSpeed" ', 1))
+    with pytest.raises(ShowgenError, match=r"drone_0002\.plan.*drone 2"):
+        verify_files(tmp_path, man)
+    (tmp_path / "drone_0003.waypoints").unlink()
+    data = json.loads((tmp_path / "manifest.json").read_text())
+    data["version"] = 7
+    (tmp_path / "manifest.json").write_text(json.dumps(data))
+    with pytest.raises(ShowgenError, match="version is 7"):
+        read_manifest(tmp_path)
+    data["version"] = 1
+    data["drones"][1]["sysid"] = 9
+    (tmp_path / "manifest.json").write_text(json.dumps(data))
+    with pytest.raises(ShowgenError, match=r"drone 2 .*sysid 9"):
+        read_manifest(tmp_path)
+    data["drones"][1]["sysid"] = 2
+    data["drones"][0]["files"]["plan"] = "../etc/passwd"
+    (tmp_path / "manifest.json").write_text(json.dumps(data))
+    with pytest.raises(ShowgenError, match="not a plain file name"):
+        read_manifest(tmp_path)
+    with pytest.raises(ShowgenError, match="no manifest"):
+        read_manifest(tmp_path / "nowhere")
+
+
+def test_failed_write_leaves_previous_set_whole(tmp_path, monkeypatch):
+    show = _show()
+    final = tmp_path / "set"
+    with staged_folder(final) as stage:
+        write_mission_set(stage, show, _missions(4, 250))
+    before = {p.name: p.read_bytes() for p in final.iterdir()}
+    verify_files(final, read_manifest(final))
+
+    real = export_mod.atomic_write_text
+    calls = {"n": 0}
+
+    def failing(path, text):
+        calls["n"] += 1
+        if calls["n"] == 4:
+            raise OSError("disk full (injected)")
+        real(path, text)
+
+    monkeypatch.setattr(export_mod, "atomic_write_text", failing)
+    with pytest.raises(OSError, match="injected"), staged_folder(final) as stage:
+        write_mission_set(stage, show, _missions(6, 250))
+    after = {p.name: p.read_bytes() for p in final.iterdir()}
+    assert after == before
+    verify_files(final, read_manifest(final))
+    assert [p.name for p in tmp_path.iterdir()] == ["set"]  # no staging folder left behind
