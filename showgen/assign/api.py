@@ -1,0 +1,162 @@
+"""Who goes where: exact, certified assignment between two point sets.
+
+``assign(start, goal, objective)`` picks the fastest exact method the instance allows and
+proves its answer optimal with a dual certificate checked over every pair.
+"""
+
+from __future__ import annotations
+
+import math
+import time
+from dataclasses import dataclass, field
+
+import numpy as np
+from scipy.spatial.distance import cdist
+
+from showgen.assign.bottleneck import dense_bottleneck
+from showgen.assign.certificate import check_certificate, pair_costs
+from showgen.assign.dense import solve_dense
+from showgen.assign.structure import sort_assignment, squared_frame
+from showgen.errors import ShowgenError
+
+OBJECTIVES = ("squared", "distance", "bottleneck")
+DENSE_MAX = 700  # below this many drones a dense solve is as fast as anything
+
+
+@dataclass(frozen=True)
+class Assignment:
+    """The solved assignment of one transition.
+
+    ``assignment[i]`` is the goal slot of start i; ``cost`` the objective's value (m^2 for
+    squared, m for distance, the longest flight in m for bottleneck); ``longest_m`` the
+    longest straight flight; ``method`` says how it was solved and whether that is exact;
+    ``certificate`` holds the optimality proof (see ``check_certificate``).
+    """
+
+    assignment: np.ndarray  # (N,) int: start i goes to goal assignment[i]
+    objective: str
+    cost: float  # the objective's value at the optimum
+    longest_m: float  # the longest straight flight
+    solve_s: float
+    method: str
+    certificate: dict = field(default_factory=dict)
+    exact: bool = True  # False only where ``method`` says it approximates
+    sum_squared_m2: float = math.nan  # sum of squared flight lengths
+    sum_distance_m: float = math.nan  # sum of flight lengths
+
+
+def _validate(start: np.ndarray, goal: np.ndarray, objective: str) -> tuple[np.ndarray, np.ndarray]:
+    if objective not in OBJECTIVES:
+        raise ShowgenError(
+            f"unknown assignment objective {objective!r}: use one of {', '.join(OBJECTIVES)} "
+            "(choreography.objective in show.yaml)"
+        )
+    s = np.asarray(start, dtype=float)
+    g = np.asarray(goal, dtype=float)
+    if s.ndim != 2 or g.ndim != 2 or s.shape[1] != g.shape[1] or s.shape[1] not in (1, 2, 3):
+        raise ShowgenError(
+            f"assignment needs two (N, 3) position arrays, got shapes {s.shape} and {g.shape}"
+        )
+    if len(s) != len(g):
+        raise ShowgenError(
+            f"assignment needs as many goals as drones: {len(s)} drones, {len(g)} goal slots; "
+            "make every formation hold the fleet's drone count"
+        )
+    if not (np.isfinite(s).all() and np.isfinite(g).all()):
+        raise ShowgenError("assignment positions must be finite numbers (found NaN or inf)")
+    return s, g
+
+
+def _solve_squared(
+    start: np.ndarray, goal: np.ndarray
+) -> tuple[np.ndarray, np.ndarray, np.ndarray, str]:
+    """Exact squared-cost assignment with duals in m^2, by the cheapest exact structure."""
+    frame = squared_frame(start, goal)
+    n = len(start)
+    if frame.rank == 0:
+        # one set is a single point: every assignment costs the same
+        return (
+            np.arange(n),
+            frame.a,
+            frame.b,
+            "any (one point set has no extent: all assignments cost the same)",
+        )
+    if frame.rank == 1:
+        a, uh, vh = sort_assignment(frame.p[:, 0], frame.q[:, 0])
+        u, v = frame.original_duals(uh, vh)
+        return (
+            a,
+            u,
+            v,
+            "sort (exact: the sets share one axis, 1-D sorted order is optimal, closed-form dual)",
+        )
+    c = cdist(frame.p, frame.q, "sqeuclidean")
+    a, uh, vh = solve_dense(c)
+    u, v = frame.original_duals(uh, vh)
+    return (
+        a,
+        u,
+        v,
+        f"dense scipy linear_sum_assignment (exact) in {frame.rank}-D shared coordinates",
+    )
+
+
+def assign(start: np.ndarray, goal: np.ndarray, objective: str = "squared") -> Assignment:
+    """Assign each start to a goal, optimally for ``objective``.
+
+    ``start``, ``goal``: (N, 3) positions in metres (show frame). ``objective``:
+    "squared" (min sum of squared flight lengths, the CAPT choice), "distance" (min sum of
+    lengths, the paper's) or "bottleneck" (min longest flight, then min sum of squares
+    among those). Raises ShowgenError on bad input.
+    """
+    s, g = _validate(start, goal, objective)
+    t0 = time.perf_counter()
+    n = len(s)
+    if n == 0:
+        return Assignment(
+            np.zeros(0, dtype=np.int64),
+            objective,
+            0.0,
+            0.0,
+            0.0,
+            "empty",
+            {"checked": True},
+            True,
+            0.0,
+            0.0,
+        )
+    extra: dict = {}
+    if objective == "squared":
+        a, u, v, method = _solve_squared(s, g)
+        cert = check_certificate(s, g, a, u, v, "squared")
+    elif objective == "distance":
+        d = cdist(s, g)
+        a, u, v = solve_dense(d)
+        method = "dense scipy linear_sum_assignment (exact)"
+        cert = check_certificate(s, g, a, u, v, "distance")
+    else:
+        d = cdist(s, g)
+        t_star, _, proof = dense_bottleneck(d)
+        c = np.where(d <= t_star, d * d, np.inf)
+        a, u, v = solve_dense(c)
+        method = "bottleneck threshold search (exact) + dense min sum d^2 within it"
+        cert = check_certificate(s, g, a, u, v, "squared", max_pair_m=t_star)
+        extra = {"bottleneck": proof}
+    lengths = np.sqrt(pair_costs(s, g[a], "squared"))
+    sum_sq = math.fsum(lengths * lengths)
+    sum_d = math.fsum(lengths)
+    longest = float(lengths.max())
+    cost = {"squared": sum_sq, "distance": sum_d, "bottleneck": longest}[objective]
+    cert = {**cert, **extra, "u": u, "v": v}
+    return Assignment(
+        assignment=np.asarray(a, dtype=np.int64),
+        objective=objective,
+        cost=cost,
+        longest_m=longest,
+        solve_s=time.perf_counter() - t0,
+        method=method,
+        certificate=cert,
+        exact=bool(cert.get("optimal", False)),
+        sum_squared_m2=sum_sq,
+        sum_distance_m=sum_d,
+    )

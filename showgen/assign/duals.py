@@ -1,0 +1,61 @@
+"""Dual potentials of an optimal matching, recovered by shortest paths (Bellman–Ford).
+
+Given a perfect matching x (row i -> column x[i]) on a bipartite graph with costs c, the
+potentials u, v with u_i + v_j <= c_ij on every edge and equality on the matched ones are
+the column potentials v of the exchange graph — an arc x[i] -> j of weight
+c_ij - c_{i,x[i]} for every edge (i, j) — followed by u_i = c_{i,x[i]} - v_{x[i]}. They
+exist exactly when the matching is optimal on the graph (no negative cycle).
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+
+class NegativeCycleError(RuntimeError):
+    """The matching is not optimal on its graph: no dual potentials exist."""
+
+
+def matching_duals(
+    rows: np.ndarray,
+    cols: np.ndarray,
+    cost: np.ndarray,
+    match: np.ndarray,
+    v0: np.ndarray | None = None,
+    eps: float = 0.0,
+) -> tuple[np.ndarray, np.ndarray, int]:
+    """Potentials (u, v) for the perfect matching ``match`` on the edge list (rows, cols, cost).
+
+    Label-correcting Bellman–Ford over the exchange graph, vectorised, relaxing only the
+    arcs whose source label fell in the last pass. ``v0`` warm-starts the labels (any
+    values work; good ones need few passes); improvements of at most ``eps`` are ignored,
+    so constraints hold to within ``eps``. Returns (u, v, passes).
+    """
+    n = len(match)
+    c_match = np.full(n, np.nan)
+    on_match = cols == match[rows]
+    c_match[rows[on_match]] = cost[on_match]
+    if np.isnan(c_match).any():
+        raise ValueError("every matched pair must be an edge of the graph")
+    keep = ~on_match
+    src = match[rows[keep]]
+    dst = cols[keep]
+    w = cost[keep] - c_match[rows[keep]]
+    v = np.zeros(n) if v0 is None else np.array(v0, dtype=float)
+    active = np.ones(n, dtype=bool)
+    passes = 0
+    while True:
+        sel = active[src]
+        if not sel.any():
+            break
+        passes += 1
+        if passes > n + 1:
+            raise NegativeCycleError("the matching is not optimal on its graph")
+        s, d = src[sel], dst[sel]
+        cand = v[s] + w[sel]
+        best = v.copy()
+        np.minimum.at(best, d, cand)
+        active = best < v - eps
+        v = np.where(active, best, v)
+    u = c_match - v[match]
+    return u, v, passes

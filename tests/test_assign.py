@@ -1,0 +1,86 @@
+"""Assignment: exact optima (against dense scipy), certificates, structure paths."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+from scipy.optimize import linear_sum_assignment
+from scipy.spatial.distance import cdist
+
+from showgen.assign import Assignment, assign, check_certificate
+from showgen.errors import ShowgenError
+
+
+def dense_optimum(start: np.ndarray, goal: np.ndarray, objective: str) -> float:
+    d = cdist(start, goal)
+    c = d * d if objective == "squared" else d
+    r, k = linear_sum_assignment(c)
+    return float(c[r, k].sum())
+
+
+def launch_grid(rows: int, cols: int, spacing_m: float = 2.0) -> np.ndarray:
+    gx, gy = np.meshgrid(np.arange(cols) * spacing_m, np.arange(rows) * spacing_m)
+    return np.c_[gx.ravel(), gy.ravel(), np.zeros(rows * cols)]
+
+
+def vertical_display(n: int, rng: np.random.Generator, y_m: float = 40.0) -> np.ndarray:
+    return np.c_[rng.uniform(-30, 60, n), np.full(n, y_m), rng.uniform(90, 130, n)]
+
+
+def is_permutation(a: np.ndarray) -> bool:
+    return bool(np.array_equal(np.sort(a), np.arange(len(a))))
+
+
+@pytest.mark.parametrize("objective", ["squared", "distance"])
+def test_small_random_equals_dense(objective: str) -> None:
+    rng = np.random.default_rng(3)
+    start, goal = rng.normal(size=(300, 3)) * 20, rng.normal(size=(300, 3)) * 20 + 5
+    res = assign(start, goal, objective)
+    assert isinstance(res, Assignment)
+    assert is_permutation(res.assignment)
+    assert res.cost == pytest.approx(dense_optimum(start, goal, objective), rel=1e-12)
+    assert res.certificate["checked"] and res.certificate["optimal"]
+
+
+def test_grid_to_vertical_plane_is_a_sort_and_exact() -> None:
+    rng = np.random.default_rng(4)
+    start = launch_grid(20, 25)
+    goal = vertical_display(500, rng)
+    res = assign(start, goal, "squared")
+    assert res.method.startswith("sort")
+    assert res.cost == pytest.approx(dense_optimum(start, goal, "squared"), rel=1e-12)
+    assert res.certificate["optimal"]
+
+
+def test_certificate_catches_a_planted_suboptimal_assignment() -> None:
+    rng = np.random.default_rng(5)
+    start, goal = rng.uniform(0, 50, (200, 3)), rng.uniform(0, 50, (200, 3))
+    res = assign(start, goal, "squared")
+    u, v = res.certificate["u"], res.certificate["v"]
+    bad = res.assignment.copy()
+    bad[[0, 1]] = bad[[1, 0]]
+    planted = check_certificate(start, goal, bad, u, v, "squared")
+    assert not planted["optimal"] and planted["gap_bound"] > 0
+    # duals nudged up on one start: some pair now violates u_i + v_j <= c_ij
+    u2 = u.copy()
+    u2[7] += 1.0
+    assert not check_certificate(start, goal, res.assignment, u2, v, "squared")["optimal"]
+
+
+def test_bottleneck_not_longer_than_squared() -> None:
+    rng = np.random.default_rng(6)
+    start, goal = launch_grid(12, 12), rng.uniform(-20, 40, (144, 3)) + [0, 0, 50]
+    sq = assign(start, goal, "squared")
+    bn = assign(start, goal, "bottleneck")
+    assert bn.longest_m <= sq.longest_m + 1e-9
+    assert bn.certificate["bottleneck"]["proven"]
+    assert bn.sum_squared_m2 >= sq.sum_squared_m2 - 1e-6
+
+
+def test_bad_input_is_a_clear_error() -> None:
+    with pytest.raises(ShowgenError, match="as many goals"):
+        assign(np.zeros((3, 3)), np.zeros((4, 3)))
+    with pytest.raises(ShowgenError, match="objective"):
+        assign(np.zeros((3, 3)), np.zeros((3, 3)), "fastest")
+    with pytest.raises(ShowgenError, match="finite"):
+        assign(np.full((2, 3), np.nan), np.zeros((2, 3)))
