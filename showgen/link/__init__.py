@@ -1,0 +1,38 @@
+"""showgen upload: the ground side of the MAVLink mission protocol (upload, read-back, signing).
+
+Never imports sitl: the two sides of the protocol are written apart.
+"""
+
+from __future__ import annotations
+
+from .cli import prepare_upload, run_upload_cli
+from .fleet import Connection, FleetConfig, FleetNetwork, parse_connection, read_fleet
+from .protocol import RetryPolicy, TransferFailed
+from .upload import (
+    DroneJob,
+    DroneResult,
+    UploadTimings,
+    compare_items,
+    upload_jobs,
+    upload_jobs_async,
+)
+from .wire import read_signing_key
+
+__all__ = [
+    "Connection",
+    "DroneJob",
+    "DroneResult",
+    "FleetConfig",
+    "FleetNetwork",
+    "RetryPolicy",
+    "TransferFailed",
+    "UploadTimings",
+    "compare_items",
+    "parse_connection",
+    "read_fleet",
+    "read_signing_key",
+    "upload_jobs",
+    "prepare_upload",
+    "run_upload_cli",
+    "upload_jobs_async",
+]

@@ -1,0 +1,201 @@
+"""``showgen upload``: check everything, then upload and verify, then report.
+
+Before anything is sent: the manifest is read, every file's SHA-256 checked, every mission
+file parsed, fleet.yaml read and every selected drone's (network, sysid) found in it.
+"""
+
+from __future__ import annotations
+
+import argparse
+import asyncio
+import datetime as dt
+import sys
+from dataclasses import dataclass
+from pathlib import Path
+
+from ..errors import ShowgenError
+from ..fsio import atomic_write_json
+from .fleet import FleetConfig, read_fleet
+from .progress import UploadProgress, format_table, report_dict, summary_line
+from .upload import DroneJob, DroneResult, UploadTimings, upload_jobs_async
+from .wire import read_signing_key
+
+EXIT_OK = 0
+EXIT_FAILED = 1
+
+
+@dataclass(frozen=True)
+class UploadPlan:
+    """Everything checked and ready to send."""
+
+    folder: Path
+    show: str
+    jobs: tuple[DroneJob, ...]
+    fleet: FleetConfig
+    fence_items: int | None
+
+
+def parse_only(text: str | None) -> list[int] | None:
+    """'3,17,20-25' -> [3, 17, 20, 21, ..., 25]; None for no selection."""
+    if text is None:
+        return None
+    ids: list[int] = []
+    for part in text.split(","):
+        part = part.strip()
+        if not part:
+            continue
+        lo, sep, hi = part.partition("-")
+        try:
+            a = int(lo)
+            b = int(hi) if sep else a
+        except ValueError:
+            raise ShowgenError(
+                f"--only {text!r}: {part!r} is not a drone id or range; write e.g. --only 3,17,20-25"
+            ) from None
+        if a < 1 or b < a:
+            raise ShowgenError(f"--only {text!r}: {part!r} is not a range of drone ids 1 or more")
+        ids.extend(range(a, b + 1))
+    if not ids:
+        raise ShowgenError(f"--only {text!r} names no drone; write e.g. --only 3,17")
+    return sorted(set(ids))
+
+
+def prepare_upload(
+    missions: str | Path,
+    fleet_path: str | Path | None,
+    only: str | None = None,
+    fence: bool = False,
+) -> UploadPlan:
+    """Check the mission set and the fleet; ShowgenError names the first problem."""
+    from ..mission import read_fence, read_manifest, read_waypoints, verify_files
+
+    folder = Path(missions)
+    if not folder.is_dir():
+        raise ShowgenError(f"{folder}: not a folder; give the mission set, missions/<show>")
+    manifest = read_manifest(folder)
+    verify_files(folder, manifest)
+    if fleet_path is None:
+        raise ShowgenError(
+            "--fleet FILE is needed: fleet.yaml says how to reach each network "
+            "(`python -m sitl --manifest ... --fleet-out FILE` writes one for the fake fleet)"
+        )
+    fleet = read_fleet(fleet_path)
+    selected = parse_only(only)
+    entries = manifest.drones if selected is None else tuple(manifest.drone(i) for i in selected)
+    unreachable = []
+    for d in entries:
+        net = fleet.network(d.network)
+        if net is None or d.sysid not in net.sysids:
+            unreachable.append(d)
+    if unreachable:
+        first = ", ".join(
+            f"drone {d.id} (network {d.network}, sysid {d.sysid})" for d in unreachable[:5]
+        )
+        more = f" and {len(unreachable) - 5} more" if len(unreachable) > 5 else ""
+        raise ShowgenError(
+            f"{fleet.path}: no way to reach {first}{more}; add the network and sysid to the "
+            "fleet file, or leave those drones out with --only"
+        )
+    fence_items = None
+    if fence:
+        if manifest.fence is None:
+            raise ShowgenError(
+                f"{folder}: --fence given but the mission set has no geofence; "
+                "set one in show.yaml and rebuild, or drop --fence"
+            )
+        fence_items = read_fence(folder, manifest)
+    jobs = []
+    for d in entries:
+        path = folder / d.files["waypoints"]
+        items = read_waypoints(path)
+        if len(items) != d.items:
+            raise ShowgenError(
+                f"{path}: {len(items)} items, the manifest says {d.items}; rebuild the mission set"
+            )
+        jobs.append(DroneJob(d.id, d.network, d.sysid, items, fence_items))
+    return UploadPlan(
+        folder, manifest.show, tuple(jobs), fleet, None if fence_items is None else len(fence_items)
+    )
+
+
+def _dry_run_text(plan: UploadPlan, signed: bool) -> str:
+    lines = [
+        f"dry run: {len(plan.jobs)} drones of {plan.show!r} checked (manifest, SHA-256 of every "
+        f"file, mission files, {plan.fleet.path}); nothing sent.",
+        "would send:",
+    ]
+    for net in plan.fleet.networks:
+        jobs = [j for j in plan.jobs if j.network == net.network]
+        if not jobs:
+            continue
+        items = sum(len(j.items) for j in jobs)
+        lines.append(
+            f"  network {net.network} via {net.connection}: {len(jobs)} drones "
+            f"(sysids {jobs[0].sysid}..{jobs[-1].sysid}), {items} mission items"
+            + (f", {plan.fence_items} fence items each" if plan.fence_items is not None else "")
+            + (", signed" if signed else "")
+        )
+    lines.append("")
+    lines.append("drone  network  sysid  items")
+    for j in plan.jobs:
+        lines.append(f"{j.drone_id:>5}  {j.network:>7}  {j.sysid:>5}  {len(j.items):>5}")
+    return "\n".join(lines)
+
+
+def run_upload_cli(args: argparse.Namespace) -> int:
+    """``showgen upload``: 0 if every drone is verified, 1 otherwise (ShowgenError: bad input)."""
+    if args.heartbeat_timeout <= 0:
+        raise ShowgenError(f"--heartbeat-timeout {args.heartbeat_timeout} must be more than 0 s")
+    if args.concurrency < 1:
+        raise ShowgenError(f"--concurrency {args.concurrency} must be at least 1")
+    plan = prepare_upload(args.missions, args.fleet, args.only, args.fence)
+    key = read_signing_key(args.signing_key) if args.signing_key else None
+    if args.dry_run:
+        print(_dry_run_text(plan, key is not None))
+        return EXIT_OK
+    started = dt.datetime.now(dt.UTC).strftime("%Y-%m-%dT%H:%M:%SZ")
+    progress = UploadProgress(len(plan.jobs))
+    timings = UploadTimings()
+    try:
+        results = asyncio.run(
+            upload_jobs_async(
+                list(plan.jobs),
+                plan.fleet,
+                signing_key=key,
+                force_armed=args.force_armed,
+                concurrency=args.concurrency,
+                heartbeat_timeout_s=args.heartbeat_timeout,
+                on_result=progress,
+                timings=timings,
+            )
+        )
+    finally:
+        progress.close()
+    print(format_table(results))
+    print(summary_line(results, timings.wall_s))
+    if args.json_out:
+        atomic_write_json(
+            Path(args.json_out),
+            report_dict(
+                results,
+                show=plan.show,
+                missions=str(plan.folder),
+                fleet=plan.fleet.path,
+                started_utc=started,
+                wall_s=timings.wall_s,
+                signed=key is not None,
+                fence=plan.fence_items is not None,
+            ),
+        )
+    failed: list[DroneResult] = [r for r in results if not r.verified]
+    for r in failed:
+        print(
+            f"showgen upload: drone {r.drone_id} (network {r.network}, sysid {r.sysid}) "
+            f"not verified: {r.reason}",
+            file=sys.stderr,
+        )
+    if failed:
+        ids = ",".join(str(r.drone_id) for r in failed)
+        print(f"showgen upload: re-run just these with --only {ids}", file=sys.stderr)
+        return EXIT_FAILED
+    return EXIT_OK

@@ -1,0 +1,532 @@
+"""The ground side of the MAVLink mission protocol, for many vehicles on one socket per network.
+
+One ``NetworkLink`` owns a UDP socket (asyncio datagram endpoint) and a pymavlink codec; it
+routes every decoded message to the ``Vehicle`` of its source system id and answers each
+vehicle at the address that system id was last heard from. A ``Vehicle`` runs the mission
+protocol (upload, download) as a coroutine with the devguide's timeouts and retries:
+https://mavlink.io/en/services/mission.html ("Timeouts and Retries": 1500 ms default,
+250 ms for mission items, 5 retries).
+"""
+
+from __future__ import annotations
+
+import asyncio
+import socket
+from collections import deque
+from dataclasses import dataclass, field
+from typing import Any
+
+from ..errors import ShowgenError
+from ..model import MissionItem
+from .fleet import Connection
+from .wire import (
+    GCS_COMPID,
+    GCS_SYSID,
+    MISSION_TYPE_NAMES,
+    Codec,
+    item_to_message,
+    mavlink,
+    message_to_item,
+    mission_result_name,
+)
+
+_MISSION_MESSAGES = frozenset(
+    {
+        "MISSION_REQUEST_INT",
+        "MISSION_REQUEST",
+        "MISSION_ACK",
+        "MISSION_COUNT",
+        "MISSION_ITEM_INT",
+        "MISSION_ITEM",
+    }
+)
+_SOCKET_BUFFER_BYTES = 4 * 1024 * 1024  # bursts from hundreds of vehicles must not overflow
+
+
+@dataclass(frozen=True)
+class RetryPolicy:
+    """Timeouts and retries of the mission protocol (defaults: the MAVLink devguide's).
+
+    ``restarts``: after a step used up its retries, the whole transfer starts again (keeping
+    what a download already holds) — only if the failed attempt made progress, so a lossy link
+    finishes while a vehicle that never answers fails in bounded time.
+    """
+
+    timeout_s: float = 1.5
+    item_timeout_s: float = 0.25
+    retries: int = 5
+    restarts: int = 8
+
+    @property
+    def stall_s(self) -> float:
+        """How long a transfer may go without progress before it is abandoned."""
+        return self.timeout_s * (self.retries + 1)
+
+
+class TransferFailed(Exception):
+    """A mission transfer that did not complete: ``kind`` is 'timeout', 'rejected' or
+    'protocol'; ``step`` says where; ``result`` is the MAV_MISSION_RESULT name if rejected."""
+
+    def __init__(self, kind: str, step: str, message: str, result: str | None = None) -> None:
+        super().__init__(message)
+        self.kind = kind
+        self.step = step
+        self.result = result
+        self.progressed = False  # set by an attempt that got further than the one before
+
+
+@dataclass
+class TransferStats:
+    """What one vehicle's transfers cost: retries we made, and the vehicle's recoverable NACKs."""
+
+    retries: int = 0  # messages we re-sent after a timeout
+    restarts: int = 0  # transfers started again after a step ran out of retries
+    invalid_sequence: int = 0  # ArduPilot's NACK for an unrequested item: recoverable
+    rerequests: int = 0  # items the vehicle asked for again (it missed our answer)
+    sent: int = 0
+    received: int = 0
+    acked: bool = True  # False: the final MISSION_ACK never came (the read-back decides)
+    notes: list[str] = field(default_factory=list)
+
+
+class Inbox:
+    """A vehicle's mission-protocol messages, awaited with a timeout (no task per wait)."""
+
+    __slots__ = ("_loop", "_queue", "_waiter")
+
+    def __init__(self, loop: asyncio.AbstractEventLoop) -> None:
+        self._loop = loop
+        self._queue: deque[Any] = deque()
+        self._waiter: asyncio.Future[Any] | None = None
+
+    def put(self, msg: Any) -> None:
+        w = self._waiter
+        if w is not None and not w.done():
+            w.set_result(msg)
+            self._waiter = None
+        else:
+            self._queue.append(msg)
+
+    async def get(self, timeout_s: float) -> Any | None:
+        """The next message, or None after ``timeout_s`` seconds."""
+        if self._queue:
+            return self._queue.popleft()
+        if timeout_s <= 0:
+            return None
+        fut: asyncio.Future[Any] = self._loop.create_future()
+        self._waiter = fut
+        handle = self._loop.call_later(timeout_s, _expire, fut)
+        try:
+            return await fut
+        finally:
+            handle.cancel()
+            if self._waiter is fut:
+                self._waiter = None
+
+
+def _expire(fut: asyncio.Future[Any]) -> None:
+    if not fut.done():
+        fut.set_result(None)
+
+
+class Vehicle:
+    """One (network, sysid): its heartbeat state and the mission-protocol client for it."""
+
+    def __init__(self, link: NetworkLink, sysid: int) -> None:
+        self.link = link
+        self.sysid = sysid
+        self.compid: int | None = None
+        self.address: tuple[Any, ...] | None = None
+        self.heartbeat: Any | None = None
+        self.heard = asyncio.Event()
+        self.inbox: Inbox | None = None
+        self.stats = TransferStats()
+
+    @property
+    def armed(self) -> bool:
+        hb = self.heartbeat
+        return bool(hb is not None and hb.base_mode & mavlink.MAV_MODE_FLAG_SAFETY_ARMED)
+
+    # ---- routing -------------------------------------------------------------------------
+
+    def on_message(self, msg: Any, mtype: str) -> None:
+        if mtype == "HEARTBEAT":
+            # The autopilot's heartbeat names the component to talk to; a GCS or a companion
+            # computer sharing the system id does not.
+            if msg.type == mavlink.MAV_TYPE_GCS or msg.autopilot == mavlink.MAV_AUTOPILOT_INVALID:
+                return
+            if self.compid is None or msg.get_srcComponent() == self.compid:
+                self.compid = msg.get_srcComponent()
+                self.heartbeat = msg
+                self.heard.set()
+            return
+        if mtype not in _MISSION_MESSAGES or self.inbox is None:
+            return
+        if self.compid is not None and msg.get_srcComponent() != self.compid:
+            return
+        ts = getattr(msg, "target_system", 0)
+        tc = getattr(msg, "target_component", 0)
+        if ts not in (0, GCS_SYSID) or tc not in (0, GCS_COMPID):
+            return  # another ground station's conversation
+        self.stats.received += 1
+        self.inbox.put(msg)
+
+    def send(self, msg: Any) -> None:
+        self.stats.sent += 1
+        self.link.send(self, msg)
+
+    def _target(self) -> tuple[int, int]:
+        return (
+            self.sysid,
+            self.compid if self.compid is not None else mavlink.MAV_COMP_ID_AUTOPILOT1,
+        )
+
+    def begin(self) -> None:
+        """Start listening for mission-protocol messages (drops anything stale)."""
+        self.inbox = Inbox(asyncio.get_running_loop())
+        self.link.active.add(self)
+
+    def end(self) -> None:
+        self.inbox = None
+        self.link.active.discard(self)
+
+    # ---- upload --------------------------------------------------------------------------
+
+    async def upload(
+        self, items: tuple[MissionItem, ...], mission_type: int, policy: RetryPolicy
+    ) -> None:
+        """Upload ``items`` (as ``mission_type``); returns once the vehicle accepted them, or
+        once every item was requested and sent but the final ACK never came (stats.acked
+        False: the read-back decides). Raises TransferFailed."""
+        best = -1
+        restarts = 0
+        while True:
+            try:
+                await self._upload_attempt(items, mission_type, policy, best)
+                return
+            except TransferFailed as exc:
+                if exc.progressed and restarts < policy.restarts:
+                    restarts += 1
+                    self.stats.restarts += 1
+                    best = getattr(exc, "highest", best)
+                    continue
+                raise
+
+    async def _upload_attempt(
+        self, items: tuple[MissionItem, ...], mission_type: int, policy: RetryPolicy, best: int
+    ) -> None:
+        assert self.inbox is not None
+        loop = asyncio.get_running_loop()
+        inbox = self.inbox
+        count = len(items)
+        ts, tc = self._target()
+        kind = MISSION_TYPE_NAMES.get(mission_type, str(mission_type))
+        count_msg = mavlink.MAVLink_mission_count_message(ts, tc, count, mission_type)
+        self.send(count_msg)
+        highest = -1  # highest seq requested in this attempt
+        last_sent: int | None = None
+        tries = 0
+        stall_at = loop.time() + policy.stall_s
+
+        def fail(kind_: str, step: str, message: str, result: str | None = None) -> TransferFailed:
+            exc = TransferFailed(kind_, step, message, result)
+            exc.progressed = highest > best
+            exc.highest = max(highest, best)  # type: ignore[attr-defined]
+            return exc
+
+        while True:
+            now = loop.time()
+            if now >= stall_at:
+                if last_sent is None:
+                    raise fail(
+                        "timeout",
+                        "MISSION_COUNT",
+                        f"{kind} upload: no MISSION_REQUEST after MISSION_COUNT",
+                    )
+                raise fail(
+                    "timeout",
+                    f"item {highest}",
+                    f"{kind} upload stalled: no progress past item {highest} of {count} "
+                    f"for {policy.stall_s:.1f} s",
+                )
+            msg = await inbox.get(min(policy.timeout_s, stall_at - now))
+            if msg is None:
+                if loop.time() >= stall_at and tries < policy.retries:
+                    continue  # the stall check above reports it
+                if tries >= policy.retries:
+                    if last_sent is None:
+                        raise fail(
+                            "timeout",
+                            "MISSION_COUNT",
+                            f"{kind} upload: no answer to MISSION_COUNT "
+                            f"(sent {tries + 1} times, {policy.timeout_s:g} s apart)",
+                        )
+                    if highest == count - 1:
+                        self.stats.acked = False
+                        self.stats.notes.append(f"no MISSION_ACK after the last {kind} item")
+                        return
+                    raise fail(
+                        "timeout",
+                        f"item {highest + 1}",
+                        f"{kind} upload: no request for item {highest + 1} of {count} after "
+                        f"item {last_sent} (re-sent {tries} times)",
+                    )
+                tries += 1
+                self.stats.retries += 1
+                if last_sent is None:
+                    self.send(count_msg)
+                else:
+                    self.send(item_to_message(items[last_sent], ts, tc))
+                continue
+            mtype = msg.get_type()
+            if mtype in ("MISSION_REQUEST_INT", "MISSION_REQUEST"):
+                if msg.mission_type != mission_type:
+                    continue
+                seq = msg.seq
+                if not 0 <= seq < count:
+                    continue  # stale, from another transfer; the stall check bounds a loop of them
+                if seq > highest:
+                    highest = seq
+                    tries = 0
+                    stall_at = loop.time() + policy.stall_s
+                elif seq == last_sent:
+                    self.stats.rerequests += 1
+                if last_sent is None:
+                    tries = 0
+                self.send(item_to_message(items[seq], ts, tc))
+                last_sent = seq
+            elif mtype == "MISSION_ACK":
+                if msg.mission_type != mission_type:
+                    continue
+                result = msg.type
+                if result == mavlink.MAV_MISSION_ACCEPTED:
+                    if highest == count - 1 or count == 0:
+                        return
+                    continue  # an ACK from an earlier transfer
+                if result == mavlink.MAV_MISSION_INVALID_SEQUENCE:
+                    # ArduPilot's answer to an item it did not request (our re-send crossed
+                    # its next request): recoverable, the vehicle requests again.
+                    self.stats.invalid_sequence += 1
+                    continue
+                name = mission_result_name(result)
+                step = "MISSION_COUNT" if last_sent is None else f"item {last_sent}"
+                what = "MISSION_COUNT" if last_sent is None else f"item {last_sent} of {count}"
+                exc = fail("rejected", step, f"{kind} upload rejected at {what} with {name}", name)
+                if result != mavlink.MAV_MISSION_OPERATION_CANCELLED:
+                    exc.progressed = False  # a real refusal: do not try again
+                raise exc
+
+    # ---- download ------------------------------------------------------------------------
+
+    async def download(self, mission_type: int, policy: RetryPolicy) -> tuple[MissionItem, ...]:
+        """Read the vehicle's ``mission_type`` items back. Raises TransferFailed."""
+        received: dict[int, MissionItem] = {}
+        count_before: int | None = None
+        restarts = 0
+        while True:
+            count = await self._request_count(mission_type, policy)
+            if count_before is not None and count != count_before:
+                received.clear()  # the vehicle's mission changed under us
+            count_before = count
+            have = len(received)
+            try:
+                await self._request_items(count, received, mission_type, policy)
+            except TransferFailed:
+                if len(received) > have and restarts < policy.restarts:
+                    restarts += 1
+                    self.stats.restarts += 1
+                    continue
+                raise
+            ts, tc = self._target()
+            self.send(
+                mavlink.MAVLink_mission_ack_message(
+                    ts, tc, mavlink.MAV_MISSION_ACCEPTED, mission_type
+                )
+            )
+            return tuple(received[i] for i in range(count))
+
+    async def _request_count(self, mission_type: int, policy: RetryPolicy) -> int:
+        assert self.inbox is not None
+        ts, tc = self._target()
+        kind = MISSION_TYPE_NAMES.get(mission_type, str(mission_type))
+        request = mavlink.MAVLink_mission_request_list_message(ts, tc, mission_type)
+        for attempt in range(policy.retries + 1):
+            if attempt:
+                self.stats.retries += 1
+            self.send(request)
+            loop = asyncio.get_running_loop()
+            until = loop.time() + policy.timeout_s
+            while (left := until - loop.time()) > 0:
+                msg = await self.inbox.get(left)
+                if msg is None:
+                    break
+                mtype = msg.get_type()
+                if getattr(msg, "mission_type", 0) != mission_type:
+                    continue
+                if mtype == "MISSION_COUNT":
+                    return int(msg.count)
+                if mtype == "MISSION_ACK" and msg.type not in (
+                    mavlink.MAV_MISSION_ACCEPTED,
+                    mavlink.MAV_MISSION_INVALID_SEQUENCE,
+                ):
+                    name = mission_result_name(msg.type)
+                    raise TransferFailed(
+                        "rejected",
+                        "read-back MISSION_REQUEST_LIST",
+                        f"{kind} read-back refused with {name}",
+                        name,
+                    )
+        raise TransferFailed(
+            "timeout",
+            "read-back MISSION_REQUEST_LIST",
+            f"{kind} read-back: no MISSION_COUNT in answer to MISSION_REQUEST_LIST "
+            f"(sent {policy.retries + 1} times)",
+        )
+
+    async def _request_items(
+        self, count: int, received: dict[int, MissionItem], mission_type: int, policy: RetryPolicy
+    ) -> None:
+        assert self.inbox is not None
+        loop = asyncio.get_running_loop()
+        ts, tc = self._target()
+        kind = MISSION_TYPE_NAMES.get(mission_type, str(mission_type))
+        for seq in range(count):
+            if seq in received:
+                continue
+            request = mavlink.MAVLink_mission_request_int_message(ts, tc, seq, mission_type)
+            got = False
+            for attempt in range(policy.retries + 1):
+                if attempt:
+                    self.stats.retries += 1
+                self.send(request)
+                until = loop.time() + policy.item_timeout_s
+                while (left := until - loop.time()) > 0:
+                    msg = await self.inbox.get(left)
+                    if msg is None:
+                        break
+                    mtype = msg.get_type()
+                    if getattr(msg, "mission_type", 0) != mission_type:
+                        continue
+                    if mtype in ("MISSION_ITEM_INT", "MISSION_ITEM"):
+                        if msg.seq == seq:
+                            received[seq] = message_to_item(msg)
+                            got = True
+                            break
+                        continue  # out of sequence: dropped, as the spec says
+                    if mtype == "MISSION_ACK" and msg.type not in (
+                        mavlink.MAV_MISSION_ACCEPTED,
+                        mavlink.MAV_MISSION_INVALID_SEQUENCE,
+                    ):
+                        name = mission_result_name(msg.type)
+                        raise TransferFailed(
+                            "rejected",
+                            f"read-back item {seq}",
+                            f"{kind} read-back refused at item {seq} of {count} with {name}",
+                            name,
+                        )
+                if got:
+                    break
+            if not got:
+                raise TransferFailed(
+                    "timeout",
+                    f"read-back item {seq}",
+                    f"{kind} read-back: no item {seq} of {count} "
+                    f"(requested {policy.retries + 1} times)",
+                )
+
+
+class NetworkLink(asyncio.DatagramProtocol):
+    """One network's socket: decodes every datagram, routes messages by source system id."""
+
+    def __init__(
+        self, network: int, connection: Connection, codec: Codec, sysids: tuple[int, ...]
+    ) -> None:
+        self.network = network
+        self.connection = connection
+        self.codec = codec
+        self.vehicles: dict[int, Vehicle] = {s: Vehicle(self, s) for s in sysids}
+        self.active: set[Vehicle] = set()
+        self.transport: asyncio.DatagramTransport | None = None
+        self.remote: tuple[Any, ...] | None = None
+        self.stray = 0  # messages from system ids this network does not hold
+        self.datagrams_in = 0
+        self.datagrams_out = 0
+        self.decode_s = 0.0
+        self._heartbeat_task: asyncio.Task[None] | None = None
+
+    async def open(self) -> None:
+        loop = asyncio.get_running_loop()
+        conn = self.connection
+        try:
+            infos = socket.getaddrinfo(conn.host, conn.port, type=socket.SOCK_DGRAM)
+        except socket.gaierror as exc:
+            raise ShowgenError(f"network {self.network}: cannot resolve {conn}: {exc}") from None
+        family, _, _, _, addr = infos[0]
+        sock = socket.socket(family, socket.SOCK_DGRAM)
+        try:
+            for opt in (socket.SO_RCVBUF, socket.SO_SNDBUF):
+                try:
+                    sock.setsockopt(socket.SOL_SOCKET, opt, _SOCKET_BUFFER_BYTES)
+                except OSError:
+                    pass
+            if conn.mode == "udpin":
+                sock.bind(addr)
+            else:
+                sock.bind(("::", 0) if family == socket.AF_INET6 else ("0.0.0.0", 0))
+                self.remote = addr
+            sock.setblocking(False)
+        except OSError as exc:
+            sock.close()
+            raise ShowgenError(
+                f"network {self.network}: cannot open {conn}: {exc.strerror or exc}"
+                + (" (is another ground station listening there?)" if conn.mode == "udpin" else "")
+            ) from None
+        await loop.create_datagram_endpoint(lambda: self, sock=sock)
+        self._heartbeat_task = loop.create_task(self._heartbeats())
+
+    def close(self) -> None:
+        if self._heartbeat_task is not None:
+            self._heartbeat_task.cancel()
+        if self.transport is not None:
+            self.transport.close()
+
+    # asyncio.DatagramProtocol
+    def connection_made(self, transport: asyncio.BaseTransport) -> None:
+        self.transport = transport  # type: ignore[assignment]
+
+    def datagram_received(self, data: bytes, addr: tuple[Any, ...]) -> None:
+        self.datagrams_in += 1
+        for msg in self.codec.decode(data):
+            v = self.vehicles.get(msg.get_srcSystem())
+            if v is None:
+                self.stray += 1
+                continue
+            v.address = addr
+            v.on_message(msg, msg.get_type())
+
+    def error_received(self, exc: Exception) -> None:
+        # ICMP port unreachable from a vehicle that went away: the protocol timeouts handle it.
+        pass
+
+    def send(self, vehicle: Vehicle, msg: Any) -> None:
+        addr = self.remote if self.remote is not None else vehicle.address
+        if addr is None or self.transport is None:
+            return
+        self.transport.sendto(self.codec.encode(msg), addr)
+        self.datagrams_out += 1
+
+    async def _heartbeats(self) -> None:
+        """A ground-station HEARTBEAT each second: to the far end of a udpout link (so it learns
+        our address) and to every vehicle in a transfer (so it sees a live GCS)."""
+        hb = mavlink.MAVLink_heartbeat_message(
+            mavlink.MAV_TYPE_GCS, mavlink.MAV_AUTOPILOT_INVALID, 0, 0, mavlink.MAV_STATE_ACTIVE, 3
+        )
+        while True:
+            if self.transport is not None:
+                if self.remote is not None:
+                    self.transport.sendto(self.codec.encode(hb), self.remote)
+                else:
+                    for v in list(self.active):
+                        if v.address is not None:
+                            self.transport.sendto(self.codec.encode(hb), v.address)
+            await asyncio.sleep(1.0)

@@ -1,0 +1,239 @@
+"""Upload many drones' missions concurrently, each verified by reading it back.
+
+``upload_jobs`` is the engine (plain jobs in, one DroneResult per job out); the CLI side
+(manifest, files, fleet.yaml, table, JSON) is in ``cli.py`` of this package.
+"""
+
+from __future__ import annotations
+
+import asyncio
+from collections.abc import Callable
+from dataclasses import dataclass, field
+
+from ..errors import ShowgenError
+from ..model import MissionItem
+from .fleet import FleetConfig
+from .protocol import NetworkLink, RetryPolicy, TransferFailed, Vehicle
+from .wire import (
+    MISSION_TYPE_FENCE,
+    MISSION_TYPE_MISSION,
+    MISSION_TYPE_NAMES,
+    Codec,
+    first_difference,
+)
+
+
+@dataclass(frozen=True)
+class DroneJob:
+    """One drone's upload: where it is and what it must hold afterwards."""
+
+    drone_id: int
+    network: int
+    sysid: int
+    items: tuple[MissionItem, ...]
+    fence: tuple[MissionItem, ...] | None = None
+
+
+@dataclass
+class DroneResult:
+    """How one drone's upload ended. ``result``: 'verified' or 'failed'; ``failure``: a short
+    code ('no_heartbeat', 'armed', 'rejected', 'timeout', 'readback_differs', 'protocol');
+    ``reason``: the operator's sentence."""
+
+    drone_id: int
+    network: int
+    sysid: int
+    items: int
+    result: str = "failed"
+    failure: str | None = None
+    reason: str = ""
+    time_s: float = 0.0
+    retries: int = 0
+    restarts: int = 0
+    invalid_sequence: int = 0
+    fence_items: int | None = None
+    notes: list[str] = field(default_factory=list)
+
+    @property
+    def verified(self) -> bool:
+        return self.result == "verified"
+
+    def as_dict(self) -> dict[str, object]:
+        return {
+            "drone": self.drone_id,
+            "network": self.network,
+            "sysid": self.sysid,
+            "items": self.items,
+            "fence_items": self.fence_items,
+            "result": self.result,
+            "failure": self.failure,
+            "reason": self.reason,
+            "time_s": round(self.time_s, 3),
+            "retries": self.retries,
+            "restarts": self.restarts,
+            "invalid_sequence": self.invalid_sequence,
+            "notes": list(self.notes),
+        }
+
+
+@dataclass
+class UploadTimings:
+    """Where the time went, for benchmarks: wall time and the link counters."""
+
+    wall_s: float = 0.0
+    heartbeat_wait_s: float = 0.0  # until the last heard vehicle was heard
+    datagrams_in: int = 0
+    datagrams_out: int = 0
+    stray: int = 0
+
+
+def compare_items(
+    expected: tuple[MissionItem, ...], actual: tuple[MissionItem, ...], mission_type: int
+) -> str | None:
+    """None if the vehicle holds exactly ``expected``; else the first difference in words."""
+    kind = MISSION_TYPE_NAMES.get(mission_type, str(mission_type))
+    if len(actual) != len(expected):
+        return f"{kind} read-back holds {len(actual)} items, the file {len(expected)}"
+    for want, got in zip(expected, actual, strict=True):
+        # What we send carries mission_type on the wire; the file's items may leave it 0.
+        diff = first_difference(_as_type(want, mission_type), got)
+        if diff is not None:
+            name, a, b = diff
+            return f"{kind} read-back differs at item {want.seq} field {name}: file {a!r}, vehicle {b!r}"
+    return None
+
+
+def _as_type(item: MissionItem, mission_type: int) -> MissionItem:
+    if item.mission_type == mission_type:
+        return item
+    from dataclasses import replace
+
+    return replace(item, mission_type=mission_type)
+
+
+async def _run_drone(
+    job: DroneJob,
+    vehicle: Vehicle,
+    gate: asyncio.Semaphore,
+    *,
+    heartbeat_deadline: float,
+    heartbeat_timeout_s: float,
+    force_armed: bool,
+    policy: RetryPolicy,
+) -> DroneResult:
+    loop = asyncio.get_running_loop()
+    res = DroneResult(job.drone_id, job.network, job.sysid, len(job.items))
+    if job.fence is not None:
+        res.fence_items = len(job.fence)
+    try:
+        await asyncio.wait_for(vehicle.heard.wait(), max(0.0, heartbeat_deadline - loop.time()))
+    except TimeoutError:
+        res.failure = "no_heartbeat"
+        res.reason = f"no HEARTBEAT from network {job.network} sysid {job.sysid} within {heartbeat_timeout_s:g} s"
+        return res
+    if vehicle.armed and not force_armed:
+        res.failure = "armed"
+        res.reason = "vehicle is armed: left alone (--force-armed to upload anyway)"
+        return res
+    async with gate:
+        t0 = loop.time()
+        vehicle.begin()
+        try:
+            transfers = [(MISSION_TYPE_MISSION, job.items)]
+            if job.fence is not None:
+                transfers.append((MISSION_TYPE_FENCE, job.fence))
+            for mission_type, items in transfers:
+                vehicle.stats.acked = True
+                await vehicle.upload(items, mission_type, policy)
+                acked = vehicle.stats.acked
+                held = await vehicle.download(mission_type, policy)
+                diff = compare_items(items, held, mission_type)
+                if diff is not None:
+                    res.failure = "readback_differs"
+                    res.reason = diff
+                    if not acked:
+                        res.reason += " (the vehicle never sent the final MISSION_ACK)"
+                    return res
+            res.result = "verified"
+            res.failure = None
+            res.reason = ""
+        except TransferFailed as exc:
+            res.failure = exc.kind
+            res.reason = str(exc)
+            if exc.kind == "timeout":
+                res.reason = f"timed out: {exc}"
+        finally:
+            vehicle.end()
+            res.time_s = loop.time() - t0
+            st = vehicle.stats
+            res.retries = st.retries
+            res.restarts = st.restarts
+            res.invalid_sequence = st.invalid_sequence
+            res.notes = list(st.notes)
+    return res
+
+
+async def upload_jobs_async(
+    jobs: list[DroneJob],
+    fleet: FleetConfig,
+    *,
+    signing_key: bytes | None = None,
+    force_armed: bool = False,
+    concurrency: int = 32,
+    heartbeat_timeout_s: float = 10.0,
+    policy: RetryPolicy | None = None,
+    on_result: Callable[[DroneResult], None] | None = None,
+    timings: UploadTimings | None = None,
+) -> list[DroneResult]:
+    """Upload and verify every job; results in job order. Needs a running event loop."""
+    if concurrency < 1:
+        raise ShowgenError(f"--concurrency is {concurrency}; it must be at least 1")
+    policy = policy or RetryPolicy()
+    loop = asyncio.get_running_loop()
+    t_start = loop.time()
+    by_network: dict[int, list[DroneJob]] = {}
+    for job in jobs:
+        by_network.setdefault(job.network, []).append(job)
+    links: dict[int, NetworkLink] = {}
+    try:
+        for index, net_jobs in sorted(by_network.items()):
+            net = fleet.network(index)
+            if net is None:
+                raise ShowgenError(f"fleet {fleet.path} has no network {index}")
+            sysids = tuple(sorted({j.sysid for j in net_jobs}))
+            link = NetworkLink(index, net.connection, Codec(signing_key), sysids)
+            await link.open()
+            links[index] = link
+        gates = {i: asyncio.Semaphore(concurrency) for i in links}
+        deadline = loop.time() + heartbeat_timeout_s
+
+        async def one(job: DroneJob) -> DroneResult:
+            r = await _run_drone(
+                job,
+                links[job.network].vehicles[job.sysid],
+                gates[job.network],
+                heartbeat_deadline=deadline,
+                heartbeat_timeout_s=heartbeat_timeout_s,
+                force_armed=force_armed,
+                policy=policy,
+            )
+            if on_result is not None:
+                on_result(r)
+            return r
+
+        results = await asyncio.gather(*(one(j) for j in jobs))
+    finally:
+        for link in links.values():
+            link.close()
+    if timings is not None:
+        timings.wall_s = loop.time() - t_start
+        for link in links.values():
+            timings.datagrams_in += link.datagrams_in
+            timings.datagrams_out += link.datagrams_out
+            timings.stray += link.stray
+    return list(results)
+
+
+def upload_jobs(jobs: list[DroneJob], fleet: FleetConfig, **kwargs: object) -> list[DroneResult]:
+    """``upload_jobs_async`` in its own event loop."""
+    return asyncio.run(upload_jobs_async(jobs, fleet, **kwargs))  # type: ignore[arg-type]

@@ -1,0 +1,203 @@
+"""MAVLink 2 on the wire: one pymavlink codec per network, signing, items to and from messages.
+
+pymavlink does the encoding, decoding and signing; this module only sets it up for a ground
+station that talks to many vehicles through one socket.
+"""
+
+from __future__ import annotations
+
+import math
+import os
+import time
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+os.environ["MAVLINK20"] = "1"  # before the dialect import: MAVLink 2 framing and extensions
+
+from pymavlink.dialects.v20 import ardupilotmega as mavlink  # noqa: E402
+
+from ..errors import ShowgenError  # noqa: E402
+from ..model import MissionItem  # noqa: E402
+
+GCS_SYSID = 255
+GCS_COMPID = mavlink.MAV_COMP_ID_MISSIONPLANNER
+MISSION_TYPE_MISSION = mavlink.MAV_MISSION_TYPE_MISSION
+MISSION_TYPE_FENCE = mavlink.MAV_MISSION_TYPE_FENCE
+MISSION_TYPE_NAMES = {
+    mavlink.MAV_MISSION_TYPE_MISSION: "mission",
+    mavlink.MAV_MISSION_TYPE_FENCE: "fence",
+    mavlink.MAV_MISSION_TYPE_RALLY: "rally",
+}
+# MAVLink 2 signing timestamps count 10 microsecond units since 2015-01-01 00:00:00 UTC.
+_SIGNING_EPOCH_UNIX_S = 1420070400
+
+
+def mission_result_name(code: int) -> str:
+    """'MAV_MISSION_NO_SPACE' for 4; the number itself if the enum has no such entry."""
+    entry = mavlink.enums["MAV_MISSION_RESULT"].get(code)
+    return entry.name if entry is not None else f"MAV_MISSION_RESULT {code}"
+
+
+def read_signing_key(path: str | Path) -> bytes:
+    """The 32-byte MAVLink 2 secret key from a file holding 64 hex digits."""
+    path = Path(path)
+    try:
+        text = path.read_text(encoding="ascii").strip()
+    except FileNotFoundError:
+        raise ShowgenError(f"signing key file {path} not found") from None
+    except (OSError, UnicodeDecodeError) as exc:
+        raise ShowgenError(f"signing key file {path} cannot be read: {exc}") from None
+    if len(text) != 64:
+        raise ShowgenError(
+            f"signing key file {path} holds {len(text)} characters; it must hold exactly "
+            "64 hex digits (a 32-byte MAVLink 2 secret key)"
+        )
+    try:
+        return bytes.fromhex(text)
+    except ValueError:
+        raise ShowgenError(
+            f"signing key file {path} is not hexadecimal; it must hold 64 hex digits (0-9, a-f)"
+        ) from None
+
+
+class _Sink:
+    """pymavlink's MAVLink object writes packed bytes to a file; this one keeps the last."""
+
+    __slots__ = ("data",)
+
+    def __init__(self) -> None:
+        self.data = b""
+
+    def write(self, data: bytes) -> None:
+        self.data = bytes(data)
+
+
+class Codec:
+    """Encoder and decoder for one network: our identity, packet sequence and signing state."""
+
+    def __init__(
+        self,
+        signing_key: bytes | None = None,
+        src_system: int = GCS_SYSID,
+        src_component: int = GCS_COMPID,
+        link_id: int = 0,
+    ) -> None:
+        self._sink = _Sink()
+        self.mav = mavlink.MAVLink(self._sink, srcSystem=src_system, srcComponent=src_component)
+        # Bad bytes become BAD_DATA messages instead of exceptions: one garbled datagram must
+        # not stop the uploads of the other vehicles on the socket.
+        self.mav.robust_parsing = True
+        self.signed = signing_key is not None
+        if signing_key is not None:
+            s = self.mav.signing
+            s.secret_key = signing_key
+            s.link_id = link_id
+            s.sign_outgoing = True
+            s.timestamp = int((time.time() - _SIGNING_EPOCH_UNIX_S) * 100_000)
+            # Vehicles answer signed or not; what we send is what a vehicle checks. Our
+            # verdict rests on the read-back, so an unsigned reply is still accepted.
+            s.allow_unsigned_callback = lambda _mav, _msgid: True
+
+    def encode(self, msg: Any) -> bytes:
+        """Pack (and sign) one message, advancing the packet sequence number."""
+        self.mav.send(msg)
+        return self._sink.data
+
+    def decode(self, data: bytes) -> list[Any]:
+        """Every valid message in one datagram (bad bytes and bad signatures dropped)."""
+        try:
+            msgs = self.mav.parse_buffer(data)
+        except mavlink.MAVError:
+            # A bad signature raises even in robust mode; drop what was buffered.
+            self.mav.buf = bytearray()
+            self.mav.buf_index = 0
+            return []
+        if not msgs:
+            return []
+        return [m for m in msgs if m.get_type() != "BAD_DATA"]
+
+
+def item_to_message(item: MissionItem, target_system: int, target_component: int) -> Any:
+    """A MISSION_ITEM_INT carrying ``item`` exactly (float fields are sent as float32)."""
+    return mavlink.MAVLink_mission_item_int_message(
+        target_system,
+        target_component,
+        item.seq,
+        item.frame,
+        item.command,
+        item.current,
+        item.autocontinue,
+        item.param1,
+        item.param2,
+        item.param3,
+        item.param4,
+        item.x,
+        item.y,
+        item.z,
+        item.mission_type,
+    )
+
+
+def message_to_item(msg: Any) -> MissionItem:
+    """The MissionItem a MISSION_ITEM_INT (or legacy float MISSION_ITEM) carries."""
+    x, y = msg.x, msg.y
+    if msg.get_type() == "MISSION_ITEM":
+        # The legacy message carries degrees as float32: scale back, exactly as far as float32
+        # allows (a read-back over MISSION_ITEM is therefore coarser; comparison will say so).
+        x, y = round(x * 1e7), round(y * 1e7)
+    return MissionItem(
+        seq=msg.seq,
+        frame=msg.frame,
+        command=msg.command,
+        current=msg.current,
+        autocontinue=msg.autocontinue,
+        param1=msg.param1,
+        param2=msg.param2,
+        param3=msg.param3,
+        param4=msg.param4,
+        x=int(x),
+        y=int(y),
+        z=msg.z,
+        mission_type=getattr(msg, "mission_type", 0),
+    )
+
+
+# Fields a read-back compares. `current` is left out: on download it reports which item the
+# vehicle is executing now (state, not mission content), and ArduPilot rewrites it.
+COMPARED_FIELDS: tuple[str, ...] = (
+    "seq",
+    "frame",
+    "command",
+    "autocontinue",
+    "param1",
+    "param2",
+    "param3",
+    "param4",
+    "x",
+    "y",
+    "z",
+    "mission_type",
+)
+_FLOAT_FIELDS = frozenset({"param1", "param2", "param3", "param4", "z"})
+
+
+def _float32_equal(a: float, b: float) -> bool:
+    fa, fb = np.float32(a), np.float32(b)
+    if math.isnan(fa) or math.isnan(fb):
+        return bool(math.isnan(fa) and math.isnan(fb))
+    return bool(fa == fb)
+
+
+def first_difference(expected: MissionItem, actual: MissionItem) -> tuple[str, Any, Any] | None:
+    """The first compared field where ``actual`` differs from ``expected`` (float32-exact,
+    NaN equal to NaN), as (field, expected value, actual value); None if they agree."""
+    for name in COMPARED_FIELDS:
+        a, b = getattr(expected, name), getattr(actual, name)
+        if name in _FLOAT_FIELDS:
+            if not _float32_equal(a, b):
+                return name, float(np.float32(a)), float(np.float32(b))
+        elif int(a) != int(b):
+            return name, int(a), int(b)
+    return None
