@@ -1,0 +1,458 @@
+"""The show's sequence: ground -> takeoff -> display 1 (hold) -> ... -> landing, timed.
+
+Each move between two formations is one transition: an assignment (who goes where, with
+``choreography.objective``), paths (``straight``: synchronized straight lines on one shared
+timing curve, so the CAPT bound holds; ``apf``: the improved artificial potential field;
+``auto``: straight where the validator passes it, APF as a repair where it does not), and a
+timing under the speed and acceleration limits. Every move starts at a whole second; the
+hold after it absorbs the rounding.
+
+- takeoff: vertical, from the launch grid to takeoff_altitude_m + layer · takeoff_layer_m,
+  layer = (row + col) mod takeoff_layers, so grid neighbours hover at different heights;
+- landing: a transition to above the landing slots (the same layering), a hold to the whole
+  second, then a vertical descent. ``launch.landing`` own_slot lands each drone on its launch
+  slot (a fixed assignment, validated like any other); nearest_free solves the assignment.
+
+Lights: a drone shows its slot's colour during a hold, blends linearly (in the move's
+progress) from the previous colour to the next during a move, and is black on the ground,
+during takeoff and descent, and whenever its slot is a spare (``Formation.lit`` False).
+
+Pure functions: numpy, scipy; no I/O.
+"""
+
+from __future__ import annotations
+
+import math
+import time
+from collections.abc import Callable
+from dataclasses import dataclass, field
+
+import numpy as np
+from scipy.spatial import cKDTree
+
+from . import timing
+from .assign import assign
+from .config import Launch, Limits, Show
+from .errors import ShowgenError
+from .model import Choreography, DisplayFormation, Segment, Trajectories, Transition
+from .validate import describe, validate
+
+BLACK = np.zeros(3, dtype=np.uint8)
+
+
+# ---------------------------------------------------------------- launch grid
+
+
+def launch_grid(launch: Launch, n: int) -> np.ndarray:
+    """Launch slots (n, 3) on the ground, drone order.
+
+    The grid is ``launch.rows`` × ``launch.cols`` at ``launch.spacing_m``, centred on the
+    origin, x east along a row, y north from row to row (row 0 southmost), z = 0. Drone i
+    stands on slot i in row-major order; when the grid holds more than n slots the first n
+    (row-major: full rows from the south, the last row partly filled from the west) are used.
+    """
+    rows, cols, s = launch.rows, launch.cols, launch.spacing_m
+    if n < 1:
+        raise ShowgenError(f"a show needs at least one drone, got {n}")
+    if n > rows * cols:
+        raise ShowgenError(
+            f"{n} drones do not fit the {rows} x {cols} launch grid; "
+            "raise launch.rows / launch.cols or fly fewer drones (fleet.count)"
+        )
+    r, c = np.divmod(np.arange(n), cols)
+    out = np.zeros((n, 3))
+    out[:, 0] = (c - (cols - 1) / 2.0) * s
+    out[:, 1] = (r - (rows - 1) / 2.0) * s
+    return out
+
+
+def takeoff_layers(launch: Launch, n: int) -> np.ndarray:
+    """(n,) layer index per drone: (row + col) mod takeoff_layers (a checkerboard for 2)."""
+    r, c = np.divmod(np.arange(n), launch.cols)
+    return (r + c) % max(launch.takeoff_layers, 1)
+
+
+def layered_heights(launch: Launch, n: int) -> np.ndarray:
+    """(n,) hover height above each launch slot after takeoff (and before landing)."""
+    return launch.takeoff_altitude_m + takeoff_layers(launch, n) * launch.takeoff_layer_m
+
+
+# ---------------------------------------------------------------- moves
+
+
+@dataclass
+class _Move:
+    """One timed move of all drones, starting and ending together (local time 0..duration)."""
+
+    name: str
+    kind: str  # segment kind: "takeoff" | "transition" | "landing"
+    duration_s: float
+    keyframe_t: np.ndarray  # local keyframe times
+    sample: Callable[[np.ndarray], np.ndarray]  # local times -> (N, k, 3)
+    progress: Callable[[np.ndarray], np.ndarray]  # local times -> (k,) 0..1 (colour blend)
+    start: np.ndarray
+    goal: np.ndarray
+    planner: str
+    details: dict = field(default_factory=dict)
+
+
+def _straight_move(
+    name: str, kind: str, start: np.ndarray, goal: np.ndarray, limits: Limits, sample_s: float
+) -> _Move:
+    prof = timing.straight_profile(start, goal, limits, sample_s)
+    _, _, facts = timing.straight_rate_bounds(start, goal, limits)
+    return _Move(
+        name=name,
+        kind=kind,
+        duration_s=prof.duration_s,
+        keyframe_t=timing.keyframe_times(prof.duration_s, sample_s),
+        sample=lambda tt: timing.sample_straight(start, goal, prof.fraction(tt)),
+        progress=prof.fraction,
+        start=start,
+        goal=goal,
+        planner="straight",
+        details={
+            "timing": "trapezoid on one shared curve s(t)",
+            "peak_rate_per_s": prof.rate,
+            "accel_per_s2": prof.accel,
+            **facts,
+        },
+    )
+
+
+def _apf_move(name: str, start: np.ndarray, goal: np.ndarray, show: Show) -> _Move:
+    from .plan import plan_apf  # the planner stage; imported when an APF move is needed
+
+    t0 = time.perf_counter()
+    res = plan_apf(
+        start, goal, show.choreography.apf, min_separation_m=show.limits.min_separation_m
+    )
+    plan_s = time.perf_counter() - t0
+    paths = np.asarray(res.paths, dtype=np.float64)
+    converged = np.asarray(res.converged, dtype=bool)
+    # Close every path exactly on its goal: converged drones are within converge_m of it;
+    # a drone that did not converge flies the rest as a visible, timed, validated leg.
+    gap = np.sqrt(((goal - paths[:, -1]) ** 2).sum(axis=1))
+    step = show.choreography.apf.step_m
+    extra = max(1, math.ceil(float(gap.max(initial=0.0)) / step))
+    u = np.linspace(0.0, 1.0, extra + 1)[1:]
+    closing = paths[:, -1:, :] + u[None, :, None] * (goal - paths[:, -1])[:, None, :]
+    paths = np.concatenate([paths, closing], axis=1)
+    tm = timing.time_apf_paths(paths, show.limits, show.choreography.sample_s)
+    not_conv = (np.nonzero(~converged)[0] + 1).tolist()
+    details = {
+        "schedule": getattr(res, "schedule", None),
+        "iterations": int(getattr(res, "iterations", paths.shape[1] - 1)),
+        "converged": int(converged.sum()),
+        "not_converged": not_conv,
+        "closing_leg_max_m": float(gap.max(initial=0.0)),
+        "plan_s": plan_s,
+        "timing": "trapezoid on the shared iteration clock m(t)",
+        **tm.details,
+        "planner_details": dict(getattr(res, "details", {}) or {}),
+    }
+    m_len = float(tm.paths.shape[1] - 1)
+    prof = tm.profile
+    return _Move(
+        name=name,
+        kind="transition",
+        duration_s=prof.duration_s,
+        keyframe_t=tm.t,
+        sample=lambda tt: timing.sample_paths(tm.paths, prof.at(tt)),
+        progress=lambda tt: prof.at(tt) / m_len if m_len > 0 else np.ones_like(tt),
+        start=start,
+        goal=goal,
+        planner="apf",
+        details=details,
+    )
+
+
+def _move_check(move: _Move, limits: Limits) -> tuple:
+    """Validate one move alone (it starts and ends at rest between holds)."""
+    t = move.keyframe_t
+    pos = move.sample(t)
+    traj = Trajectories(
+        t=t,
+        positions=pos,
+        colors=np.broadcast_to(BLACK, (*pos.shape[:2], 3)),
+        segments=(Segment(move.name, "transition", 0.0, float(t[-1]), 0, len(t) - 1),),
+    )
+    return validate(traj, limits), pos
+
+
+def capt_facts(
+    start: np.ndarray, goal: np.ndarray, objective: str, min_separation_m: float
+) -> dict:
+    """The CAPT bound Δs·Δg/√(Δs²+Δg²) for synchronized straight lines of a min-Σd² assignment."""
+    ds = _min_spacing(start)
+    dg = _min_spacing(goal)
+    bound = ds * dg / math.sqrt(ds * ds + dg * dg) if ds > 0 and dg > 0 else 0.0
+    return {
+        "start_spacing_m": ds,
+        "goal_spacing_m": dg,
+        "capt_bound_m": bound,
+        "capt_holds": bool(objective == "squared" and bound >= min_separation_m),
+    }
+
+
+def _min_spacing(points: np.ndarray) -> float:
+    if len(points) < 2:
+        return math.inf
+    d, _ = cKDTree(points).query(points, k=2)
+    return float(d[:, 1].min())
+
+
+def _plan_move(name: str, start: np.ndarray, goal: np.ndarray, show: Show, objective: str) -> _Move:
+    """Paths and timing for one transition, with the configured planner."""
+    limits, planner = show.limits, show.choreography.planner
+    capt = capt_facts(start, goal, objective, limits.min_separation_m)
+    if planner in ("straight", "auto"):
+        move = _straight_move(name, "transition", start, goal, limits, show.choreography.sample_s)
+        move.details.update(capt)
+        if planner == "straight":
+            return move
+        check, _ = _move_check(move, limits)
+        move.details["straight_min_separation_m"] = check.min_separation_m
+        if check.ok:
+            move.details["auto"] = "straight lines validated"
+            return move
+        straight, straight_check = move, check
+    apf = _apf_move(name, start, goal, show)
+    apf.details.update(capt)
+    if planner == "apf":
+        return apf
+    apf_check, _ = _move_check(apf, limits)
+    apf.details["straight_min_separation_m"] = straight_check.min_separation_m
+    apf.details["apf_min_separation_m"] = apf_check.min_separation_m
+    if apf_check.ok:
+        apf.details["auto"] = (
+            f"straight lines failed ({describe(straight_check)}); APF repair validated"
+        )
+        return apf
+    # Neither validates: keep the safer of the two; the show's validation reports it.
+    best = apf if apf_check.min_separation_m > straight_check.min_separation_m else straight
+    best.details["auto"] = (
+        f"straight lines failed ({describe(straight_check)}); APF repair failed too "
+        f"({describe(apf_check)}); kept {best.planner}"
+    )
+    best.details["apf_min_separation_m"] = apf_check.min_separation_m
+    return best
+
+
+# ---------------------------------------------------------------- the show
+
+
+def _slot_colors(form_colors: np.ndarray, lit: np.ndarray, assignment: np.ndarray) -> np.ndarray:
+    c = np.asarray(form_colors, dtype=np.uint8)[assignment].copy()
+    c[~np.asarray(lit, dtype=bool)[assignment]] = 0
+    return c
+
+
+def _hold_s(show: Show, index: int, name: str) -> float:
+    """The display's hold_s from show.yaml: by name, else by position in the list."""
+    for d in show.displays:
+        if d.name == name:
+            return d.hold_s
+    if index < len(show.displays):
+        return show.displays[index].hold_s
+    raise ShowgenError(f"display {name!r} is not in show.yaml's displays; rebuild the formations")
+
+
+def _check_displays(show: Show, displays: tuple[DisplayFormation, ...]) -> int:
+    if not displays:
+        raise ShowgenError("the show has no displays; add at least one under displays:")
+    sizes = {d.formation.name: len(d.formation.positions) for d in displays}
+    n = next(iter(sizes.values()))
+    if len(set(sizes.values())) != 1:
+        raise ShowgenError(
+            f"every display must have one slot per drone, got {sizes}; one fleet flies every "
+            "display (set fleet.count, or let the formation stage pick it)"
+        )
+    if show.fleet.count is not None and n != show.fleet.count:
+        raise ShowgenError(
+            f"the displays have {n} slots but fleet.count is {show.fleet.count}; "
+            "rebuild the formations for the fleet"
+        )
+    return n
+
+
+def choreograph(show: Show, displays: tuple[DisplayFormation, ...]) -> Choreography:
+    """The whole show from ground to ground: transitions, keyframes, colours, segments."""
+    n = _check_displays(show, displays)
+    ch, limits, lau = show.choreography, show.limits, show.launch
+    sample_s = ch.sample_s
+    launch = launch_grid(lau, n)
+    lifted = launch.copy()
+    lifted[:, 2] = layered_heights(lau, n)
+
+    # (move, hold after it, colours before, colours after, Transition fields)
+    plan: list[tuple[_Move, float, np.ndarray, np.ndarray, dict]] = []
+    black = np.zeros((n, 3), dtype=np.uint8)
+    ident = np.arange(n)
+
+    def fixed(name: str, from_name: str, to_name: str, move: _Move) -> dict:
+        return {
+            "name": name,
+            "from_name": from_name,
+            "to_name": to_name,
+            "assignment": ident.copy(),
+            "objective": "fixed",
+            "assignment_cost": float(((move.goal - move.start) ** 2).sum()),
+            "longest_flight_m": float(
+                np.sqrt(((move.goal - move.start) ** 2).sum(axis=1)).max(initial=0.0)
+            ),
+            "solve_s": 0.0,
+        }
+
+    takeoff = _straight_move("takeoff", "takeoff", launch, lifted, limits, sample_s)
+    takeoff.details["layers"] = lau.takeoff_layers
+    plan.append((takeoff, 0.0, black, black, fixed("takeoff", "ground", "takeoff", takeoff)))
+
+    here, here_name, here_colors = lifted, "takeoff", black
+    for disp_index, disp in enumerate(displays):
+        form = disp.formation
+        slots = np.asarray(form.positions, dtype=np.float64)
+        a = assign(here, slots, ch.objective)
+        goal = slots[a.assignment]
+        name = f"{here_name}->{form.name}"
+        move = _plan_move(name, here, goal, show, ch.objective)
+        move.details["assignment_method"] = a.method
+        if a.certificate:
+            move.details["assignment_certificate"] = a.certificate
+        colors = _slot_colors(form.colors, form.lit, a.assignment)
+        hold = _hold_s(show, disp_index, form.name)
+        plan.append(
+            (
+                move,
+                hold,
+                here_colors,
+                colors,
+                {
+                    "name": name,
+                    "from_name": here_name,
+                    "to_name": form.name,
+                    "assignment": np.asarray(a.assignment, dtype=np.int64),
+                    "objective": a.objective,
+                    "assignment_cost": float(a.cost),
+                    "longest_flight_m": float(a.longest_m),
+                    "solve_s": float(a.solve_s),
+                },
+            )
+        )
+        here, here_name, here_colors = goal, form.name, colors
+
+    # landing: above the landing slots (layered), then straight down
+    if lau.landing == "own_slot":
+        land_assign = ident.copy()
+        a_cost = a_long = a_solve = None
+        objective = "fixed"
+        method = "own launch slot"
+    else:
+        approach_slots = lifted
+        la = assign(here, approach_slots, ch.objective)
+        land_assign = np.asarray(la.assignment, dtype=np.int64)
+        a_cost, a_long, a_solve, objective, method = (
+            float(la.cost),
+            float(la.longest_m),
+            float(la.solve_s),
+            la.objective,
+            la.method,
+        )
+    landing_positions = launch[land_assign]
+    approach = lifted[land_assign]
+    name = f"{here_name}->approach"
+    move = _plan_move(name, here, approach, show, objective)
+    move.details["assignment_method"] = method
+    rec = fixed(name, here_name, "approach", move)
+    rec["assignment"] = land_assign
+    rec["objective"] = objective
+    if a_cost is not None:
+        rec.update(assignment_cost=a_cost, longest_flight_m=a_long, solve_s=a_solve)
+    plan.append((move, 0.0, here_colors, black, rec))
+    descent = _straight_move("landing", "landing", approach, landing_positions, limits, sample_s)
+    plan.append((descent, 0.0, black, black, fixed("landing", "approach", "ground", descent)))
+    plan[-1][4]["assignment"] = land_assign.copy()
+
+    return _assemble(show, launch, landing_positions, plan)
+
+
+def _assemble(
+    show: Show,
+    launch: np.ndarray,
+    landing_positions: np.ndarray,
+    plan: list[tuple[_Move, float, np.ndarray, np.ndarray, dict]],
+) -> Choreography:
+    """Lay the moves and holds on one time line (moves on whole seconds) and sample them."""
+    sample_s = show.choreography.sample_s
+    n = len(launch)
+    pieces: list[tuple[str, str, float, np.ndarray, int]] = []  # name, kind, t0, local t, plan idx
+    t_cursor = 0.0
+    starts: list[float] = []
+    holds: list[float] = []
+    for idx, (move, hold, _, _, _) in enumerate(plan):
+        starts.append(t_cursor)
+        pieces.append((move.name, move.kind, t_cursor, move.keyframe_t, idx))
+        t_end = t_cursor + move.duration_s
+        if idx == len(plan) - 1:
+            holds.append(0.0)
+            break
+        nxt = float(math.ceil(t_end + hold - 1e-9))
+        holds.append(nxt - t_end)
+        if nxt - t_end > 1e-9:
+            to_name = plan[idx][4]["to_name"]
+            pieces.append(
+                (
+                    f"hold {to_name}",
+                    "hold",
+                    t_end,
+                    timing.keyframe_times(nxt - t_end, sample_s),
+                    -1 - idx,
+                )
+            )
+        t_cursor = nxt
+
+    k_total = 1 + sum(len(p[3]) - 1 for p in pieces)
+    t_all = np.empty(k_total)
+    pos = np.empty((n, k_total, 3))
+    col = np.empty((n, k_total, 3), dtype=np.uint8)
+    segments: list[Segment] = []
+    k0 = 0
+    for name, kind, t0, tl, idx in pieces:
+        k1 = k0 + len(tl) - 1
+        t_all[k0 : k1 + 1] = t0 + tl
+        if idx >= 0:
+            move, _, c_from, c_to, _ = plan[idx]
+            pos[:, k0 : k1 + 1] = move.sample(tl)
+            f = np.clip(move.progress(tl), 0.0, 1.0)[None, :, None]
+            blend = (1.0 - f) * c_from[:, None, :].astype(np.float64) + f * c_to[:, None, :]
+            col[:, k0 : k1 + 1] = np.rint(blend).astype(np.uint8)
+        else:
+            move, _, _, c_to, _ = plan[-1 - idx]
+            pos[:, k0 : k1 + 1] = move.goal[:, None, :]
+            col[:, k0 : k1 + 1] = c_to[:, None, :]
+        segments.append(Segment(name, kind, float(t0), float(t0 + tl[-1]), k0, k1))
+        k0 = k1
+    # Moves end exactly on their goals; holds repeat them. Pin the show's two ends exactly.
+    pos[:, 0] = launch
+    pos[:, -1] = landing_positions
+
+    transitions = []
+    for idx, (move, _, _, _, rec) in enumerate(plan):
+        details = dict(move.details)
+        details["hold_after_s"] = holds[idx]
+        transitions.append(
+            Transition(
+                planner=move.planner,
+                t_start_s=starts[idx],
+                duration_s=move.duration_s,
+                details=details,
+                **rec,
+            )
+        )
+    traj = Trajectories(t=t_all, positions=pos, colors=col, segments=tuple(segments))
+    return Choreography(
+        launch_positions=launch,
+        landing_positions=landing_positions,
+        transitions=tuple(transitions),
+        trajectories=traj,
+    )
