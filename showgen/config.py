@@ -86,6 +86,7 @@ class Display:
     base_altitude_m: float  # vertical plane: altitude of the picture's lowest edge
     hold_s: float
     line: int  # line in show.yaml, for messages
+    points: int | None = None  # lit points; None = every drone lights the picture, else spares park
 
 
 @dataclass(frozen=True)
@@ -473,6 +474,7 @@ def _displays(root: _Node, base_dir: Path) -> tuple[Display, ...]:
         "pixel_scale_m",
         "base_altitude_m",
         "hold_s",
+        "points",
     }
     out: list[Display] = []
     names: set[str] = set()
@@ -502,6 +504,7 @@ def _displays(root: _Node, base_dir: Path) -> tuple[Display, ...]:
                 base_altitude_m=d.number("base_altitude_m", 20.0, ge=0.0),
                 hold_s=d.number("hold_s", 10.0, ge=0.0, le=3600.0),
                 line=d.line or 0,
+                points=None if d.child("points").value is None else d.integer("points", ge=1),
             )
         )
     return tuple(out)
