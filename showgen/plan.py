@@ -45,19 +45,24 @@ _RHO_FLOOR = 1e-6
 
 @dataclass(frozen=True)
 class ApfPaths:
-    """The APF plan of one transition, thinned, on a shared iteration index.
+    """The APF plan of one transition on a shared iteration clock.
 
-    ``paths`` (N, M, 3) show-frame metres: drone i is at ``paths[i, m]`` at iteration
-    ``index[m]`` (all drones share the index; converged drones stay put, so the paths can be
-    timed with one shared curve). ``paths[:, 0]`` is the start; a converged drone's last
-    point is exactly its goal, a non-converged drone's is where it stopped (never moved).
+    ``paths`` (N, iterations + 1, 3) show-frame metres: drone i is at ``paths[i, m]`` after
+    iteration m, every iteration kept, so index m is a uniform clock all drones share
+    (converged drones stay put; one timing curve m(t) times them all). Each step is at most
+    ``step_m`` long (plus ``perturbation_m`` when kicked, plus <= ``converge_m`` on arrival).
+    ``paths[:, 0]`` is the start; a converged drone's last point is exactly its goal, a
+    non-converged drone's is where it stopped (never moved onto the goal).
+    ``keep`` (M',) int: iterations a thinned path needs (``thinned``): every drone, linear
+    between kept iterations, stays within ``details["thinning_tolerance_m"]`` of its path at
+    every iteration (same instant, so separation changes by at most twice that).
     ``converged`` (N,) bool; ``final_distance_m`` (N,) distance left to the goal;
     ``iterations`` the iterations that ran; ``schedule`` the step schedule in words;
     ``details`` JSON-ready facts for report.json.
     """
 
     paths: np.ndarray
-    index: np.ndarray
+    keep: np.ndarray
     converged: np.ndarray
     final_distance_m: np.ndarray
     iterations: int
@@ -67,6 +72,11 @@ class ApfPaths:
     @property
     def ok(self) -> bool:
         return bool(self.converged.all())
+
+    @property
+    def thinned(self) -> np.ndarray:
+        """(N, len(keep), 3): the path at the kept iterations (a non-uniform clock: ``keep``)."""
+        return self.paths[:, self.keep]
 
 
 # ---------------------------------------------------------------- forces
@@ -468,8 +478,7 @@ def plan_apf(start: np.ndarray, goal: np.ndarray, apf: Apf, *, min_separation_m:
     paths_full = np.stack(history, axis=1)  # (N, iterations + 1, 3)
     final = np.linalg.norm(goal - q, axis=1)
     tol = apf.path_tolerance_m if apf.path_tolerance_m is not None else 0.05 * min_separation_m
-    index = thin_shared(paths_full, tol)
-    paths = paths_full[:, index]
+    keep = thin_shared(paths_full, tol)
     seg = np.linalg.norm(np.diff(paths_full, axis=1), axis=2)
     length = seg.sum(axis=1)
     failed = np.flatnonzero(~converged)
@@ -496,7 +505,7 @@ def plan_apf(start: np.ndarray, goal: np.ndarray, apf: Apf, *, min_separation_m:
         "iterations_below_min_separation": below_iterations,
         "min_separation_m": min_separation_m,
         "perturbations": kicks,
-        "path_points": int(len(index)),
+        "thinned_points": int(len(keep)),
         "thinning_tolerance_m": tol,
         "path_length_max_m": float(length.max(initial=0.0)),
         "detour_max_m": float((length - dist0).max(initial=0.0)),
@@ -516,8 +525,8 @@ def plan_apf(start: np.ndarray, goal: np.ndarray, apf: Apf, *, min_separation_m:
         "plan_s": time.perf_counter() - t0,
     }
     return ApfPaths(
-        paths=paths,
-        index=index,
+        paths=paths_full,
+        keep=keep,
         converged=converged.copy(),
         final_distance_m=final,
         iterations=iterations,

@@ -169,7 +169,10 @@ def test_crossing_converges_and_keeps_drones_apart_better_than_no_repulsion() ->
         assert r.converged.all()
         np.testing.assert_array_equal(r.paths[:, -1], goal)  # on the slot, exactly
         np.testing.assert_array_equal(r.paths[:, 0], start)
-        assert r.paths.shape[1] == len(r.index)
+        assert r.paths.shape[1] == r.iterations + 1
+        assert r.keep[0] == 0 and r.keep[-1] == r.iterations
+        thin = r.thinned
+        assert thin.shape == (4, len(r.keep), 3) and len(r.keep) <= r.iterations + 1
     sep_with = min_separation_along(with_rep.paths)
     sep_without = min_separation_along(without.paths)
     assert sep_without < 0.5  # straight through the centre
@@ -178,10 +181,16 @@ def test_crossing_converges_and_keeps_drones_apart_better_than_no_repulsion() ->
     assert with_rep.details["iterations_below_min_separation"] == 0
     assert without.details["iterations_below_min_separation"] > 0
     # Every step is at most l (+ the arrival snap, + a kick) long: timing can rely on it.
-    full_step = np.linalg.norm(np.diff(with_rep.paths, axis=1), axis=2)
-    span = np.diff(with_rep.index)
+    step = np.linalg.norm(np.diff(with_rep.paths, axis=1), axis=2)
     apf = paper_apf()
-    assert np.all(full_step <= span * (apf.step_m + apf.perturbation_m) + apf.converge_m)
+    assert np.all(step <= apf.step_m + apf.perturbation_m + apf.converge_m + 1e-12)
+    # The thinned path stays within its tolerance of every iteration, same instant.
+    tol = with_rep.details["thinning_tolerance_m"]
+    assert tol == pytest.approx(0.05 * 1.5)
+    m = np.arange(with_rep.iterations + 1)
+    for d in range(4):
+        back = np.stack([np.interp(m, with_rep.keep, with_rep.thinned[d, :, k]) for k in range(3)])
+        assert np.linalg.norm(back.T - with_rep.paths[d], axis=1).max() <= tol + 1e-9
 
 
 def test_plan_is_deterministic_with_its_seed() -> None:
