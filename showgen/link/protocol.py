@@ -73,6 +73,7 @@ class TransferFailed(Exception):
         self.step = step
         self.result = result
         self.progressed = False  # set by an attempt that got further than the one before
+        self.highest = -1  # upload: the highest item the vehicle requested so far
 
 
 @dataclass
@@ -208,7 +209,7 @@ class Vehicle:
                 if exc.progressed and restarts < policy.restarts:
                     restarts += 1
                     self.stats.restarts += 1
-                    best = getattr(exc, "highest", best)
+                    best = exc.highest
                     continue
                 raise
 
@@ -231,7 +232,7 @@ class Vehicle:
         def fail(kind_: str, step: str, message: str, result: str | None = None) -> TransferFailed:
             exc = TransferFailed(kind_, step, message, result)
             exc.progressed = highest > best
-            exc.highest = max(highest, best)  # type: ignore[attr-defined]
+            exc.highest = max(highest, best)
             return exc
 
         while True:
@@ -302,7 +303,15 @@ class Vehicle:
                 if result == mavlink.MAV_MISSION_ACCEPTED:
                     if highest == count - 1 or count == 0:
                         return
-                    continue  # an ACK from an earlier transfer
+                    if last_sent is None:
+                        continue  # an ACK from an earlier transfer
+                    raise fail(
+                        "protocol",
+                        f"item {highest + 1}",
+                        f"{kind} upload: the vehicle sent MISSION_ACK ACCEPTED after item "
+                        f"{highest} of {count}, without requesting the rest",
+                        mission_result_name(result),
+                    )
                 if result == mavlink.MAV_MISSION_INVALID_SEQUENCE:
                     # ArduPilot's answer to an item it did not request (our re-send crossed
                     # its next request): recoverable, the vehicle requests again.

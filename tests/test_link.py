@@ -1,0 +1,263 @@
+"""showgen.link without vehicles: fleet.yaml, signing keys, read-back comparison, the checks
+made before anything is sent, and `showgen upload --dry-run`."""
+
+from __future__ import annotations
+
+import dataclasses
+import json
+import socket
+from pathlib import Path
+
+import numpy as np
+import pytest
+from upload_kit import free_udp_ports, make_items, write_fleet, write_mission_set
+
+from showgen.cli import main
+from showgen.errors import ConfigError, ShowgenError
+from showgen.link import (
+    Connection,
+    compare_items,
+    parse_connection,
+    prepare_upload,
+    read_fleet,
+    read_signing_key,
+)
+from showgen.link.cli import parse_only
+from showgen.link.wire import Codec, item_to_message, mavlink, message_to_item
+
+# ---- fleet.yaml ------------------------------------------------------------------------------
+
+
+def test_fleet_reads_networks(tmp_path: Path) -> None:
+    path = write_fleet(
+        tmp_path / "fleet.yaml",
+        [(0, "udpin:127.0.0.1:14550", [1, 2, 3]), (1, "udpout:[::1]:14560", [1, 2])],
+    )
+    fleet = read_fleet(path)
+    assert [n.network for n in fleet.networks] == [0, 1]
+    assert fleet.network(0).connection == Connection("udpin", "127.0.0.1", 14550)
+    assert fleet.network(1).connection == Connection("udpout", "::1", 14560)
+    assert fleet.network(1).sysids == (1, 2)
+    assert fleet.network(2) is None
+
+
+@pytest.mark.parametrize(
+    ("text", "needle"),
+    [
+        ("networks: []\n", "version"),
+        ("version: 2\nnetworks: []\n", "version 1"),
+        ("version: 1\nnetwork: []\n", "unknown key"),
+        (
+            "version: 1\nnetworks:\n  - network: 0\n    connection: tcp:1.2.3.4:5\n    sysids: [1]\n",
+            "line 3",
+        ),
+        (
+            "version: 1\nnetworks:\n  - network: 0\n    connection: udpin:127.0.0.1:99999\n    sysids: [1]\n",
+            "port",
+        ),
+        (
+            "version: 1\nnetworks:\n  - network: 0\n    connection: udpin:127.0.0.1:1\n    sysids: [0]\n",
+            "1..250",
+        ),
+        (
+            "version: 1\nnetworks:\n  - network: 0\n    connection: udpin:127.0.0.1:1\n    sysids: [1, 1]\n",
+            "twice",
+        ),
+        ("version: 1\nnetworks:\n  - network: 0\n    connection: udpin:127.0.0.1:1\n", "sysids"),
+        (
+            "version: 1\nnetworks:\n  - network: 0\n    connection: udpin:127.0.0.1:1\n    sysid: [1]\n",
+            "line 3",
+        ),
+        ("version: 1\nnetworks: [\n", "YAML"),
+    ],
+)
+def test_fleet_errors_name_the_cause(tmp_path: Path, text: str, needle: str) -> None:
+    path = tmp_path / "fleet.yaml"
+    path.write_text(text)
+    with pytest.raises(ConfigError, match=needle) as err:
+        read_fleet(path)
+    assert str(path) in str(err.value)
+
+
+def test_fleet_missing_file(tmp_path: Path) -> None:
+    with pytest.raises(ConfigError, match="not found"):
+        read_fleet(tmp_path / "nope.yaml")
+
+
+def test_parse_connection_rejects_serial() -> None:
+    with pytest.raises(ConfigError, match="udpin"):
+        parse_connection("/dev/ttyACM0")
+
+
+# ---- signing keys ----------------------------------------------------------------------------
+
+
+def test_signing_key_file(tmp_path: Path) -> None:
+    p = tmp_path / "key"
+    p.write_text("00ff" * 16 + "\n")
+    assert read_signing_key(p) == bytes.fromhex("00ff" * 16)
+    p.write_text("00ff" * 15)
+    with pytest.raises(ShowgenError, match="64 hex digits"):
+        read_signing_key(p)
+    p.write_text("zz" * 32)
+    with pytest.raises(ShowgenError, match="hexadecimal"):
+        read_signing_key(p)
+    with pytest.raises(ShowgenError, match="not found"):
+        read_signing_key(tmp_path / "absent")
+
+
+def test_signed_messages_verify_only_with_the_key() -> None:
+    key = bytes(range(32))
+    sender = Codec(key)
+    data = sender.encode(mavlink.MAVLink_mission_count_message(1, 1, 5, 0))
+    assert data[2] & mavlink.MAVLINK_IFLAG_SIGNED
+    receiver = mavlink.MAVLink(None)
+    receiver.signing.secret_key = key
+    (msg,) = receiver.parse_buffer(data)
+    assert msg.count == 5 and receiver.signing.goodsig_count == 1
+    wrong = mavlink.MAVLink(None)
+    wrong.signing.secret_key = bytes(32)
+    wrong.robust_parsing = True
+    msgs = wrong.parse_buffer(data)
+    assert all(m.get_type() == "BAD_DATA" for m in msgs or [])
+    assert wrong.signing.badsig_count == 1
+
+
+# ---- items on the wire and the read-back comparison ------------------------------------------
+
+
+def test_items_cross_the_wire_exactly() -> None:
+    items = make_items(7, 40)
+    tx, rx = Codec(), Codec(src_system=1, src_component=1)
+    for it in items:
+        (msg,) = rx.decode(tx.encode(item_to_message(it, 1, 1)))
+        assert compare_items((it,), (message_to_item(msg),), 0) is None
+
+
+def test_compare_items_float32_and_nan() -> None:
+    items = make_items(3, 12)
+    again = tuple(dataclasses.replace(it) for it in items)
+    assert compare_items(items, again, 0) is None  # NaN equals NaN
+    # a value that only differs beyond float32 is the same on the wire
+    z = items[5].z
+    assert compare_items(items[5:6], (dataclasses.replace(items[5], z=z + 1e-12),), 0) is None
+    nudged = float(np.nextafter(np.float32(z), np.float32(1e9)))
+    diff = compare_items(items[5:6], (dataclasses.replace(items[5], z=nudged),), 0)
+    assert diff is not None and "item 5 field z" in diff
+    diff = compare_items(items, items[:-1], 0)
+    assert diff is not None and "holds 11 items, the file 12" in diff
+    changed = list(items)
+    changed[4] = dataclasses.replace(items[4], x=items[4].x + 1)
+    assert "item 4 field x" in compare_items(items, tuple(changed), 0)
+    nan_lost = list(items)
+    nan_lost[1] = dataclasses.replace(items[1], param4=0.0)
+    assert "item 1 field param4" in compare_items(items, tuple(nan_lost), 0)
+    # `current` is the vehicle's state, not mission content
+    cur = list(items)
+    cur[0] = dataclasses.replace(items[0], current=0)
+    assert compare_items(items, tuple(cur), 0) is None
+
+
+# ---- --only and the checks before sending ----------------------------------------------------
+
+
+def test_parse_only() -> None:
+    assert parse_only(None) is None
+    assert parse_only("3,17") == [3, 17]
+    assert parse_only("5-7, 2") == [2, 5, 6, 7]
+    for bad in ("x", "0", "7-3", ","):
+        with pytest.raises(ShowgenError, match="--only"):
+            parse_only(bad)
+
+
+@pytest.fixture
+def mission_set(tmp_path: Path) -> Path:
+    return write_mission_set(tmp_path / "missions", {d: make_items(d, 10) for d in range(1, 5)})
+
+
+def test_prepare_upload_reads_everything(mission_set: Path, tmp_path: Path) -> None:
+    fleet = write_fleet(tmp_path / "f.yaml", [(0, "udpin:127.0.0.1:14550", [1, 2, 3, 4])])
+    plan = prepare_upload(mission_set, fleet, None, fence=True)
+    assert [j.drone_id for j in plan.jobs] == [1, 2, 3, 4]
+    assert plan.fence_items == 4 and plan.jobs[0].fence is not None
+    assert compare_items(make_items(3, 10), plan.jobs[2].items, 0) is None
+    only = prepare_upload(mission_set, fleet, "2,4")
+    assert [j.drone_id for j in only.jobs] == [2, 4] and only.jobs[0].fence is None
+    with pytest.raises(ShowgenError, match="drone 9"):
+        prepare_upload(mission_set, fleet, "9")
+
+
+def test_tampered_file_is_refused_naming_it(mission_set: Path, tmp_path: Path) -> None:
+    fleet = write_fleet(tmp_path / "f.yaml", [(0, "udpin:127.0.0.1:14550", [1, 2, 3, 4])])
+    p = mission_set / "drone_0003.waypoints"
+    p.write_text(p.read_text().replace("\t21\t", "\t20\t", 1))
+    with pytest.raises(ShowgenError, match="drone_0003.waypoints") as err:
+        prepare_upload(mission_set, fleet)
+    assert "SHA-256" in str(err.value)
+
+
+def test_unreachable_drone_is_refused(mission_set: Path, tmp_path: Path) -> None:
+    fleet = write_fleet(tmp_path / "f.yaml", [(0, "udpin:127.0.0.1:14550", [1, 2, 4])])
+    with pytest.raises(ShowgenError, match=r"drone 3 \(network 0, sysid 3\)"):
+        prepare_upload(mission_set, fleet)
+    assert len(prepare_upload(mission_set, fleet, "1,2,4").jobs) == 3
+    with pytest.raises(ShowgenError, match="--fleet"):
+        prepare_upload(mission_set, None)
+    with pytest.raises(ShowgenError, match="not a folder"):
+        prepare_upload(tmp_path / "nothing", fleet)
+
+
+def _quiet_listener(port: int) -> socket.socket:
+    s = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+    s.bind(("127.0.0.1", port))
+    s.settimeout(0.3)
+    return s
+
+
+def test_cli_dry_run_sends_nothing(
+    mission_set: Path, tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    (port,) = free_udp_ports(1)
+    listener = _quiet_listener(port)
+    fleet = write_fleet(tmp_path / "f.yaml", [(0, f"udpout:127.0.0.1:{port}", [1, 2, 3, 4])])
+    try:
+        code = main(["upload", str(mission_set), "--fleet", str(fleet), "--dry-run", "--fence"])
+        out = capsys.readouterr().out
+        assert code == 0
+        assert "nothing sent" in out and "4 drones" in out and "40 mission items" in out
+        assert "4 fence items" in out
+        with pytest.raises(TimeoutError):
+            listener.recvfrom(2048)
+    finally:
+        listener.close()
+
+
+def test_cli_tampered_exits_2_and_sends_nothing(
+    mission_set: Path, tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    (port,) = free_udp_ports(1)
+    listener = _quiet_listener(port)
+    fleet = write_fleet(tmp_path / "f.yaml", [(0, f"udpout:127.0.0.1:{port}", [1, 2, 3, 4])])
+    (mission_set / "drone_0002.plan").write_text("{}")
+    report = tmp_path / "r.json"
+    try:
+        code = main(["upload", str(mission_set), "--fleet", str(fleet), "--json", str(report)])
+        err = capsys.readouterr().err
+        assert code == 2
+        assert "drone_0002.plan" in err and "Traceback" not in err
+        assert not report.exists()
+        with pytest.raises(TimeoutError):
+            listener.recvfrom(2048)
+    finally:
+        listener.close()
+
+
+def test_cli_bad_manifest_version(
+    mission_set: Path, tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    fleet = write_fleet(tmp_path / "f.yaml", [(0, "udpin:127.0.0.1:14550", [1, 2, 3, 4])])
+    m = json.loads((mission_set / "manifest.json").read_text())
+    m["version"] = 99
+    (mission_set / "manifest.json").write_text(json.dumps(m))
+    assert main(["upload", str(mission_set), "--fleet", str(fleet), "--dry-run"]) == 2
+    assert "version" in capsys.readouterr().err
