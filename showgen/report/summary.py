@@ -1,0 +1,597 @@
+"""report.json: every figure the memo quotes, and the recommendation that follows from them.
+
+``summarize`` is pure (no I/O): plain data in, a JSON-ready dict out. The memo renders only
+from this dict, so a number an organiser reads is a number report.json holds.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import json
+import math
+from collections.abc import Mapping, Sequence
+from typing import Any
+
+import numpy as np
+import pymap3d
+from matplotlib.path import Path as PolygonPath
+from scipy.spatial import ConvexHull, QhullError
+
+from ..model import (
+    EDGE_OPERATORS,
+    Choreography,
+    DisplayFormation,
+    DroneMission,
+    ValidationResult,
+    Violation,
+)
+from ._format import num
+
+REPORT_VERSION = 1
+
+# A drone that loses its position keeps flying for about this long before a failsafe acts;
+# the air space asked for reaches that far beyond the show (and never less than the floor).
+FAILSAFE_REACTION_S = 2.0
+AIRSPACE_MARGIN_FLOOR_M = 10.0
+# Land with at least this share of the pack left: the usual reserve for multirotor packs.
+BATTERY_RESERVE_PCT = 20.0
+# A margin thinner than this share of a limit is worth a sentence, not a veto.
+THIN_MARGIN_PCT = 10.0
+# Missions fuller than this share of the autopilot's capacity leave no room for edits.
+MISSION_FULL_PCT = 90.0
+
+VERDICT_HOLD = "hold"
+VERDICT_HOLD_IF = "hold_if"
+VERDICT_DO_NOT_HOLD = "do_not_hold"
+
+
+# ---------------------------------------------------------------- JSON helpers
+
+
+def jsonable(obj: Any) -> Any:
+    """numpy and tuples to plain JSON types; NaN and infinities to None (allow_nan=False)."""
+    if isinstance(obj, Mapping):
+        return {str(k): jsonable(v) for k, v in obj.items()}
+    if isinstance(obj, np.ndarray):
+        return jsonable(obj.tolist())
+    if isinstance(obj, list | tuple | set | frozenset):
+        return [jsonable(v) for v in obj]
+    if isinstance(obj, bool | np.bool_):
+        return bool(obj)
+    if isinstance(obj, int | np.integer):
+        return int(obj)
+    if isinstance(obj, float | np.floating):
+        v = float(obj)
+        return v if math.isfinite(v) else None
+    if obj is None or isinstance(obj, str):
+        return obj
+    return str(obj)
+
+
+def _r(value: float | None, decimals: int = 3) -> float | None:
+    """A float rounded for report.json (None stays None, NaN becomes None)."""
+    if value is None:
+        return None
+    v = float(value)
+    if not math.isfinite(v):
+        return None
+    return round(v, decimals)
+
+
+def config_sha256(raw: Mapping[str, Any]) -> str:
+    """A fingerprint of the parsed show.yaml, to tell a report from a stale one."""
+    text = json.dumps(jsonable(raw), sort_keys=True, separators=(",", ":"))
+    return hashlib.sha256(text.encode("utf-8")).hexdigest()
+
+
+# ---------------------------------------------------------------- parts of the summary
+
+
+def _display_entry(d: DisplayFormation, drone_count: int, hold_s: float | None) -> dict:
+    entry: dict[str, Any] = {
+        "name": d.formation.name,
+        "operator": d.operator,
+        "operator_rule": d.operator_rule,
+        "edge_pixel_counts": {op: int(d.edge_pixel_counts.get(op, 0)) for op in EDGE_OPERATORS},
+        "point_count": int(d.point_count),
+        "spare_count": int(drone_count - d.point_count),
+        "plane": d.plane,
+    }
+    if d.altitude_m is not None:
+        entry["altitude_m"] = _r(d.altitude_m, 2)
+    if d.distance_m is not None:
+        entry["distance_m"] = _r(d.distance_m, 2)
+    entry.update(
+        {
+            "extent_m": _r(d.extent_m, 2),
+            "viewing_angle_deg": _r(d.viewing_angle_deg, 2),
+            "spacing_m": _r(d.spacing_m, 3),
+            "min_pairwise_distance_m": _r(d.min_pairwise_distance_m, 3),
+            "capacity": int(d.capacity),
+            "binding_limit": d.binding_limit,
+            "nn_spread": {k: _r(v, 3) for k, v in d.nn_spread.items()},
+            "hold_s": _r(hold_s, 1),
+        }
+    )
+    lit = np.asarray(d.formation.lit, dtype=bool)
+    pts = np.asarray(d.formation.positions, dtype=float)[lit] if lit.any() else np.zeros((0, 3))
+    if len(pts):
+        lo, hi = pts.min(axis=0), pts.max(axis=0)
+        entry["box_m"] = {
+            "east_m": [_r(lo[0], 2), _r(hi[0], 2)],
+            "north_m": [_r(lo[1], 2), _r(hi[1], 2)],
+            "up_m": [_r(lo[2], 2), _r(hi[2], 2)],
+        }
+    return entry
+
+
+def _safety(check: ValidationResult) -> dict:
+    a, b, t = check.min_separation_at
+    return {
+        "min_separation_m": _r(check.min_separation_m, 3),
+        "min_separation_at": {"drones": [int(a) + 1, int(b) + 1], "t_s": _r(t, 2)},
+        "max_speed_h_ms": _r(check.max_speed_h_ms, 3),
+        "max_speed_v_ms": _r(check.max_speed_v_ms, 3),
+        "max_accel_ms2": _r(check.max_accel_ms2, 3),
+        "max_altitude_m": _r(check.max_altitude_m, 2),
+        "violations": [_violation(v) for v in check.violations],
+    }
+
+
+def _violation(v: Violation) -> dict:
+    return {
+        "kind": v.kind,
+        "drones": [int(d) for d in v.drones],
+        "t_s": _r(v.t_s, 2),
+        "value": _r(v.value, 3),
+        "limit": _r(v.limit, 3),
+        "message": v.message,
+    }
+
+
+def _margins(safety: Mapping[str, Any], limits: Mapping[str, Any]) -> dict:
+    """How far each figure stays inside its limit (positive = inside), absolute and in %."""
+    pairs = [
+        ("separation_m", safety["min_separation_m"], limits["min_separation_m"], +1),
+        ("speed_h_ms", safety["max_speed_h_ms"], limits["max_speed_h_ms"], -1),
+        ("speed_v_ms", safety["max_speed_v_ms"], limits["max_speed_v_ms"], -1),
+        ("accel_ms2", safety["max_accel_ms2"], limits["max_accel_ms2"], -1),
+        ("altitude_m", safety["max_altitude_m"], limits["max_altitude_m"], -1),
+    ]
+    out: dict[str, Any] = {}
+    for key, value, limit, sign in pairs:
+        if value is None or limit is None:
+            out[key] = None
+            out[key.rsplit("_", 1)[0] + "_pct"] = None
+            continue
+        m = sign * (value - limit)
+        out[key] = _r(m, 3)
+        out[key.rsplit("_", 1)[0] + "_pct"] = _r(100.0 * m / limit, 1) if limit else None
+    return out
+
+
+def _transition_entry(tr: Any) -> dict:
+    return {
+        "name": tr.name,
+        "from": tr.from_name,
+        "to": tr.to_name,
+        "planner": tr.planner,
+        "objective": tr.objective,
+        "assignment_cost": _r(tr.assignment_cost, 3),
+        "longest_flight_m": _r(tr.longest_flight_m, 2),
+        "t_start_s": _r(tr.t_start_s, 2),
+        "duration_s": _r(tr.duration_s, 2),
+        "solve_s": _r(tr.solve_s, 4),
+        "details": jsonable(tr.details),
+    }
+
+
+def _xy_hull(positions: np.ndarray, chunk: int = 2000) -> np.ndarray:
+    """Corners of the convex hull of every keyframe's (east, north): the show's footprint.
+
+    The paths are straight between keyframes, so this hull holds the whole show.
+    """
+    corners: list[np.ndarray] = []
+    n = positions.shape[0]
+    for i in range(0, n, chunk):
+        xy = positions[i : i + chunk, :, :2].reshape(-1, 2)
+        corners.append(_hull_points(xy))
+    return _hull_points(np.concatenate(corners))
+
+
+def _hull_points(xy: np.ndarray) -> np.ndarray:
+    if len(xy) < 3:
+        return xy
+    try:
+        return xy[ConvexHull(xy).vertices]
+    except QhullError:  # all on a line or a point: the extremes are enough
+        return np.unique(xy, axis=0)
+
+
+def _polygon_margin_m(points_xy: np.ndarray, polygon: Sequence[Sequence[float]]) -> float:
+    """Least distance from the points to the polygon's edge; negative when one is outside."""
+    poly = np.asarray(polygon, dtype=float)
+    a = poly
+    b = np.roll(poly, -1, axis=0)
+    ab = b - a
+    ab2 = np.maximum((ab * ab).sum(axis=1), 1e-12)
+    p = points_xy[:, None, :]
+    s = np.clip(((p - a) * ab).sum(axis=2) / ab2, 0.0, 1.0)
+    closest = a + s[..., None] * ab
+    dist = np.sqrt(((p - closest) ** 2).sum(axis=2)).min(axis=1)
+    inside = PolygonPath(poly).contains_points(points_xy, radius=1e-9)
+    signed = np.where(inside, dist, -dist)
+    return float(signed.min()) if len(signed) else math.inf
+
+
+def _airspace(show: Any, choreo: Choreography) -> dict:
+    pos = choreo.trajectories.positions
+    lo = pos.min(axis=(0, 1))
+    hi = pos.max(axis=(0, 1))
+    margin = max(AIRSPACE_MARGIN_FLOOR_M, FAILSAFE_REACTION_S * show.limits.max_speed_h_ms)
+    ask_lo = np.array([lo[0] - margin, lo[1] - margin, 0.0])
+    ask_hi = np.array([hi[0] + margin, hi[1] + margin, hi[2] + margin])
+    gf = show.limits.geofence
+    hull = _xy_hull(pos)
+    fence_margin = _polygon_margin_m(hull, gf.polygon_en_m)
+    site = show.site
+    corners = []
+    for e, n in (
+        (ask_lo[0], ask_lo[1]),
+        (ask_hi[0], ask_lo[1]),
+        (ask_hi[0], ask_hi[1]),
+        (ask_lo[0], ask_hi[1]),
+    ):
+        lat, lon, _ = pymap3d.enu2geodetic(e, n, 0.0, site.lat_deg, site.lon_deg, site.alt_amsl_m)
+        corners.append({"lat_deg": round(float(lat), 7), "lon_deg": round(float(lon), 7)})
+    size = ask_hi - ask_lo
+    return {
+        "occupied_m": {
+            "east_m": [_r(lo[0], 2), _r(hi[0], 2)],
+            "north_m": [_r(lo[1], 2), _r(hi[1], 2)],
+            "up_m": [_r(lo[2], 2), _r(hi[2], 2)],
+        },
+        "margin_m": _r(margin, 2),
+        "failsafe_reaction_s": FAILSAFE_REACTION_S,
+        "requested_m": {
+            "east_m": [_r(ask_lo[0], 2), _r(ask_hi[0], 2)],
+            "north_m": [_r(ask_lo[1], 2), _r(ask_hi[1], 2)],
+            "up_m": [_r(ask_lo[2], 2), _r(ask_hi[2], 2)],
+        },
+        "size_m": {"east_m": _r(size[0], 1), "north_m": _r(size[1], 1), "up_m": _r(size[2], 1)},
+        "ceiling_amsl_m": _r(site.alt_amsl_m + ask_hi[2], 1),
+        "corners_wgs84": corners,
+        "geofence": {
+            "kind": gf.kind,
+            "polygon_en_m": [[float(e), float(n)] for e, n in gf.polygon_en_m],
+            "min_altitude_m": gf.min_altitude_m,
+            "max_altitude_m": gf.max_altitude_m,
+        },
+        "geofence_margin_m": _r(fence_margin, 2),
+        "ceiling_margin_m": _r(show.limits.max_altitude_m - hi[2], 2),
+    }
+
+
+def _battery(show: Any, duration_s: float) -> dict:
+    flight = float(show.report.flight_time_s)
+    margin = flight - duration_s
+    required = duration_s / (1.0 - BATTERY_RESERVE_PCT / 100.0)
+    return {
+        "flight_time_s": _r(flight, 1),
+        "flight_time_min": _r(flight / 60.0, 1),
+        "duration_s": _r(duration_s, 1),
+        "margin_s": _r(margin, 1),
+        "margin_min": _r(margin / 60.0, 1),
+        "margin_pct": _r(100.0 * margin / flight, 1),
+        "reserve_pct": BATTERY_RESERVE_PCT,
+        "required_flight_time_s": _r(required, 1),
+        "required_flight_time_min": _r(required / 60.0, 1),
+    }
+
+
+def _per_run(wind: Mapping[str, Any], key: str) -> list[float] | None:
+    """Per-run values of ``key`` wherever the sensitivity dict keeps them."""
+    for holder in (wind, wind.get("per_run"), wind.get("samples"), wind.get("runs")):
+        if isinstance(holder, Mapping):
+            v = holder.get(key)
+            if isinstance(v, list | tuple) and all(isinstance(x, int | float) for x in v):
+                return [float(x) for x in v]
+        elif isinstance(holder, list | tuple) and holder and isinstance(holder[0], Mapping):
+            vals = [r.get(key) for r in holder]
+            if all(isinstance(x, int | float) for x in vals):
+                return [float(x) for x in vals]
+    return None
+
+
+def _stat(wind: Mapping[str, Any], key: str, stat: str) -> float | None:
+    v = wind.get(key)
+    if isinstance(v, Mapping) and isinstance(v.get(stat), int | float):
+        return float(v[stat])
+    v = wind.get(f"{key}_{stat}") or wind.get(f"{stat}_{key}")
+    return float(v) if isinstance(v, int | float) else None
+
+
+def _wind_figures(wind: Mapping[str, Any], show: Any) -> dict:
+    """The few wind figures the memo quotes, from the sensitivity stage's dict."""
+    limit = show.limits.min_separation_m
+    seps = _per_run(wind, "min_separation_m")
+    errs = _per_run(wind, "arrival_error_m") or _per_run(wind, "max_arrival_error_m")
+    runs = wind.get("runs")
+    if not isinstance(runs, int) or isinstance(runs, bool):
+        runs = len(seps) if seps else show.wind.runs
+    out: dict[str, Any] = {
+        "runs": int(runs),
+        "max_force_ms2": _r(wind.get("max_force_ms2", show.wind.max_force_ms2), 3),
+        "gust_s": _r(wind.get("gust_s", show.wind.gust_s), 2),
+        "seed": int(wind.get("seed", show.wind.seed)),
+        "limit_m": limit,
+    }
+    if seps:
+        arr = np.asarray(seps)
+        out["min_separation_m"] = {
+            "min": _r(arr.min(), 3),
+            "p05": _r(np.percentile(arr, 5), 3),
+            "median": _r(np.median(arr), 3),
+            "max": _r(arr.max(), 3),
+        }
+        out["runs_below_limit"] = int((arr < limit).sum())
+        out["runs_below_limit_pct"] = _r(100.0 * (arr < limit).mean(), 1)
+    else:
+        stats = {s: _stat(wind, "min_separation_m", s) for s in ("min", "p05", "median", "max")}
+        out["min_separation_m"] = {k: _r(v, 3) for k, v in stats.items()}
+        below = wind.get("runs_below_limit")
+        out["runs_below_limit"] = int(below) if isinstance(below, int | float) else None
+        out["runs_below_limit_pct"] = (
+            _r(100.0 * out["runs_below_limit"] / out["runs"], 1)
+            if out["runs_below_limit"] is not None and out["runs"]
+            else None
+        )
+    if errs:
+        arr = np.asarray(errs)
+        out["arrival_error_m"] = {
+            "median": _r(np.median(arr), 3),
+            "p95": _r(np.percentile(arr, 95), 3),
+            "max": _r(arr.max(), 3),
+        }
+    else:
+        out["arrival_error_m"] = {
+            s: _r(_stat(wind, "arrival_error_m", s), 3) for s in ("median", "p95", "max")
+        }
+    out["available"] = out["min_separation_m"]["min"] is not None
+    return out
+
+
+def _mission_figures(missions: Sequence[DroneMission], show: Any) -> dict:
+    try:  # the mission stage's own count, where it has one
+        from ..mission import mission_stats  # type: ignore[attr-defined]
+
+        stats = dict(mission_stats(missions))
+    except (ImportError, AttributeError):
+        stats = {}
+    counts = [len(m.items) for m in missions]
+    if "mission_items_max" not in stats:
+        stats["mission_items_max"] = max(counts, default=0)
+    if "mission_items_total" not in stats:
+        stats["mission_items_total"] = sum(counts)
+    if "networks" not in stats:
+        nets: dict[int, list[int]] = {}
+        for m in missions:
+            nets.setdefault(int(m.network), []).append(int(m.sysid))
+        stats["networks"] = [
+            {"network": k, "drones": len(v), "sysids": [min(v), max(v)]}
+            for k, v in sorted(nets.items())
+        ]
+    return jsonable(stats)
+
+
+def network_count(networks: Any) -> int:
+    """``networks`` as a count, whether the mission stage gave a list or a number."""
+    if isinstance(networks, int):
+        return networks
+    if isinstance(networks, list | tuple):
+        return len(networks)
+    return 0
+
+
+# ---------------------------------------------------------------- the recommendation
+
+
+def recommend(s: Mapping[str, Any]) -> dict:
+    """The verdict that follows from the numbers of summary ``s``: blockers, conditions, notes.
+
+    Every sentence quotes only values of ``s`` (through ``num``), so the memo's test holds.
+    """
+    lim = s["limits"]
+    blockers: list[str] = []
+    conditions: list[str] = []
+    notes: list[str] = []
+
+    for label, part in (("as planned", s), ("as the missions fly it", s["flown"])):
+        for v in part["violations"]:
+            blockers.append(
+                f"{v['kind']} limit broken {label}: {num(v['value'], 2)} against "
+                f"{num(v['limit'], 2)} at t = {num(v['t_s'], 1)} s "
+                f"(drones {', '.join(str(d) for d in v['drones'])})"
+            )
+
+    bat = s["battery"]
+    if bat["margin_s"] is not None and bat["margin_s"] < 0:
+        blockers.append(
+            f"the show lasts {num(bat['duration_s'], 0)} s, longer than the "
+            f"{num(bat['flight_time_s'], 0)} s flight time (short by {num(-bat['margin_s'], 0)} s)"
+        )
+    elif bat["margin_pct"] is not None and bat["margin_pct"] < bat["reserve_pct"]:
+        conditions.append(
+            f"the packs are good for at least {num(bat['required_flight_time_s'], 0)} s "
+            f"(the show lasts {num(bat['duration_s'], 0)} s; with the "
+            f"{num(bat['flight_time_s'], 0)} s set, only {num(bat['margin_pct'], 1)} % is left, "
+            f"under the {num(bat['reserve_pct'], 0)} % reserve)"
+        )
+
+    air = s["airspace"]
+    if air["geofence_margin_m"] is not None and air["geofence_margin_m"] < 0:
+        blockers.append(f"the show leaves the geofence by {num(-air['geofence_margin_m'], 1)} m")
+    if air["ceiling_margin_m"] is not None and air["ceiling_margin_m"] < 0:
+        blockers.append(
+            f"the show climbs {num(-air['ceiling_margin_m'], 1)} m above the "
+            f"{num(lim['max_altitude_m'], 0)} m ceiling"
+        )
+
+    cap = s["mission_capacity_items"]
+    if s["mission_items_max"] > cap:
+        blockers.append(
+            f"a mission holds {s['mission_items_max']} items, more than the autopilot's {cap}"
+        )
+    elif s["mission_items_max"] > cap * MISSION_FULL_PCT / 100.0:
+        notes.append(
+            f"the fullest mission holds {s['mission_items_max']} of {cap} items: "
+            "little room for last-minute edits"
+        )
+
+    w = s["wind_figures"]
+    if w["available"]:
+        sep = w["min_separation_m"]
+        below = w["runs_below_limit"] or 0
+        if sep["median"] is not None and sep["median"] < lim["min_separation_m"]:
+            blockers.append(
+                f"in wind up to {num(w['max_force_ms2'], 2)} m/s² the typical run keeps only "
+                f"{num(sep['median'], 2)} m between drones, under the "
+                f"{num(lim['min_separation_m'], 2)} m limit ({below} of {w['runs']} runs below it)"
+            )
+        elif below > 0:
+            conditions.append(
+                f"the wind stays well under the {num(w['max_force_ms2'], 2)} m/s² replayed: at "
+                f"that bound {below} of {w['runs']} runs came as close as {num(sep['min'], 2)} m, "
+                f"under the {num(lim['min_separation_m'], 2)} m limit"
+            )
+    else:
+        notes.append("no wind replay ran: the show's robustness to wind is not measured")
+
+    m = s["margins"]["flown"]
+    if not s["flown"]["violations"] and m["separation_pct"] is not None:
+        if 0 <= m["separation_pct"] < THIN_MARGIN_PCT:
+            notes.append(
+                f"the separation margin is thin: {num(s['flown']['min_separation_m'], 2)} m "
+                f"against a {num(lim['min_separation_m'], 2)} m limit ({num(m['separation_pct'], 1)} %)"
+            )
+        for key, what, unit in (
+            ("speed_h", "horizontal speed", "m/s"),
+            ("speed_v", "vertical speed", "m/s"),
+            ("accel", "acceleration", "m/s²"),
+        ):
+            pct = m[f"{key}_pct"]
+            if pct is not None and 0 <= pct < THIN_MARGIN_PCT:
+                value_key = "max_accel_ms2" if key == "accel" else f"max_{key}_ms"
+                notes.append(
+                    f"the {what} comes within {num(pct, 1)} % of its limit "
+                    f"({num(s['flown'][value_key], 2)} of {num(lim[value_key], 2)} {unit})"
+                )
+
+    if blockers:
+        verdict = VERDICT_DO_NOT_HOLD
+        headline = "Do not hold the show: " + "; ".join(blockers) + "."
+    elif conditions:
+        verdict = VERDICT_HOLD_IF
+        headline = "Hold the show only if " + "; and ".join(conditions) + "."
+    else:
+        verdict = VERDICT_HOLD
+        headline = (
+            f"Hold the show: every limit holds with margin, as planned and as flown, and in "
+            f"all {w['runs']} wind replays."
+            if w["available"]
+            else "Hold the show: every limit holds with margin, as planned and as flown."
+        )
+    return {
+        "verdict": verdict,
+        "headline": headline,
+        "blockers": blockers,
+        "conditions": conditions,
+        "notes": notes,
+    }
+
+
+# ---------------------------------------------------------------- the whole summary
+
+
+def summarize(
+    show: Any,
+    displays: Sequence[DisplayFormation],
+    choreo: Choreography,
+    check_planned: ValidationResult,
+    check_flown: ValidationResult,
+    missions: Sequence[DroneMission],
+    wind: Mapping[str, Any],
+    stage_timings: Mapping[str, float],
+) -> dict:
+    """report.json as a dict: JSON-ready (no NaN), with a ``version`` and a recommendation."""
+    traj = choreo.trajectories
+    n = int(len(choreo.launch_positions))
+    duration = float(traj.t[-1]) if len(traj.t) else 0.0
+    holds = {d.name: d.hold_s for d in show.displays}
+    lim = show.limits
+    limits = {
+        "min_separation_m": lim.min_separation_m,
+        "max_speed_h_ms": lim.max_speed_h_ms,
+        "max_speed_v_ms": lim.max_speed_v_ms,
+        "max_accel_ms2": lim.max_accel_ms2,
+        "max_altitude_m": lim.max_altitude_m,
+    }
+    planned = _safety(check_planned)
+    flown = _safety(check_flown)
+    flown["duration_s"] = _r(duration, 2)
+    s: dict[str, Any] = {
+        "version": REPORT_VERSION,
+        "show": show.name,
+        "config_sha256": config_sha256(show.raw),
+        "start_utc": show.timing.start_utc.strftime("%Y-%m-%dT%H:%M:%SZ"),
+        "site": {
+            "lat_deg": show.site.lat_deg,
+            "lon_deg": show.site.lon_deg,
+            "alt_amsl_m": show.site.alt_amsl_m,
+            "heading_deg": show.site.heading_deg,
+        },
+        "firmware": show.mission.dialect,
+        "drone_count": n,
+        "launch_area_m2": _r(show.launch.area_m2, 1),
+        "launch": {
+            "rows": show.launch.rows,
+            "cols": show.launch.cols,
+            "spacing_m": show.launch.spacing_m,
+            "takeoff_altitude_m": show.launch.takeoff_altitude_m,
+            "takeoff_layers": show.launch.takeoff_layers,
+            "landing": show.launch.landing,
+        },
+        "formation_spacing_m": _r(show.formation_spacing_m, 3),
+        "displays": [_display_entry(d, n, holds.get(d.formation.name)) for d in displays],
+        **{k: v for k, v in planned.items()},
+        "duration_s": _r(duration, 2),
+        "duration_min": _r(duration / 60.0, 1),
+        "segments": [
+            {
+                "name": g.name,
+                "kind": g.kind,
+                "t_start_s": _r(g.t_start_s, 2),
+                "t_end_s": _r(g.t_end_s, 2),
+            }
+            for g in traj.segments
+        ],
+        "transitions": [_transition_entry(tr) for tr in choreo.transitions],
+        "choreography": {
+            "objective": show.choreography.objective,
+            "planner": show.choreography.planner,
+            "sample_s": show.choreography.sample_s,
+        },
+        "flown": flown,
+        "limits": limits,
+        "mission_capacity_items": show.mission.capacity_items,
+        "airspace": _airspace(show, choreo),
+        "battery": _battery(show, duration),
+        "wind": jsonable(dict(wind)),
+        "wind_figures": _wind_figures(wind, show),
+        "stage_s": {k: _r(v, 2) for k, v in stage_timings.items()},
+    }
+    s.update(_mission_figures(missions, show))
+    s["network_count"] = network_count(s["networks"])
+    s["margins"] = {"planned": _margins(planned, limits), "flown": _margins(flown, limits)}
+    s["recommendation"] = recommend(s)
+    return jsonable(s)
