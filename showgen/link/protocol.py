@@ -40,6 +40,12 @@ _MISSION_MESSAGES = frozenset(
         "MISSION_ITEM",
     }
 )
+# Upload NACKs after which starting again from MISSION_COUNT can succeed (only if the attempt
+# got further than the one before): the vehicle cancelled on its own timeout, or forgot the
+# upload (a reboot; ArduPilot answers an item outside an upload with MAV_MISSION_ERROR).
+_RESTARTABLE_RESULTS = frozenset(
+    {mavlink.MAV_MISSION_OPERATION_CANCELLED, mavlink.MAV_MISSION_ERROR}
+)
 _SOCKET_BUFFER_BYTES = 4 * 1024 * 1024  # bursts from hundreds of vehicles must not overflow
 
 
@@ -318,11 +324,24 @@ class Vehicle:
                     self.stats.invalid_sequence += 1
                     continue
                 name = mission_result_name(result)
+                if result == mavlink.MAV_MISSION_ERROR and highest == count - 1 and tries > 0:
+                    # We re-sent the last item because its ACK did not come; a vehicle that
+                    # already finished answers an item outside an upload with MAV_MISSION_ERROR
+                    # (ArduPilot does). Whether it stored the mission, the read-back says.
+                    self.stats.acked = False
+                    self.stats.notes.append(
+                        f"final {kind} MISSION_ACK lost; the re-sent last item got {name}"
+                    )
+                    return
                 step = "MISSION_COUNT" if last_sent is None else f"item {last_sent}"
-                what = "MISSION_COUNT" if last_sent is None else f"item {last_sent} of {count}"
-                exc = fail("rejected", step, f"{kind} upload rejected at {what} with {name}", name)
-                if result != mavlink.MAV_MISSION_OPERATION_CANCELLED:
-                    exc.progressed = False  # a real refusal: do not try again
+                what = (
+                    "in answer to MISSION_COUNT"
+                    if last_sent is None
+                    else f"after item {last_sent} of {count}"
+                )
+                exc = fail("rejected", step, f"{kind} upload rejected with {name} {what}", name)
+                if result not in _RESTARTABLE_RESULTS:
+                    exc.progressed = False  # a refusal of this mission or of us: do not retry
                 raise exc
 
     # ---- download ------------------------------------------------------------------------
