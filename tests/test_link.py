@@ -261,3 +261,68 @@ def test_cli_bad_manifest_version(
     (mission_set / "manifest.json").write_text(json.dumps(m))
     assert main(["upload", str(mission_set), "--fleet", str(fleet), "--dry-run"]) == 2
     assert "version" in capsys.readouterr().err
+
+
+# ---- progress and table ----------------------------------------------------------------------
+
+
+def _results() -> list:
+    from showgen.link import DroneResult
+
+    ok = DroneResult(1, 0, 1, 23, result="verified", time_s=0.41, retries=2)
+    bad = DroneResult(
+        2, 0, 2, 23, failure="rejected", reason="mission upload rejected with MAV_MISSION_NO_SPACE"
+    )
+    return [ok, bad]
+
+
+def test_progress_plain_lines_and_bar() -> None:
+    import io
+
+    from showgen.link.progress import UploadProgress
+
+    plain = io.StringIO()
+    p = UploadProgress(2, plain, tty=False)
+    for r in _results():
+        p(r)
+    lines = plain.getvalue().splitlines()
+    assert len(lines) == 2 and "\r" not in plain.getvalue()
+    assert "drone 1 (network 0, sysid 1): verified, 23 items" in lines[0] and "[1/2]" in lines[0]
+    assert "drone 2 (network 0, sysid 2): FAILED: mission upload rejected" in lines[1]
+    term = io.StringIO()
+    p = UploadProgress(2, term, tty=True)
+    for r in _results():
+        p(r)
+    text = term.getvalue()
+    assert "\r" in text and "[###############---------------] 1/2" in text
+    assert "2/2 drones, 1 failed" in text and text.endswith("\n")
+
+
+def test_table_and_report() -> None:
+    from showgen.link.progress import format_table, report_dict
+
+    table = format_table(_results()).splitlines()
+    assert table[0].split() == [
+        "drone",
+        "network",
+        "sysid",
+        "items",
+        "result",
+        "time_s",
+        "retries",
+        "reason",
+    ]
+    assert table[1].split()[:7] == ["1", "0", "1", "23", "verified", "0.41", "2"]
+    assert table[2].split()[4] == "FAILED" and table[2].endswith("MAV_MISSION_NO_SPACE")
+    doc = report_dict(
+        _results(),
+        show="s",
+        missions="m",
+        fleet="f",
+        started_utc="t",
+        wall_s=1.0,
+        signed=False,
+        fence=False,
+    )
+    assert doc["version"] == 1 and doc["verified"] == 1 and doc["failed"] == 1 and not doc["ok"]
+    assert json.loads(json.dumps(doc))["drones"][1]["failure"] == "rejected"
