@@ -139,6 +139,7 @@ class MissionSettings:
     end: str  # "land" | "rtl"
     simplify_tolerance_m: float | None  # None = derived from the separation margin
     lights: Lights
+    wp_accel_z_ms2: float = 1.0  # the autopilot's vertical acceleration (ArduPilot WPNAV_ACCEL_Z)
 
 
 @dataclass(frozen=True)
@@ -566,6 +567,7 @@ def _mission(root: _Node, firmware: str) -> MissionSettings:
             "dialect",
             "capacity_items",
             "wp_accel_ms2",
+            "wp_accel_z_ms2",
             "acceptance_radius_m",
             "end",
             "simplify_tolerance_m",
@@ -589,6 +591,7 @@ def _mission(root: _Node, firmware: str) -> MissionSettings:
             "capacity_items", 700 if dialect == "ardupilot" else 500, ge=10, le=65535
         ),
         wp_accel_ms2=m.number("wp_accel_ms2", 2.5, gt=0.0, le=20.0),
+        wp_accel_z_ms2=m.number("wp_accel_z_ms2", 1.0, gt=0.0, le=20.0),
         acceptance_radius_m=m.number("acceptance_radius_m", 0.5, gt=0.0, le=10.0),
         end=m.choice("end", ("land", "rtl"), "land"),
         simplify_tolerance_m=None if tol is None else m.number("simplify_tolerance_m", gt=0.0),
