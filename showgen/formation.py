@@ -8,9 +8,11 @@ Rules stated once, here:
 
 - Edge operators run on the grey image (OpenCV ``COLOR_BGR2GRAY``). Sobel, Prewitt and
   Roberts mark a pixel whose gradient, normalised to the response of a unit step, is at
-  least ``GRADIENT_STEP_GREY`` = 40 grey levels. Laplacian of Gaussian (sigma 1.5 px) marks
-  its zero crossings whose 3x3 swing is at least ``LOG_SWING`` = 2.0 grey levels/px^2 (a
-  40-level step swings about 4). Canny: ``cv2.Canny(grey, 50, 150, L2gradient=True)``.
+  least ``GRADIENT_STEP_GREY`` = 20 grey levels (pure blue on black is a step of 29).
+  Laplacian of Gaussian (sigma 1.5 px) marks its zero crossings whose 3x3 swing is at least
+  ``LOG_SWING`` = 2.5 grey levels/px^2 (a 20-level step swings 3.1, a 10-level one 1.6). Canny:
+  ``cv2.Canny(grey, 25, 75, L2gradient=True)`` on OpenCV's unnormalised 3x3 Sobel (a step
+  of 19 grey levels reaches 75).
 - ``auto`` operator: of the operators whose edges lie within 2 px of at least 97 % of the
   consensus outline (pixels that 3 or more of the 5 operators mark), the one with the
   fewest edge pixels (the thinnest, least doubled lines); if none reaches 97 %, the one
@@ -54,10 +56,10 @@ from .model import EDGE_OPERATORS, DisplayFormation, Formation
 
 FORMATION_FORMAT_VERSION = 1
 
-GRADIENT_STEP_GREY = 40.0  # Sobel/Prewitt/Roberts: minimum step, grey levels (of 255)
+GRADIENT_STEP_GREY = 20.0  # Sobel/Prewitt/Roberts: minimum step, grey levels (of 255)
 LOG_SIGMA_PX = 1.5
-LOG_SWING = 2.0  # LoG zero crossing: minimum 3x3 swing, grey levels / px^2
-CANNY_LOW, CANNY_HIGH = 50, 150
+LOG_SWING = 2.5  # LoG zero crossing: minimum 3x3 swing, grey levels / px^2
+CANNY_LOW, CANNY_HIGH = 25, 75
 AUTO_COVERAGE = 0.97  # auto operator: fraction of the consensus outline to cover
 AUTO_TOLERANCE_PX = 2.0
 COLOR_RADIUS_PX = 4  # colour sampling neighbourhood (half side, pixels)
@@ -494,16 +496,18 @@ def _check_airspace(show: Any, i: int, d: Any, positions: np.ndarray, geo: dict[
             f"{ab_max:.1f} m across fits: lower size_m (or pixel_scale_m), widen "
             "viewing_angle_deg, or make it vertical"
         )
-    if top > ceiling + 1e-9:
-        what = (
-            f"its top at {d.base_altitude_m:g} + {geo['height']:.1f} = {top:.1f} m"
-            if d.plane == "vertical"
-            else f"its slots reach {top:.1f} m"
-        )
+    if d.plane == "vertical" and d.base_altitude_m + geo["height"] > ceiling + 1e-9:
+        frame_top = d.base_altitude_m + geo["height"]
         raise ShowgenError(
-            f"{where}: {what} breaks limits.max_altitude_m {ceiling:g} m; lower size_m "
-            f"(or pixel_scale_m) or base_altitude_m (at most {ceiling - d.base_altitude_m:.1f} m "
-            "of height fits), or fewer spare drones"
+            f"{where}: a vertical display's top at base_altitude_m + height = "
+            f"{d.base_altitude_m:g} + {geo['height']:.1f} = {frame_top:.1f} m breaks "
+            f"limits.max_altitude_m {ceiling:g} m; lower size_m (or pixel_scale_m) or "
+            f"base_altitude_m (at most {ceiling - d.base_altitude_m:.1f} m of height fits)"
+        )
+    if top > ceiling + 1e-9:
+        raise ShowgenError(
+            f"{where}: its parked spare drones reach {top:.1f} m, above limits.max_altitude_m "
+            f"{ceiling:g} m; light more points (displays[].points) or lower base_altitude_m"
         )
     gf = lim.geofence
     low = float(positions[:, 2].min())
