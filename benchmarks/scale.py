@@ -1,0 +1,211 @@
+"""World-record scale: plan a synthetic three-display show of N drones, stage by stage.
+
+    python benchmarks/scale.py 16000
+
+Launch grid -> takeoff -> disk -> ring -> rectangle (vertical display planes) -> landing,
+through the real stages: choreograph (assignment, paths, timing), validate, missions
+(build, reconstruct as flown, validate again) and export to a temporary folder. Prints per
+stage the wall time and the peak resident memory so far; the last line is one JSON object
+with n, total_s, peak_rss_mb and per-stage seconds.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import json
+import math
+import resource
+import sys
+import tempfile
+import time
+from pathlib import Path
+
+import numpy as np
+
+ROOT = Path(__file__).resolve().parents[1]
+sys.path.insert(0, str(ROOT))
+
+from showgen import choreograph, mission, validate  # noqa: E402
+from showgen.config import Display, load_show  # noqa: E402
+from showgen.fsio import staged_folder  # noqa: E402
+from showgen.model import DisplayFormation, Formation  # noqa: E402
+
+
+def peak_rss_mb() -> float:
+    return resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024.0
+
+
+def hex_disk(n: int, spacing: float) -> np.ndarray:
+    """n points of a hexagonal lattice (spacing apart) nearest the centre: (n, 2)."""
+    r = math.sqrt(n * spacing * spacing * math.sqrt(3) / 2 / math.pi) * 1.2 + 2 * spacing
+    k = int(r / spacing) + 2
+    i, j = np.meshgrid(np.arange(-k, k + 1), np.arange(-k, k + 1))
+    x = (i + 0.5 * (j % 2)) * spacing
+    y = j * spacing * math.sqrt(3) / 2
+    p = np.stack([x.ravel(), y.ravel()], axis=1)
+    order = np.argsort(np.hypot(p[:, 0], p[:, 1]), kind="stable")
+    return p[order[:n]]
+
+
+def rings(n: int, spacing: float) -> np.ndarray:
+    """Concentric rings, spacing apart radially and along each ring: (n, 2)."""
+    pts: list[np.ndarray] = []
+    r = 3 * spacing
+    left = n
+    while left > 0:
+        m = min(left, int(2 * math.pi * r / spacing))
+        a = np.linspace(0, 2 * math.pi, m, endpoint=False) + r  # twist each ring
+        pts.append(np.stack([r * np.cos(a), r * np.sin(a)], axis=1))
+        left -= m
+        r += spacing
+    return np.concatenate(pts)[:n]
+
+
+def rectangle(n: int, spacing: float) -> np.ndarray:
+    cols = int(math.ceil(math.sqrt(n * 2)))
+    rows = int(math.ceil(n / cols))
+    i, j = np.meshgrid(np.arange(cols), np.arange(rows))
+    p = np.stack([i.ravel() * spacing, j.ravel() * spacing], axis=1)[:n]
+    return p - p.mean(axis=0)
+
+
+def vertical(p2: np.ndarray, base_m: float) -> np.ndarray:
+    """(x, up) in the display plane y = 0, lowest point at base_m."""
+    out = np.zeros((len(p2), 3))
+    out[:, 0] = p2[:, 0]
+    out[:, 2] = p2[:, 1] - p2[:, 1].min() + base_m
+    return out
+
+
+def synthetic_show(n: int):
+    base = load_show(ROOT / "tests" / "shows" / "small.yaml")
+    side = int(math.ceil(math.sqrt(n)))
+    min_sep = 1.0
+    spacing = 1.42  # sqrt(2) x min separation
+    shapes = {
+        "disk": vertical(hex_disk(n, spacing), 20.0),
+        "rings": vertical(rings(n, spacing), 20.0),
+        "rectangle": vertical(rectangle(n, spacing), 20.0),
+    }
+    top = max(float(p[:, 2].max()) for p in shapes.values())
+    half = max(float(np.abs(p[:, 0]).max()) for p in shapes.values()) + side * 2.0
+    limits = dataclasses.replace(
+        base.limits,
+        min_separation_m=min_sep,
+        max_altitude_m=top + 20.0,
+        geofence=dataclasses.replace(
+            base.limits.geofence,
+            polygon_en_m=((-half, -half), (half, -half), (half, half), (-half, half)),
+            max_altitude_m=top + 20.0,
+        ),
+    )
+    displays = tuple(
+        Display(
+            name=name,
+            image=base.displays[0].image,
+            operator="canny",
+            plane="vertical",
+            viewing_angle_deg=25.0,
+            size_m=float(np.ptp(p[:, [0, 2]], axis=0).max()),
+            pixel_scale_m=None,
+            base_altitude_m=20.0,
+            hold_s=5.0,
+            line=0,
+        )
+        for name, p in shapes.items()
+    )
+    show = dataclasses.replace(
+        base,
+        name=f"scale-{n}",
+        fleet=dataclasses.replace(base.fleet, count=n),
+        launch=dataclasses.replace(base.launch, rows=side, cols=side, spacing_m=2.0),
+        limits=limits,
+        formation_spacing_m=spacing,
+        displays=displays,
+        choreography=dataclasses.replace(base.choreography, planner="straight", sample_s=1.0),
+    )
+    forms = []
+    for name, p in shapes.items():
+        colors = np.full((n, 3), 255, dtype=np.uint8)
+        form = Formation(name=name, positions=p, colors=colors, lit=np.ones(n, dtype=bool))
+        forms.append(
+            DisplayFormation(
+                formation=form,
+                operator="canny",
+                operator_rule="synthetic",
+                edge_pixel_counts={},
+                edge_maps={},
+                image_rgb=np.zeros((1, 1, 3), dtype=np.uint8),
+                point_count=n,
+                plane="vertical",
+                altitude_m=None,
+                distance_m=None,
+                extent_m=float(np.ptp(p[:, [0, 2]], axis=0).max()),
+                viewing_angle_deg=25.0,
+                spacing_m=spacing,
+                min_pairwise_distance_m=spacing,
+                capacity=n,
+                binding_limit="synthetic",
+            )
+        )
+    return show, tuple(forms)
+
+
+def main() -> None:
+    n = int(sys.argv[1]) if len(sys.argv) > 1 else 1000
+    stages: dict[str, float] = {}
+    memory: dict[str, float] = {}
+
+    def timed(name, fn, *args):
+        t0 = time.perf_counter()
+        out = fn(*args)
+        stages[name] = round(time.perf_counter() - t0, 3)
+        memory[name] = round(peak_rss_mb(), 1)
+        print(f"{name:>22}: {stages[name]:8.2f} s   peak RSS {memory[name]:8.1f} MB", flush=True)
+        return out
+
+    show, displays = timed("synthetic formations", synthetic_show, n)
+    choreo = timed("choreography", choreograph.choreograph, show, displays)
+    for tr in choreo.transitions:
+        cert = tr.details.get("assignment_certificate", {})
+        print(
+            f"{'':>22}  {tr.name}: assign {tr.solve_s:.2f} s "
+            f"({tr.details.get('assignment_method', '?')}, certificate "
+            f"{'checked' if cert.get('checked') else 'none'}), {tr.duration_s:.0f} s flight"
+        )
+    check = timed("validate", validate.validate, choreo.trajectories, show.limits)
+    missions = timed("missions", mission.build_missions, show, choreo)
+    flown = timed("reconstruct as flown", mission.reconstruct_trajectories, show, missions, choreo)
+    check_flown = timed("validate as flown", validate.validate, flown, show.limits)
+
+    def export() -> None:
+        with tempfile.TemporaryDirectory() as tmp:
+            with staged_folder(Path(tmp) / show.name) as stage:
+                mission.write_mission_set(stage, show, missions)
+
+    timed("export", export)
+    total = round(sum(v for k, v in stages.items() if k != "synthetic formations"), 3)
+    assign_s = {tr.name: round(tr.solve_s, 3) for tr in choreo.transitions}
+    print(
+        f"n={n}: total {total:.1f} s (formations excluded), peak RSS {peak_rss_mb():.0f} MB, "
+        f"min separation planned {check.min_separation_m:.2f} m, as flown "
+        f"{check_flown.min_separation_m:.2f} m, violations {len(check.violations)} / "
+        f"{len(check_flown.violations)}"
+    )
+    print(
+        json.dumps(
+            {
+                "n": n,
+                "total_s": total,
+                "peak_rss_mb": round(peak_rss_mb(), 1),
+                "stages_s": stages,
+                "assign_s": assign_s,
+                "min_separation_m": round(check.min_separation_m, 3),
+                "min_separation_flown_m": round(check_flown.min_separation_m, 3),
+            }
+        )
+    )
+
+
+if __name__ == "__main__":
+    main()
