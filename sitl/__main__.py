@@ -1,0 +1,127 @@
+"""python -m sitl: run a fake fleet on loopback until Ctrl-C / SIGTERM (or --duration).
+
+    python -m sitl --count 900 --base-port 14550
+    python -m sitl --manifest missions/<show>/manifest.json --fleet-out fleet.yaml \
+        [--speed N] [--loss F] [--signing-key FILE]
+"""
+
+from __future__ import annotations
+
+import argparse
+import signal
+import sys
+import threading
+import time
+from pathlib import Path
+
+from .autopilot import VehicleParams
+from .clock import SimClock
+from .fleet import Fleet, SitlError, grid_specs
+from .vehicle import signing_key_from_hex
+
+
+def _parser() -> argparse.ArgumentParser:
+    p = argparse.ArgumentParser(prog="python -m sitl", description=__doc__.splitlines()[0])
+    src = p.add_mutually_exclusive_group(required=True)
+    src.add_argument("--count", type=int, help="this many vehicles on a launch grid")
+    src.add_argument("--manifest", type=Path, help="one vehicle per drone of this manifest.json")
+    p.add_argument("--base-port", type=int, default=14550, help="network k sends to base+k")
+    p.add_argument("--fleet-out", type=Path, help="write the fleet.yaml that reaches the fleet")
+    p.add_argument("--speed", type=float, default=1.0, help="simulated seconds per second")
+    p.add_argument("--loss", type=float, default=0.0, help="datagram loss fraction, each way")
+    p.add_argument("--latency-ms", type=float, default=0.0, help="added one-way latency")
+    p.add_argument("--seed", type=int, default=0, help="seed of the loss draws and wind")
+    p.add_argument("--signing-key", type=Path, help="file with 64 hex digits: sign and require")
+    p.add_argument("--duration", type=float, help="stop after this many wall seconds")
+    p.add_argument("--telemetry-hz", type=float, default=4.0, help="GLOBAL_POSITION_INT rate")
+    p.add_argument("--drones-per-network", type=int, default=250, help="with --count")
+    p.add_argument(
+        "--origin",
+        default="30.7503,103.9306,500",
+        help="with --count: lat,lon,alt_amsl of the grid's first slot",
+    )
+    p.add_argument("--spacing-m", type=float, default=3.0, help="with --count: grid spacing")
+    p.add_argument(
+        "--lead-s",
+        type=float,
+        default=120.0,
+        help="with --manifest: clock starts "
+        "this many simulated seconds before the show's start_utc",
+    )
+    p.add_argument("--wind", type=float, default=0.0, help="max gust acceleration, m/s^2")
+    return p
+
+
+def _build(args: argparse.Namespace) -> Fleet:
+    if not 0.0 <= args.loss <= 1.0:
+        raise SitlError(f"--loss is a fraction in [0, 1] (got {args.loss}); e.g. --loss 0.05")
+    if args.speed <= 0:
+        raise SitlError(f"--speed must be > 0 (got {args.speed}); 1 is real time")
+    key = None
+    if args.signing_key is not None:
+        try:
+            key = signing_key_from_hex(args.signing_key.read_text())
+        except FileNotFoundError:
+            raise SitlError(f"--signing-key {args.signing_key}: no such file") from None
+        except ValueError as exc:
+            raise SitlError(f"--signing-key {args.signing_key}: {exc}") from None
+    params = VehicleParams(wind_max_accel_ms2=args.wind, wind_seed=args.seed)
+    common = dict(
+        base_port=args.base_port,
+        loss=args.loss,
+        latency_s=args.latency_ms / 1000.0,
+        seed=args.seed,
+        signing_key=key,
+        telemetry_hz=args.telemetry_hz,
+        params=params,
+    )
+    if args.manifest is not None:
+        return Fleet.from_manifest(args.manifest, lead_s=args.lead_s, speed=args.speed, **common)
+    try:
+        lat, lon, alt = (float(v) for v in args.origin.split(","))
+    except ValueError:
+        raise SitlError(f"--origin is lat,lon,alt (got {args.origin!r})") from None
+    specs = grid_specs(args.count, (lat, lon, alt), args.spacing_m, args.drones_per_network)
+    return Fleet(specs, clock=SimClock(speed=args.speed), **common)
+
+
+def main(argv: list[str] | None = None) -> int:
+    args = _parser().parse_args(argv)
+    stop = threading.Event()
+
+    def on_signal(signum: int, _frame: object) -> None:
+        stop.set()
+
+    signal.signal(signal.SIGINT, on_signal)
+    signal.signal(signal.SIGTERM, on_signal)
+    try:
+        fleet = _build(args)
+        t0 = time.monotonic()
+        fleet.start()
+    except SitlError as exc:
+        print(f"sitl: {exc}", file=sys.stderr)
+        return 2
+    try:
+        if args.fleet_out is not None:
+            fleet.write_fleet_yaml(args.fleet_out)
+        nets = fleet.networks()
+        print(
+            f"sitl: {len(fleet.vehicles)} vehicles on {len(nets)} network(s) up in "
+            f"{time.monotonic() - t0:.2f} s; network k sends to 127.0.0.1:{args.base_port}+k"
+            + (f"; wrote {args.fleet_out}" if args.fleet_out else ""),
+            flush=True,
+        )
+        deadline = None if args.duration is None else time.monotonic() + args.duration
+        while not stop.is_set():
+            left = None if deadline is None else deadline - time.monotonic()
+            if left is not None and left <= 0:
+                break
+            stop.wait(0.5 if left is None else min(0.5, left))
+    finally:
+        fleet.stop()
+    print("sitl: stopped", flush=True)
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
