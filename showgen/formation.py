@@ -360,7 +360,7 @@ def _where(show: Any, i: int) -> str:
 def read_image_rgb(path: Path, where: str) -> np.ndarray:
     """(H, W, 3) uint8 RGB, or ShowgenError naming the display and the path."""
     if not path.is_file():
-        raise ShowgenError(f"{where}: image {path} does not exist; fix displays[].image")
+        raise ShowgenError(f"{where}: image {path} does not exist or is not a file; fix displays[].image")
     bgr = cv2.imread(str(path), cv2.IMREAD_COLOR)
     if bgr is None or bgr.size == 0:
         raise ShowgenError(
