@@ -1,5 +1,7 @@
 """Trajectories -> one timed MAVLink mission per drone, and the mission-set file formats.
 
+Builder: ``build_missions(show, choreo)``; what flies: ``reconstruct_trajectories``,
+``fly_mission``; exporter: ``write_mission_set``; report figures: ``mission_stats``.
 Readers (for the uploader and tests): ``read_manifest``, ``verify_files``,
 ``read_waypoints``, ``read_plan``.
 """
@@ -7,6 +9,7 @@ Readers (for the uploader and tests): ``read_manifest``, ``verify_files``,
 from __future__ import annotations
 
 from .export import read_fence, write_mission_set
+from .items import build_missions, mission_stats
 from .manifest import (
     MANIFEST_VERSION,
     DroneEntry,
@@ -20,11 +23,13 @@ from .manifest import (
     verify_files,
 )
 from .qgcplan import FenceCircle, FencePolygon, QgcPlan, fence_items, read_plan
+from .reconstruct import FlownPath, fly_mission, reconstruct_trajectories
 from .wpl import format_waypoints, parse_waypoints, read_waypoints
 
 __all__ = [
     "MANIFEST_VERSION",
     "DroneEntry",
+    "FlownPath",
     "FenceCircle",
     "FenceEntry",
     "FencePolygon",
@@ -32,7 +37,10 @@ __all__ = [
     "Manifest",
     "NetworkEntry",
     "QgcPlan",
+    "build_missions",
     "fence_items",
+    "fly_mission",
+    "mission_stats",
     "format_waypoints",
     "network_of",
     "networks_of",
@@ -41,6 +49,7 @@ __all__ = [
     "read_manifest",
     "read_plan",
     "read_waypoints",
+    "reconstruct_trajectories",
     "verify_files",
     "write_mission_set",
 ]

@@ -1,0 +1,702 @@
+"""Choreography -> one timed MAVLink mission per drone (ArduPilot or PX4 dialect).
+
+A plain mission has no clock; a show mission gets one from (DESIGN.md, "MAVLink missions"):
+
+ArduPilot (default)
+    seq 0 home (the launch slot, frame GLOBAL, AMSL); DO_CHANGE_SPEED ×3 (horizontal, climb,
+    descent limits of the show); NAV_DELAY until the liftoff second (p1 = −1, p2..p4 = UTC
+    hh:mm:ss); NAV_TAKEOFF to the drone's takeoff layer; then before each transition a
+    NAV_DELAY until its planned UTC second, so drift never accumulates; per leg a
+    DO_CHANGE_SPEED whose speed makes the leg, with the autopilot's acceleration ramps
+    (``kinematics``), last its planned time, and a NAV_WAYPOINT (frame
+    GLOBAL_RELATIVE_ALT_INT; a pause inside a transition is a hold of whole seconds, the
+    fraction absorbed by the next leg); NAV_LAND at the landing slot (or RTL).
+
+PX4
+    No home item (PX4 sets home at arming; seq 0 is the first real item: the speed limits,
+    then NAV_TAKEOFF). PX4 has no absolute-time NAV_DELAY, so the mission must be started at
+    the liftoff second by the ground station, and every wait is a NAV_WAYPOINT hold in
+    decimal seconds from the drone's modelled arrival. What PX4 cannot honour:
+    synchronisation to UTC (a drone that arrives late stays late, errors accumulate over the
+    show), per-leg climb and descent speeds (DO_CHANGE_SPEED types 2/3 are ignored: set
+    MPC_Z_V_AUTO_UP/DN and MPC_TKO_SPEED to the show's vertical speed, which the model
+    assumes), and on-board light scripts (``lights.mode: script`` is refused).
+
+ArduPilot parameters the model assumes: WPNAV_ACCEL = ``mission.wp_accel_ms2``,
+WPNAV_ACCEL_Z = ``mission.wp_accel_z_ms2``, WP_YAW_BEHAVIOR = 0 (yaw stays), and, for the
+takeoff and landing, WPNAV_SPEED_UP / LAND_SPEED_HIGH = the show's vertical speed (some
+firmware versions climb and land at those parameters rather than the mission's speeds;
+takeoff and landing timing never carries into the show, the next NAV_DELAY re-synchronises).
+A NAV_DELAY whose time has passed makes ArduPilot wait until that time *tomorrow*: the
+builder refuses a drone whose modelled arrival leaves less than ``MIN_DELAY_SLACK_S``.
+"""
+
+from __future__ import annotations
+
+import datetime as dt
+import math
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from ..config import Show
+from ..errors import ShowgenError
+from ..model import Choreography, DroneMission, MissionItem
+from . import geodesy
+from .kinematics import (
+    AXIS_EPS,
+    MIN_SPEED_MS,
+    Speeds,
+    axis_parts,
+    braking_ends,
+    leg_profile,
+    solve_speed,
+    track_limit,
+)
+from .manifest import GeoPoint, network_of
+from .simplify import rdp
+
+# MAVLink numbers (common.xml)
+MAV_FRAME_GLOBAL = 0
+MAV_FRAME_MISSION = 2
+MAV_FRAME_GLOBAL_RELATIVE_ALT_INT = 6
+MAV_CMD_NAV_WAYPOINT = 16
+MAV_CMD_NAV_RETURN_TO_LAUNCH = 20
+MAV_CMD_NAV_LAND = 21
+MAV_CMD_NAV_TAKEOFF = 22
+MAV_CMD_NAV_DELAY = 93
+MAV_CMD_DO_CHANGE_SPEED = 178
+MAV_CMD_DO_SET_SERVO = 183
+MAV_CMD_DO_SEND_SCRIPT_MESSAGE = 217
+SPEED_TYPE_GROUNDSPEED = 1
+SPEED_TYPE_CLIMB = 2
+SPEED_TYPE_DESCENT = 3
+NAV_COMMANDS = frozenset(
+    {
+        MAV_CMD_NAV_WAYPOINT,
+        MAV_CMD_NAV_RETURN_TO_LAUNCH,
+        MAV_CMD_NAV_LAND,
+        MAV_CMD_NAV_TAKEOFF,
+        MAV_CMD_NAV_DELAY,
+    }
+)
+#: DO_SEND_SCRIPT_MESSAGE id that carries a colour (p2..p4 = R, G, B 0..255) to a Lua script.
+SCRIPT_MESSAGE_COLOR = 1
+
+#: A displacement smaller than this between keyframes is standing still (m).
+STILL_M = 1e-4
+#: Horizontal drift below this counts as a vertical climb or descent (m).
+VERTICAL_M = 0.01
+#: Least time a drone's modelled arrival must leave before the next NAV_DELAY (s).
+MIN_DELAY_SLACK_S = 0.5
+
+
+@dataclass
+class _Builder:
+    """One drone's items under construction, with the autopilot model's clock."""
+
+    show: Show
+    drone: int  # 0-based index
+    home_enu: np.ndarray
+    home_amsl: float
+    items: list[MissionItem] = field(default_factory=list)
+    clock: float = -math.inf
+    speeds: Speeds = Speeds(0.0, 0.0, 0.0)
+    color: tuple[int, int, int] | None = None
+    path_t: list[float] = field(default_factory=list)
+    path_p: list[np.ndarray] = field(default_factory=list)
+    min_slack_s: float = math.inf
+    fly_vertices: dict[tuple[int, int], np.ndarray] = field(default_factory=dict)
+    max_deviation_m: float = math.nan
+
+    @property
+    def px4(self) -> bool:
+        return self.show.mission.dialect == "px4"
+
+    def add(
+        self,
+        frame: int,
+        command: int,
+        p: tuple[float, float, float, float],
+        x: int = 0,
+        y: int = 0,
+        z: float = 0.0,
+    ) -> MissionItem:
+        it = MissionItem(
+            seq=len(self.items),
+            frame=frame,
+            command=command,
+            current=1 if not self.items else 0,
+            autocontinue=1,
+            param1=geodesy.f32(p[0]),
+            param2=geodesy.f32(p[1]),
+            param3=geodesy.f32(p[2]),
+            param4=geodesy.f32(p[3]),
+            x=int(x),
+            y=int(y),
+            z=geodesy.f32(z),
+        )
+        self.items.append(it)
+        return it
+
+    # -- positions: the builder flies exactly what the items say (quantized positions)
+    def global_of(self, enu: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        lat, lon, alt = geodesy.enu_to_geodetic(self.show.site, enu)
+        x, y = geodesy.to_e7(lat), geodesy.to_e7(lon)
+        z = (alt - self.home_amsl).astype(np.float32).astype(np.float64)
+        return x, y, z
+
+    def enu_of(self, x: np.ndarray, y: np.ndarray, z: np.ndarray) -> np.ndarray:
+        return geodesy.geodetic_to_enu(
+            self.show.site, geodesy.from_e7(x), geodesy.from_e7(y), self.home_amsl + z
+        )
+
+    # -- speeds
+    def set_speed(self, kind: int, value: float) -> None:
+        v = geodesy.f32(value)
+        cur = {
+            SPEED_TYPE_GROUNDSPEED: self.speeds.xy,
+            SPEED_TYPE_CLIMB: self.speeds.up,
+            SPEED_TYPE_DESCENT: self.speeds.down,
+        }[kind]
+        if v == cur:
+            return
+        if self.px4 and kind != SPEED_TYPE_GROUNDSPEED:
+            return  # PX4 ignores climb/descent speed in missions (module docstring)
+        self.add(MAV_FRAME_MISSION, MAV_CMD_DO_CHANGE_SPEED, (kind, v, -1.0, 0.0))
+        if kind == SPEED_TYPE_GROUNDSPEED:
+            self.speeds = Speeds(v, self.speeds.up, self.speeds.down)
+        elif kind == SPEED_TYPE_CLIMB:
+            self.speeds = Speeds(self.speeds.xy, v, self.speeds.down)
+        else:
+            self.speeds = Speeds(self.speeds.xy, self.speeds.up, v)
+
+    def command_track_speed(self, v: float, h: float, z: float) -> float:
+        """Emit the DO_CHANGE_SPEED items that make the track speed v; return the one in force."""
+        need_xy, need_z = v * h, v * abs(z)
+        z_kind = SPEED_TYPE_CLIMB if z > 0 else SPEED_TYPE_DESCENT
+        z_cur = self.speeds.up if z > 0 else self.speeds.down
+        if h > AXIS_EPS and need_xy >= MIN_SPEED_MS:
+            self.set_speed(SPEED_TYPE_GROUNDSPEED, need_xy)
+            if abs(z) > AXIS_EPS and z_cur < need_z:
+                self.set_speed(z_kind, need_z)
+        elif abs(z) > AXIS_EPS:
+            self.set_speed(z_kind, max(need_z, MIN_SPEED_MS * abs(z)))
+            if h > AXIS_EPS and self.speeds.xy < need_xy:
+                self.set_speed(SPEED_TYPE_GROUNDSPEED, max(need_xy, MIN_SPEED_MS))
+        else:
+            self.set_speed(SPEED_TYPE_GROUNDSPEED, MIN_SPEED_MS)
+        return track_limit(h, z, self.speeds.xy, self.speeds.up, self.speeds.down)
+
+    # -- lights
+    def lights(self, rgb: np.ndarray) -> None:
+        mode = self.show.mission.lights
+        if mode.mode == "off":
+            return
+        c = (int(rgb[0]), int(rgb[1]), int(rgb[2]))
+        if c == self.color:
+            return
+        if mode.mode == "servo":
+            span = mode.pwm_max - mode.pwm_min
+            for ch, value, old in zip(
+                mode.servo_channels, c, self.color or (-1, -1, -1), strict=True
+            ):
+                if value != old:
+                    pwm = mode.pwm_min + round(span * value / 255.0)
+                    self.add(MAV_FRAME_MISSION, MAV_CMD_DO_SET_SERVO, (ch, pwm, 0.0, 0.0))
+        else:
+            self.add(
+                MAV_FRAME_MISSION,
+                MAV_CMD_DO_SEND_SCRIPT_MESSAGE,
+                (SCRIPT_MESSAGE_COLOR, c[0], c[1], c[2]),
+            )
+        self.color = c
+
+
+def _utc_hms(show: Show, t_s: float) -> tuple[int, int, int]:
+    when = show.timing.start_utc + dt.timedelta(seconds=round(t_s))
+    return when.hour, when.minute, when.second
+
+
+def _is_whole(t: float) -> bool:
+    return abs(t - round(t)) < 1e-6
+
+
+@dataclass(frozen=True)
+class _Run:
+    """Keyframes k0..k1 of one rest-to-rest motion; kind "takeoff", "fly" or "land"."""
+
+    k0: int
+    k1: int
+    kind: str
+
+
+def _sync_keyframes(choreo: Choreography) -> list[int]:
+    """Keyframes where a NAV_DELAY re-synchronises: liftoff and every transition/landing start."""
+    segs = choreo.trajectories.segments
+    ks = {0}
+    for s in segs:
+        if s.kind in ("transition", "landing") and _is_whole(s.t_start_s):
+            ks.add(int(s.k_start))
+    return sorted(ks)
+
+
+def _runs(p: np.ndarray, k0: int, k1: int) -> list[tuple[int, int]]:
+    """Maximal moving stretches (keyframe index ranges) of one drone within [k0, k1]."""
+    if k1 <= k0:
+        return []
+    step = np.linalg.norm(np.diff(p[k0 : k1 + 1], axis=0), axis=1) > STILL_M
+    out = []
+    k = 0
+    n = len(step)
+    while k < n:
+        if not step[k]:
+            k += 1
+            continue
+        j = k
+        while j < n and step[j]:
+            j += 1
+        out.append((k0 + k, k0 + j))
+        k = j
+    return out
+
+
+def _split_takeoff_landing(
+    p: np.ndarray, runs: list[tuple[int, int]], first: bool, last: bool, ground_z: float
+) -> list[_Run]:
+    out = [_Run(a, b, "fly") for a, b in runs]
+    if first and out:
+        r = out[0]
+        xy0 = p[r.k0, :2]
+        k = r.k0
+        while (
+            k < r.k1 and np.linalg.norm(p[k + 1, :2] - xy0) <= VERTICAL_M and p[k + 1, 2] >= p[k, 2]
+        ):
+            k += 1
+        if k > r.k0:
+            rest = [_Run(k, r.k1, "fly")] if k < r.k1 else []
+            out = [_Run(r.k0, k, "takeoff"), *rest, *out[1:]]
+    if last and out:
+        r = out[-1]
+        xy1 = p[r.k1, :2]
+        if abs(p[r.k1, 2] - ground_z) <= 0.05:
+            k = r.k1
+            while (
+                k > r.k0
+                and np.linalg.norm(p[k - 1, :2] - xy1) <= VERTICAL_M
+                and p[k - 1, 2] >= p[k, 2]
+            ):
+                k -= 1
+            if k < r.k1:
+                head = [_Run(r.k0, k, r.kind)] if k > r.k0 else []
+                out = [*out[:-1], *head, _Run(k, r.k1, "land")]
+    return out
+
+
+def _vertices(p: np.ndarray, run: _Run, tol: float) -> np.ndarray:
+    """Keyframes kept as waypoints of a run (RDP in space, tolerance ``tol`` m)."""
+    idx = rdp(p[run.k0 : run.k1 + 1], tol)
+    return run.k0 + idx
+
+
+class _Late(Exception):
+    pass
+
+
+def _fly_legs(
+    b: _Builder, t: np.ndarray, p: np.ndarray, ks: np.ndarray, colors: np.ndarray
+) -> None:
+    """NAV_WAYPOINTs (with speed and light items) through keyframes ks[1:], from rest to rest."""
+    lim = b.show.limits
+    acc_xy, acc_z = b.show.mission.wp_accel_ms2, b.show.mission.wp_accel_z_ms2
+    x, y, z = b.global_of(p[ks[1:]])
+    q = np.vstack([b.path_p[-1][None, :], b.enu_of(x, y, z)])
+    seg = np.diff(q, axis=0)
+    lengths = np.linalg.norm(seg, axis=1)
+    keep = lengths > 1e-6
+    dirs = [seg[j] / lengths[j] if keep[j] else np.zeros(3) for j in range(len(seg))]
+    parts = [axis_parts(d) for d in dirs]
+    accels = [track_limit(h, zz, acc_xy, acc_z, acc_z) for h, zz in parts]
+    b_end = braking_ends([float(v) for v in lengths], accels)
+    u = 0.0
+    for j in range(len(seg)):
+        h, zz = parts[j]
+        k_target = int(ks[j + 1])
+        if keep[j]:
+            target = float(t[k_target]) - b.clock
+            v_max = track_limit(h, zz, lim.max_speed_h_ms, lim.max_speed_v_ms, lim.max_speed_v_ms)
+            v = solve_speed(u, target, float(lengths[j]), accels[j], b_end[j], v_max)
+            v_act = b.command_track_speed(v, h, zz)
+            _, dt_leg, u = leg_profile(u, v_act, float(lengths[j]), accels[j], b_end[j])
+            b.clock += dt_leg
+        b.add(
+            MAV_FRAME_GLOBAL_RELATIVE_ALT_INT,
+            MAV_CMD_NAV_WAYPOINT,
+            (0.0, b.show.mission.acceptance_radius_m, 0.0, math.nan),
+            int(x[j]),
+            int(y[j]),
+            float(z[j]),
+        )
+        b.path_t.append(b.clock)
+        b.path_p.append(q[j + 1])
+        b.lights(colors[k_target])
+
+
+def _held(b: _Builder, hold_s: float) -> float:
+    """The hold the autopilot actually does: ArduPilot whole seconds, PX4 decimal (float32)."""
+    if hold_s <= 0:
+        return 0.0
+    return float(math.floor(geodesy.f32(hold_s))) if not b.px4 else geodesy.f32(hold_s)
+
+
+def _climb_or_descend(b: _Builder, start: np.ndarray, z_end: float, t_end: float) -> float:
+    """Time one vertical rest-to-rest move so it ends at ``t_end``; returns its duration."""
+    lim = b.show.limits
+    dz = z_end - float(start[2])
+    length = abs(dz)
+    if length <= 1e-6:
+        return 0.0
+    up = dz > 0
+    acc = b.show.mission.wp_accel_z_ms2
+    v = solve_speed(0.0, t_end - b.clock, length, acc, 0.0, lim.max_speed_v_ms)
+    if not b.px4:
+        b.set_speed(SPEED_TYPE_CLIMB if up else SPEED_TYPE_DESCENT, max(v, MIN_SPEED_MS))
+    v_act = b.speeds.up if up else b.speeds.down  # PX4: fixed (MPC_TKO_SPEED, MPC_LAND_SPEED)
+    return leg_profile(0.0, v_act, length, acc, 0.0)[1]
+
+
+def _takeoff(b: _Builder, t: np.ndarray, p: np.ndarray, run: _Run) -> None:
+    """NAV_TAKEOFF: a vertical climb from the launch slot to the takeoff layer."""
+    x, y, z = b.global_of(p[run.k1][None, :])
+    start = b.path_p[-1]
+    z_end = float(b.home_enu[2] + z[0])
+    b.clock += _climb_or_descend(b, start, z_end, float(t[run.k1]))
+    b.add(
+        MAV_FRAME_GLOBAL_RELATIVE_ALT_INT,
+        MAV_CMD_NAV_TAKEOFF,
+        (0.0, 0.0, 0.0, math.nan),
+        int(x[0]),
+        int(y[0]),
+        float(z[0]),
+    )
+    b.path_t.append(b.clock)
+    b.path_p.append(np.array([start[0], start[1], z_end]))
+
+
+def _land(
+    b: _Builder, t: np.ndarray, p: np.ndarray, run: _Run, rtl: bool, land_e7: tuple[int, int]
+) -> None:
+    """NAV_LAND at the landing slot (or RTL home): across at the current altitude if the
+    vehicle is not above it, then down."""
+    _, _, z = b.global_of(p[run.k1][None, :])
+    if rtl:
+        spot = b.home_enu
+    else:
+        spot = b.enu_of(np.array([land_e7[0]]), np.array([land_e7[1]]), z)[0]
+    start = b.path_p[-1]
+    above = np.array([spot[0], spot[1], start[2]])
+    across = float(np.linalg.norm(above - start))
+    if across > 1e-6:
+        d = (above - start) / across
+        h, zz = axis_parts(d)
+        v = track_limit(h, zz, b.speeds.xy, b.speeds.up, b.speeds.down)
+        a = track_limit(
+            h,
+            zz,
+            b.show.mission.wp_accel_ms2,
+            b.show.mission.wp_accel_z_ms2,
+            b.show.mission.wp_accel_z_ms2,
+        )
+        b.clock += leg_profile(0.0, v, across, a, 0.0)[1]
+    b.clock += _climb_or_descend(b, above, float(spot[2]), float(t[run.k1]))
+    if rtl:
+        b.add(MAV_FRAME_MISSION, MAV_CMD_NAV_RETURN_TO_LAUNCH, (0.0, 0.0, 0.0, 0.0))
+    else:
+        b.add(
+            MAV_FRAME_GLOBAL_RELATIVE_ALT_INT,
+            MAV_CMD_NAV_LAND,
+            (0.0, 0.0, 0.0, math.nan),
+            land_e7[0],
+            land_e7[1],
+            float(z[0]),
+        )
+    b.path_t.append(b.clock)
+    b.path_p.append(spot.copy())
+
+
+def _tolerance(show: Show) -> float:
+    """RDP tolerance (m): the setting, or a tenth of the minimum separation (the margin two
+    drones lose when both deviate is twice this, well below the separation margin)."""
+    if show.mission.simplify_tolerance_m is not None:
+        return float(show.mission.simplify_tolerance_m)
+    return 0.1 * show.limits.min_separation_m
+
+
+def _build_drone(
+    show: Show,
+    choreo: Choreography,
+    i: int,
+    tol: float,
+    extra: dict[tuple[int, int], set[int]] | None = None,
+) -> _Builder:
+    traj = choreo.trajectories
+    t, p, colors = traj.t, traj.positions[i], traj.colors[i]
+    mission = show.mission
+    launch = np.asarray(choreo.launch_positions[i], dtype=np.float64)
+    lat, lon, alt = geodesy.enu_to_geodetic(show.site, launch[None, :])
+    hx, hy = int(geodesy.to_e7(lat)[0]), int(geodesy.to_e7(lon)[0])
+    home_amsl = geodesy.f32(float(alt[0]))
+    home_enu = geodesy.geodetic_to_enu(
+        show.site, np.array([hx / 1e7]), np.array([hy / 1e7]), np.array([home_amsl])
+    )[0]
+    b = _Builder(show, i, home_enu, home_amsl)
+    lim = show.limits
+    if not b.px4:
+        b.add(MAV_FRAME_GLOBAL, MAV_CMD_NAV_WAYPOINT, (0.0, 0.0, 0.0, 0.0), hx, hy, home_amsl)
+    b.set_speed(SPEED_TYPE_GROUNDSPEED, lim.max_speed_h_ms)
+    if not b.px4:
+        b.set_speed(SPEED_TYPE_CLIMB, lim.max_speed_v_ms)
+        b.set_speed(SPEED_TYPE_DESCENT, lim.max_speed_v_ms)
+    else:
+        b.speeds = Speeds(
+            b.speeds.xy, geodesy.f32(lim.max_speed_v_ms), geodesy.f32(lim.max_speed_v_ms)
+        )
+    b.lights(colors[0])
+    b.path_t.append(0.0)
+    b.path_p.append(home_enu)
+
+    syncs = _sync_keyframes(choreo)
+    bounds = [*syncs, len(t) - 1]
+    landing_z = float(choreo.landing_positions[i][2])
+    land_xy = b.global_of(np.asarray(choreo.landing_positions[i], float)[None, :])
+    sections = []
+    for m in range(len(syncs)):
+        ka, kb = bounds[m], bounds[m + 1]
+        runs = _runs(p, ka, kb)
+        sections.append(
+            (ka, _split_takeoff_landing(p, runs, m == 0, m == len(syncs) - 1, landing_z))
+        )
+    b.clock = -math.inf
+    for m, (ka, runs) in enumerate(sections):
+        t_sync = float(t[ka])
+        first_start = float(t[runs[0].k0]) if runs else t_sync
+        if b.px4:
+            if m == 0:
+                b.clock = 0.0  # the ground station starts the mission at liftoff
+        else:
+            wait_to = math.floor(first_start + 1e-6) if runs else t_sync
+            if b.clock > wait_to - MIN_DELAY_SLACK_S and m > 0:
+                hms = ":".join(f"{v:02d}" for v in _utc_hms(show, wait_to))
+                slack = wait_to - b.clock
+                raise _Late(
+                    f"drone {i + 1} arrives {slack:+.2f} s before the NAV_DELAY at show time "
+                    f"{wait_to:.0f} s (UTC {hms}), less than the {MIN_DELAY_SLACK_S} s margin; "
+                    "a NAV_DELAY whose time has passed makes ArduPilot wait until that time "
+                    "tomorrow. Lengthen the hold before that transition (displays[].hold_s) "
+                    "or lower the speeds"
+                )
+            if m > 0:
+                b.min_slack_s = min(b.min_slack_s, wait_to - b.clock)
+            hh, mm, ss = _utc_hms(show, wait_to)
+            b.add(MAV_FRAME_MISSION, MAV_CMD_NAV_DELAY, (-1.0, hh, mm, ss))
+            b.clock = float(wait_to)
+            b.lights(colors[ka])
+        for r_i, run in enumerate(runs):
+            nxt_start = None
+            if r_i + 1 < len(runs):
+                nxt_start = float(t[runs[r_i + 1].k0])
+            elif b.px4 and m + 1 < len(sections):
+                nk, nruns = sections[m + 1]
+                nxt_start = float(t[nruns[0].k0]) if nruns else float(t[nk])
+            if run.kind == "takeoff":
+                _takeoff(b, t, p, run)
+                b.lights(colors[run.k1])
+            elif run.kind == "land":
+                cmd = MAV_CMD_NAV_RETURN_TO_LAUNCH if mission.end == "rtl" else MAV_CMD_NAV_LAND
+                if cmd == MAV_CMD_NAV_RETURN_TO_LAUNCH and (
+                    np.linalg.norm(p[run.k1, :2] - launch[:2]) > VERTICAL_M
+                ):
+                    raise ShowgenError(
+                        f"drone {i + 1} lands away from its launch slot, but mission.end: rtl "
+                        "returns to the launch slot; use mission.end: land or "
+                        "launch.landing: own_slot"
+                    )
+                _land(
+                    b,
+                    t,
+                    p,
+                    run,
+                    cmd == MAV_CMD_NAV_RETURN_TO_LAUNCH,
+                    (int(land_xy[0][0]), int(land_xy[1][0])),
+                )
+            else:
+                ks = _vertices(p, run, tol)
+                if extra and (run.k0, run.k1) in extra:
+                    ks = np.union1d(ks, np.fromiter(extra[(run.k0, run.k1)], dtype=int))
+                b.fly_vertices[(run.k0, run.k1)] = ks
+                _fly_legs(b, t, p, ks, colors)
+                if nxt_start is not None:
+                    _hold_last_waypoint(b, nxt_start)
+                continue
+            if nxt_start is not None and nxt_start - b.clock > 0:
+                # a pause after takeoff/land: a hold on a waypoint at the same place
+                _hold_here(b, nxt_start)
+    return b
+
+
+def _hold_last_waypoint(b: _Builder, until: float) -> None:
+    """Set the hold of the run's last waypoint so the next move starts at ``until``."""
+    held = _held(b, until - b.clock)
+    if held <= 0:
+        return
+    idx = len(b.items) - 1
+    while b.items[idx].command != MAV_CMD_NAV_WAYPOINT:
+        idx -= 1
+    last = b.items[idx]
+    b.items[idx] = MissionItem(**{**last.__dict__, "param1": geodesy.f32(held)})
+    b.clock += held
+    b.path_t.append(b.clock)
+    b.path_p.append(b.path_p[-1])
+
+
+def _hold_here(b: _Builder, until: float) -> None:
+    held = _held(b, until - b.clock)
+    if held <= 0:
+        return
+    x, y, z = b.global_of(b.path_p[-1][None, :])
+    b.add(
+        MAV_FRAME_GLOBAL_RELATIVE_ALT_INT,
+        MAV_CMD_NAV_WAYPOINT,
+        (held, b.show.mission.acceptance_radius_m, 0.0, math.nan),
+        int(x[0]),
+        int(y[0]),
+        float(z[0]),
+    )
+    b.clock += held
+    b.path_t.append(b.clock)
+    b.path_p.append(b.path_p[-1])
+
+
+def _check_inputs(show: Show, choreo: Choreography) -> None:
+    traj = choreo.trajectories
+    n = traj.positions.shape[0]
+    if n == 0:
+        raise ShowgenError("the choreography has no drones; nothing to write")
+    if show.mission.dialect == "px4" and show.mission.lights.mode == "script":
+        raise ShowgenError(
+            "mission.lights.mode: script needs ArduPilot's Lua scripting (DO_SEND_SCRIPT_MESSAGE); "
+            "PX4 has none: use mission.lights.mode: servo or off"
+        )
+    for s in traj.segments:
+        if s.kind == "transition" and not _is_whole(s.t_start_s):
+            raise ShowgenError(
+                f"transition {s.name!r} starts at {s.t_start_s:.3f} s, not a whole second; "
+                "ArduPilot's NAV_DELAY counts whole seconds (the choreography must round starts)"
+            )
+
+
+#: Most rounds of adding waypoints where the flown path strays from the plan.
+MAX_REFINE_ROUNDS = 12
+
+
+def _deviation(show: Show, choreo: Choreography, i: int, b: _Builder) -> np.ndarray:
+    """Distance (m) per keyframe between the planned and the modelled flown position."""
+    from .reconstruct import fly_mission  # reconstruct imports this module
+
+    home = None
+    if b.px4:
+        lat, lon, _ = geodesy.enu_to_geodetic(show.site, b.home_enu[None, :])
+        home = GeoPoint(
+            int(geodesy.to_e7(lat)[0]) / 1e7, int(geodesy.to_e7(lon)[0]) / 1e7, b.home_amsl
+        )
+    traj = choreo.trajectories
+    flown = fly_mission(show, tuple(b.items), home).positions(traj.t)
+    return np.linalg.norm(flown - traj.positions[i], axis=1)
+
+
+def _build_refined(show: Show, choreo: Choreography, i: int, tol: float) -> _Builder:
+    """Build drone i, then add waypoints (each with its own speed) inside every leg along
+    which the modelled flight strays more than ``tol`` from the plan: the autopilot's ramps
+    differ from the planned timing curve, so a long move may need a few speed changes to stay
+    on schedule. Keeps the best mission found within the capacity."""
+    extra: dict[tuple[int, int], set[int]] = {}
+    b = _build_drone(show, choreo, i, tol)
+    dev = _deviation(show, choreo, i, b)
+    best, best_dev = b, dev
+
+    def fly_max(bb: _Builder, d: np.ndarray) -> float:
+        # only what waypoints can mend: takeoff and landing are single commands
+        return max((float(d[r[0] : r[1] + 1].max()) for r in bb.fly_vertices), default=0.0)
+
+    budget = show.mission.capacity_items
+    for _ in range(MAX_REFINE_ROUNDS):
+        added = False
+        for run, ks in b.fly_vertices.items():
+            for a, c in zip(ks[:-1], ks[1:], strict=True):
+                if c - a < 2:
+                    continue
+                seg = dev[a + 1 : c]
+                j = int(np.argmax(seg))
+                if seg[j] > tol:
+                    extra.setdefault(run, set()).add(int(a + 1 + j))
+                    added = True
+        if not added:
+            break
+        nb = _build_drone(show, choreo, i, tol, extra)
+        if len(nb.items) > budget:
+            break
+        b, dev = nb, _deviation(show, choreo, i, nb)
+        if fly_max(b, dev) < fly_max(best, best_dev) - 1e-6:
+            best, best_dev = b, dev
+    best.max_deviation_m = float(best_dev.max())
+    return best
+
+
+def build_missions(show: Show, choreo: Choreography) -> tuple[DroneMission, ...]:
+    """One timed mission per drone, in drone order (drone id = index + 1)."""
+    _check_inputs(show, choreo)
+    tol = _tolerance(show)
+    out = []
+    n = choreo.trajectories.positions.shape[0]
+    for i in range(n):
+        try:
+            b = _build_refined(show, choreo, i, tol)
+        except _Late as exc:
+            raise ShowgenError(str(exc)) from None
+        if len(b.items) > show.mission.capacity_items:
+            raise ShowgenError(
+                f"drone {i + 1}: its mission needs {len(b.items)} items at simplification "
+                f"tolerance {tol:g} m, more than mission.capacity_items = "
+                f"{show.mission.capacity_items}; raise the capacity (ArduPilot with SD "
+                "storage holds more), raise mission.simplify_tolerance_m (keep it below the "
+                "separation margin) or plan straight paths (choreography.planner: straight)"
+            )
+        net, sysid = network_of(i + 1, show.fleet.drones_per_network)
+        out.append(
+            DroneMission(
+                drone_id=i + 1,
+                network=net,
+                sysid=sysid,
+                waypoints_t=np.asarray(b.path_t, dtype=np.float64),
+                waypoints=np.asarray(b.path_p, dtype=np.float64),
+                items=tuple(b.items),
+            )
+        )
+    return tuple(out)
+
+
+def mission_stats(missions: tuple[DroneMission, ...]) -> dict:
+    """Figures for report.json: item counts and the networks the fleet uses."""
+    counts = [len(m.items) for m in missions]
+    nets: dict[int, list[int]] = {}
+    for m in missions:
+        nets.setdefault(m.network, []).append(m.sysid)
+    return {
+        "mission_items_max": max(counts, default=0),
+        "mission_items_total": int(sum(counts)),
+        "mission_items_mean": (sum(counts) / len(counts)) if counts else 0.0,
+        "networks": [
+            {"network": k, "sysids": [min(v), max(v)], "drones": len(v)}
+            for k, v in sorted(nets.items())
+        ],
+    }

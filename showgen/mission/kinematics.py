@@ -1,0 +1,209 @@
+"""The autopilot model both the mission builder and the reconstruction use.
+
+What a stock multicopter does with a waypoint mission, reduced to what decides timing:
+
+- A leg is a straight line between waypoints. Along it the vehicle's speed is limited by the
+  per-axis speeds the mission set with DO_CHANGE_SPEED (horizontal, climb, descent): the
+  track speed is the largest whose horizontal part stays within the horizontal speed and
+  whose vertical part within the climb or descent speed (ArduPilot's kinematic limit in
+  AC_WPNav / SCurve). Its acceleration is limited the same way by the horizontal
+  acceleration (``mission.wp_accel_ms2``, WPNAV_ACCEL) and the vertical one
+  (``mission.wp_accel_z_ms2``, WPNAV_ACCEL_Z).
+- Consecutive legs form a *run*: the vehicle flies through intermediate waypoints and
+  stops at the run's end (a waypoint with a hold, a NAV_DELAY, takeoff, land, mission end).
+  Within a run it moves towards each leg's speed at that leg's acceleration from the moment
+  the leg starts (a DO_CHANGE_SPEED between two waypoints runs when the first is reached),
+  and it brakes in time to stop at the run's end.
+- Not modelled: jerk limits (S-curves), corner slow-down, wind, position-controller lag.
+  The validator's margins and the rehearsal on fake vehicles cover those.
+
+Everything here is along-track 1-D arithmetic on constant-acceleration pieces, in float64.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+
+#: Components below this fraction of a leg's length count as zero (a vertical leg, a level leg).
+AXIS_EPS = 1e-6
+#: The slowest track speed the builder commands, m/s (ArduPilot clamps WPNAV_SPEED at 0.2 m/s
+#: horizontally; slower legs arrive early and wait).
+MIN_SPEED_MS = 0.2
+
+
+@dataclass(frozen=True)
+class Speeds:
+    """The autopilot's speed limits in force: horizontal, climb, descent (m/s)."""
+
+    xy: float
+    up: float
+    down: float
+
+
+def axis_parts(d: np.ndarray) -> tuple[float, float]:
+    """(horizontal fraction, signed vertical fraction) of a unit direction."""
+    h = math.hypot(float(d[0]), float(d[1]))
+    return h, float(d[2])
+
+
+def track_limit(h: float, z: float, xy: float, up: float, down: float) -> float:
+    """Largest along-track value whose horizontal part <= xy and vertical part <= up/down."""
+    lim = math.inf
+    if h > AXIS_EPS:
+        lim = min(lim, xy / h)
+    if z > AXIS_EPS:
+        lim = min(lim, up / z)
+    elif z < -AXIS_EPS:
+        lim = min(lim, down / -z)
+    return lim
+
+
+@dataclass(frozen=True)
+class Piece:
+    """Constant acceleration along a straight line: p(τ) = p0 + d·(v0 τ + a τ²/2), τ in [0, dt]."""
+
+    t0: float
+    dt: float
+    p0: tuple[float, float, float]
+    d: tuple[float, float, float]
+    v0: float
+    a: float
+
+
+def _piece_time(ds: float, va: float, vb: float) -> float:
+    if ds <= 0.0:
+        return 0.0
+    if va + vb <= 0.0:
+        return math.inf
+    # Constant acceleration from va to vb over ds takes 2·ds / (va + vb), whatever a is.
+    return 2.0 * ds / (va + vb)
+
+
+def leg_profile(
+    u: float, v: float, length: float, accel: float, b_end_sq: float
+) -> tuple[list[tuple[float, float, float]], float, float]:
+    """One leg of a run: entry speed ``u``, target ``v``, braking curve ending at ``b_end_sq``.
+
+    Returns (pieces as (ds, v_start, v_end), time_s, exit speed). The speed² along the leg is
+    min(forward ramp towards v², braking curve b_end² + 2·accel·(L − s)), piecewise linear in s.
+    """
+    big_l = float(length)
+    a2 = 2.0 * accel
+    u2, v2 = u * u, v * v
+    s_f = abs(v2 - u2) / a2 if a2 > 0 else 0.0
+    slope_f = a2 if v2 > u2 else -a2
+
+    def f2(s: float) -> float:
+        return v2 if s >= s_f else u2 + slope_f * s
+
+    def b2(s: float) -> float:
+        return b_end_sq + a2 * (big_l - s)
+
+    pts = {0.0, big_l}
+    if 0.0 < s_f < big_l:
+        pts.add(s_f)
+    # f² and b² cross where they are equal: on the ramp part or on the flat part of f².
+    s_mid = min(s_f, big_l)
+    for s0, s1 in ((0.0, s_mid), (s_mid, big_l)):
+        if s1 <= s0:
+            continue
+        g0 = (u2 + slope_f * s0 if s0 < s_f else v2) - b2(s0)
+        g1 = (u2 + slope_f * s1 if s1 <= s_f else v2) - b2(s1)
+        if g0 * g1 < 0.0:
+            pts.add(s0 + (s1 - s0) * g0 / (g0 - g1))
+    ss = sorted(pts)
+    vv = [math.sqrt(max(min(f2(s), b2(s)), 0.0)) for s in ss]
+    pieces = []
+    total = 0.0
+    for i in range(len(ss) - 1):
+        ds = ss[i + 1] - ss[i]
+        if ds <= 1e-12:
+            continue
+        pieces.append((ds, vv[i], vv[i + 1]))
+        total += _piece_time(ds, vv[i], vv[i + 1])
+    return pieces, total, vv[-1]
+
+
+def braking_ends(lengths: list[float], accels: list[float]) -> list[float]:
+    """Speed² at which each leg of a run may end so the vehicle can stop at the run's end."""
+    out = [0.0] * len(lengths)
+    acc = 0.0
+    for j in range(len(lengths) - 1, -1, -1):
+        out[j] = acc
+        acc += 2.0 * accels[j] * lengths[j]
+    return out
+
+
+def leg_time(u: float, v: float, length: float, accel: float, b_end_sq: float) -> float:
+    return leg_profile(u, v, length, accel, b_end_sq)[1]
+
+
+def solve_speed(
+    u: float, target_s: float, length: float, accel: float, b_end_sq: float, v_max: float
+) -> float:
+    """The track speed that makes the leg take ``target_s`` (clipped to [MIN_SPEED_MS, v_max])."""
+    v_lo = min(MIN_SPEED_MS, v_max)
+    if leg_time(u, v_max, length, accel, b_end_sq) >= target_s:
+        return v_max  # cannot be on time: as fast as allowed
+    if leg_time(u, v_lo, length, accel, b_end_sq) <= target_s:
+        return v_lo  # early even at the slowest: arrive early, wait at the run's end
+    lo, hi = v_lo, v_max
+    for _ in range(60):  # bisection: leg time decreases with v
+        mid = 0.5 * (lo + hi)
+        if leg_time(u, mid, length, accel, b_end_sq) > target_s:
+            lo = mid
+        else:
+            hi = mid
+        if hi - lo < 1e-9 * max(1.0, hi):
+            break
+    return 0.5 * (lo + hi)
+
+
+def pieces_of_leg(
+    t0: float,
+    p0: np.ndarray,
+    d: np.ndarray,
+    profile: list[tuple[float, float, float]],
+) -> tuple[list[Piece], float]:
+    """Timed pieces of one leg starting at time t0 at point p0; returns (pieces, end time)."""
+    out = []
+    t, s = t0, 0.0
+    for ds, va, vb in profile:
+        dt = _piece_time(ds, va, vb)
+        a = (vb - va) / dt if dt > 0 else 0.0
+        pstart = p0 + d * s
+        out.append(Piece(t, dt, tuple(pstart), tuple(d), va, a))
+        t += dt
+        s += ds
+    return out, t
+
+
+def sample_pieces(
+    pieces: list[Piece], rest: list[tuple[float, np.ndarray]], t: np.ndarray
+) -> np.ndarray:
+    """Positions (len(t), 3) from motion pieces and rest points (time from which the vehicle
+    stands at a point). Between pieces the vehicle stands at the last point it reached."""
+    t = np.asarray(t, dtype=np.float64)
+    # Events in time order: every piece, and every rest (a piece with no motion).
+    starts = [p.t0 for p in pieces] + [r[0] for r in rest]
+    kinds = list(range(len(pieces))) + [-1 - i for i in range(len(rest))]
+    order = np.argsort(np.asarray(starts), kind="stable")
+    st = np.asarray(starts)[order]
+    out = np.empty((len(t), 3))
+    idx = np.searchsorted(st, t, side="right") - 1
+    if np.any(idx < 0):
+        raise ValueError("sample time before the first motion event")
+    for j in np.unique(idx):
+        m = idx == j
+        k = kinds[order[j]]
+        if k >= 0:
+            p = pieces[k]
+            tau = np.clip(t[m] - p.t0, 0.0, p.dt)
+            s = p.v0 * tau + 0.5 * p.a * tau * tau
+            out[m] = np.asarray(p.p0) + np.outer(s, np.asarray(p.d))
+        else:
+            out[m] = rest[-1 - k][1]
+    return out
