@@ -34,7 +34,14 @@ from . import timing
 from .assign import assign
 from .config import Launch, Limits, Show
 from .errors import ShowgenError
-from .model import Choreography, DisplayFormation, Segment, Trajectories, Transition
+from .model import (
+    Choreography,
+    DisplayFormation,
+    Segment,
+    Trajectories,
+    Transition,
+    ValidationResult,
+)
 from .validate import describe, validate
 
 BLACK = np.zeros(3, dtype=np.uint8)
@@ -120,7 +127,8 @@ def _straight_move(
     )
 
 
-def _apf_move(name: str, start: np.ndarray, goal: np.ndarray, show: Show) -> _Move:
+def _apf_plan(start: np.ndarray, goal: np.ndarray, show: Show) -> tuple[np.ndarray, dict]:
+    """APF paths start -> goal (N, M, 3), closed exactly on the goals, and the planner facts."""
     from .plan import plan_apf  # the planner stage; imported when an APF move is needed
 
     t0 = time.perf_counter()
@@ -130,44 +138,70 @@ def _apf_move(name: str, start: np.ndarray, goal: np.ndarray, show: Show) -> _Mo
     plan_s = time.perf_counter() - t0
     paths = np.asarray(res.paths, dtype=np.float64)
     converged = np.asarray(res.converged, dtype=bool)
-    # Close every path exactly on its goal: converged drones are within converge_m of it;
-    # a drone that did not converge flies the rest as a visible, timed, validated leg.
+    # Converged drones end on their goal (within converge_m); a drone that did not converge
+    # is reported and flies the rest as a visible, timed, validated leg - never a jump.
     gap = np.sqrt(((goal - paths[:, -1]) ** 2).sum(axis=1))
-    step = show.choreography.apf.step_m
-    extra = max(1, math.ceil(float(gap.max(initial=0.0)) / step))
-    u = np.linspace(0.0, 1.0, extra + 1)[1:]
-    closing = paths[:, -1:, :] + u[None, :, None] * (goal - paths[:, -1])[:, None, :]
-    paths = np.concatenate([paths, closing], axis=1)
-    tm = timing.time_apf_paths(paths, show.limits, show.choreography.sample_s)
-    not_conv = (np.nonzero(~converged)[0] + 1).tolist()
+    if gap.max(initial=0.0) > 0.0:
+        extra = max(1, math.ceil(float(gap.max()) / show.choreography.apf.step_m))
+        u = np.linspace(0.0, 1.0, extra + 1)[1:]
+        closing = paths[:, -1:, :] + u[None, :, None] * (goal - paths[:, -1])[:, None, :]
+        paths = np.concatenate([paths, closing], axis=1)
     details = {
         "schedule": getattr(res, "schedule", None),
         "iterations": int(getattr(res, "iterations", paths.shape[1] - 1)),
         "converged": int(converged.sum()),
-        "not_converged": not_conv,
+        "not_converged": (np.nonzero(~converged)[0] + 1).tolist(),
         "closing_leg_max_m": float(gap.max(initial=0.0)),
         "plan_s": plan_s,
-        "timing": "trapezoid on the shared iteration clock m(t)",
-        **tm.details,
         "planner_details": dict(getattr(res, "details", {}) or {}),
     }
-    m_len = float(tm.paths.shape[1] - 1)
-    prof = tm.profile
+    return paths, details
+
+
+def _apf_move(
+    name: str,
+    start: np.ndarray,
+    goal: np.ndarray,
+    paths: np.ndarray,
+    facts: dict,
+    show: Show,
+    clock: str,
+) -> _Move:
+    tm = timing.time_apf_paths(paths, show.limits, show.choreography.sample_s, clock=clock)
+    what = "iteration index m(t)" if clock == "iteration" else "path-length fraction σ(t)"
     return _Move(
         name=name,
         kind="transition",
-        duration_s=prof.duration_s,
+        duration_s=tm.profile.duration_s,
         keyframe_t=tm.t,
-        sample=lambda tt: timing.sample_paths(tm.paths, prof.at(tt)),
-        progress=lambda tt: prof.at(tt) / m_len if m_len > 0 else np.ones_like(tt),
+        sample=tm.sample,
+        progress=tm.fraction,
         start=start,
         goal=goal,
         planner="apf",
-        details=details,
+        details={**facts, "timing": f"trapezoid on the shared {what}", **tm.details},
     )
 
 
-def _move_check(move: _Move, limits: Limits) -> tuple:
+#: The clock APF moves are flown on. The planner's iteration index keeps drones where the
+#: planner had them relative to each other, which is what its repulsion acted on. (The
+#: per-drone path-length clock, timing's "arc", measured far worse on the default show's
+#: dragon->uestc: 0.02 m against 1.32 m, because a drone nudged aside by a passer then
+#: makes its excursion at another moment than the passer.)
+APF_CLOCK = "iteration"
+
+
+def _best_apf(
+    name: str, start: np.ndarray, goal: np.ndarray, show: Show
+) -> tuple[_Move, ValidationResult]:
+    """The APF move of one transition (iteration clock) and its validation alone."""
+    paths, facts = _apf_plan(start, goal, show)
+    move = _apf_move(name, start, goal, paths, facts, show, APF_CLOCK)
+    check, _ = _move_check(move, show.limits)
+    return move, check
+
+
+def _move_check(move: _Move, limits: Limits) -> tuple[ValidationResult, np.ndarray]:
     """Validate one move alone (it starts and ends at rest between holds)."""
     t = move.keyframe_t
     pos = move.sample(t)
@@ -217,13 +251,12 @@ def _plan_move(name: str, start: np.ndarray, goal: np.ndarray, show: Show, objec
             move.details["auto"] = "straight lines validated"
             return move
         straight, straight_check = move, check
-    apf = _apf_move(name, start, goal, show)
+    apf, apf_check = _best_apf(name, start, goal, show)
     apf.details.update(capt)
+    apf.details["apf_min_separation_m"] = apf_check.min_separation_m
     if planner == "apf":
         return apf
-    apf_check, _ = _move_check(apf, limits)
     apf.details["straight_min_separation_m"] = straight_check.min_separation_m
-    apf.details["apf_min_separation_m"] = apf_check.min_separation_m
     if apf_check.ok:
         apf.details["auto"] = (
             f"straight lines failed ({describe(straight_check)}); APF repair validated"

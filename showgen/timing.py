@@ -225,14 +225,72 @@ def keyframe_extremes(positions: np.ndarray, t: np.ndarray, *, at_rest: bool = T
 
 @dataclass(frozen=True)
 class ApfTiming:
-    """An APF move in time: the (smoothed) paths, the shared iteration clock and its keyframes."""
+    """An APF move in time: the (smoothed) paths, the shared clock and its keyframes.
+
+    ``clock`` "iteration": progress is the planner's iteration index 0..M-1 (drones are
+    where the planner had them relative to each other); "arc": progress is the fraction
+    0..1 of each drone's own path length (every drone at the same fraction of its path, the
+    synchronization that makes straight lines safe, kept along curved paths).
+    """
 
     paths: np.ndarray  # (N, M, 3) smoothed, both ends exact
-    profile: Profile  # progress = iteration index, 0..M-1
+    clock: str
+    profile: Profile  # progress: iteration index 0..M-1, or arc fraction 0..1
     t: np.ndarray  # local keyframe times 0..duration
     positions: np.ndarray  # (N, len(t), 3)
     slowdowns: int  # how many times the clock was slowed to meet the keyframe limits
-    details: dict
+    details: dict  # JSON-ready facts
+    arc_fractions: np.ndarray | None = None  # (N, M) for the "arc" clock
+
+    def sample(self, t_s: np.ndarray) -> np.ndarray:
+        """Positions (N, len(t_s), 3) at local times."""
+        return _sample_clock(self.paths, self.clock, self.profile.at(t_s), self.arc_fractions)
+
+    def fraction(self, t_s: np.ndarray) -> np.ndarray:
+        """Progress 0..1 of the move at local times (for colour blending)."""
+        return self.profile.fraction(t_s)
+
+
+def _arc_fractions(paths: np.ndarray) -> np.ndarray:
+    """(N, M) fraction of each drone's path length reached at each iteration (0 if it stays)."""
+    seg = np.sqrt(np.einsum("ijk,ijk->ij", np.diff(paths, axis=1), np.diff(paths, axis=1)))
+    cum = np.concatenate([np.zeros((len(paths), 1)), np.cumsum(seg, axis=1)], axis=1)
+    total = cum[:, -1:]
+    with np.errstate(invalid="ignore", divide="ignore"):
+        frac = np.where(total > 0, cum / np.where(total > 0, total, 1.0), 0.0)
+    return np.clip(frac, 0.0, 1.0)
+
+
+def sample_arc(paths: np.ndarray, frac: np.ndarray, sigma: np.ndarray) -> np.ndarray:
+    """Positions (N, len(sigma), 3): each drone at fraction sigma of its own path length."""
+    n, m = frac.shape
+    sigma = np.clip(np.asarray(sigma, dtype=np.float64), 0.0, 1.0)
+    if m < 2:
+        return np.repeat(paths[:, :1], len(sigma), axis=1)
+    # one searchsorted over all drones: row i is offset by 2i, so the rows stay sorted
+    offs = 2.0 * np.arange(n)[:, None]
+    flat = (frac + offs).ravel()
+    idx = np.searchsorted(flat, (sigma[None, :] + offs).ravel(), side="right") - 1
+    rows = np.repeat(np.arange(n), len(sigma))
+    local = np.clip(idx - rows * m, 0, m - 2).reshape(n, len(sigma))
+    r = np.arange(n)[:, None]
+    u0, u1 = frac[r, local], frac[r, local + 1]
+    span = u1 - u0
+    w = np.zeros_like(span)
+    np.divide(sigma[None, :] - u0, span, out=w, where=span > 0)
+    w = np.clip(w, 0.0, 1.0)[..., None]
+    return paths[r, local] * (1.0 - w) + paths[r, local + 1] * w
+
+
+def _sample_clock(
+    paths: np.ndarray, clock: str, progress: np.ndarray, frac: np.ndarray | None
+) -> np.ndarray:
+    if clock == "arc":
+        return sample_arc(paths, frac if frac is not None else _arc_fractions(paths), progress)
+    return sample_paths(paths, progress)
+
+
+APF_CLOCKS = ("iteration", "arc")
 
 
 def time_apf_paths(
@@ -240,29 +298,51 @@ def time_apf_paths(
     limits: Limits,
     sample_s: float,
     *,
+    clock: str = "iteration",
     sigma_iterations: float = APF_SMOOTH_ITERATIONS,
     max_slowdowns: int = 40,
 ) -> ApfTiming:
-    """Time APF paths on one shared iteration clock m(t), all drones starting and ending together.
+    """Time APF paths on one shared clock, all drones starting and ending together.
 
-    The rate of m is bounded by the longest horizontal and vertical step any drone takes in
-    one iteration, its acceleration by the longest 3-D step; then the keyframes are read the
-    way the validator reads them and the clock is slowed until corners of the paths stay
-    within ``max_accel_ms2`` too.
+    The clock's rate is bounded by the fastest horizontal and vertical motion it asks of any
+    drone, its acceleration by the longest 3-D motion; then the keyframes are read the way
+    the validator reads them and the clock is slowed until corners of the paths stay within
+    ``max_accel_ms2`` too. ``clock``: "iteration" or "arc" (see ApfTiming).
     """
+    if clock not in APF_CLOCKS:
+        raise ShowgenError(f"unknown APF clock {clock!r}; one of {', '.join(APF_CLOCKS)}")
     sm = smooth_paths(paths, sigma_iterations)
     steps = np.diff(sm, axis=1)
-    m_len = float(sm.shape[1] - 1)
-    h = float(np.hypot(steps[..., 0], steps[..., 1]).max(initial=0.0))
-    v = float(np.abs(steps[..., 2]).max(initial=0.0))
-    full = float(np.sqrt((steps**2).sum(axis=2)).max(initial=0.0))
+    sh = np.hypot(steps[..., 0], steps[..., 1])
+    sv = np.abs(steps[..., 2])
+    s3 = np.sqrt(sh * sh + sv * sv)
     del steps
+    frac = None
+    if clock == "iteration":
+        length = float(sm.shape[1] - 1)
+        h, v, full = (
+            float(sh.max(initial=0.0)),
+            float(sv.max(initial=0.0)),
+            float(s3.max(initial=0.0)),
+        )
+    else:
+        frac = _arc_fractions(sm)
+        total = s3.sum(axis=1)  # (N,) path lengths
+        with np.errstate(invalid="ignore", divide="ignore"):
+            h_share = np.where(s3 > 0, sh / np.where(s3 > 0, s3, 1.0), 0.0).max(axis=1, initial=0.0)
+            v_share = np.where(s3 > 0, sv / np.where(s3 > 0, s3, 1.0), 0.0).max(axis=1, initial=0.0)
+        length = 1.0
+        h = float((total * h_share).max(initial=0.0))
+        v = float((total * v_share).max(initial=0.0))
+        full = float(total.max(initial=0.0))
+    del sh, sv, s3
     k = 1.0 - LIMIT_MARGIN
-    if m_len <= 0 or full <= 0:
+    base = {"smooth_iterations": sigma_iterations, "clock": clock}
+    if length <= 0 or full <= 0:
         prof = fit_profile(0.0, 1.0, 1.0, sample_s)
         t = keyframe_times(prof.duration_s, sample_s)
         pos = np.repeat(sm[:, :1], len(t), axis=1)
-        return ApfTiming(sm, prof, t, pos, 0, {"smooth_iterations": sigma_iterations})
+        return ApfTiming(sm, clock, prof, t, pos, 0, base, frac)
     rate = math.inf
     if h > 0:
         rate = min(rate, k * limits.max_speed_h_ms / h)
@@ -271,9 +351,9 @@ def time_apf_paths(
     accel = k * limits.max_accel_ms2 / full
     slowdowns = 0
     while True:
-        prof = fit_profile(m_len, rate, accel, sample_s)
+        prof = fit_profile(length, rate, accel, sample_s)
         t = keyframe_times(prof.duration_s, sample_s)
-        pos = sample_paths(sm, prof.at(t))
+        pos = _sample_clock(sm, clock, prof.at(t), frac)
         ext = keyframe_extremes(pos, t)
         ratio = max(
             ext["accel_ms2"] / limits.max_accel_ms2,
@@ -288,10 +368,11 @@ def time_apf_paths(
         accel /= slow * slow
         slowdowns += 1
     details = {
-        "smooth_iterations": sigma_iterations,
-        "clock_rate_iter_s": prof.rate,
-        "clock_accel_iter_s2": prof.accel,
+        **base,
+        "clock_rate_per_s": prof.rate,
+        "clock_accel_per_s2": prof.accel,
         "slowdowns": slowdowns,
         "keyframe_max_accel_ms2": ext["accel_ms2"],
+        "limits_met": bool(ratio <= k),
     }
-    return ApfTiming(sm, prof, t, pos, slowdowns, details)
+    return ApfTiming(sm, clock, prof, t, pos, slowdowns, details, frac)

@@ -114,12 +114,14 @@ def _closest_approach(
     """Exact minimum distance and its interval fraction u for pairs moving linearly a + u·d."""
     r0 = a[i] - a[j]
     dr = d[i] - d[j]
-    dd = (dr * dr).sum(axis=1)
-    with np.errstate(invalid="ignore", divide="ignore"):
-        u = np.where(dd > 0.0, -(r0 * dr).sum(axis=1) / dd, 0.0)
-    u = np.clip(u, 0.0, 1.0)
-    closest = r0 + u[:, None] * dr
-    return np.sqrt((closest * closest).sum(axis=1)), u
+    dd = np.einsum("ij,ij->i", dr, dr)
+    rd = np.einsum("ij,ij->i", r0, dr)
+    u = np.zeros_like(dd)
+    np.divide(-rd, dd, out=u, where=dd > 0.0)
+    np.clip(u, 0.0, 1.0, out=u)
+    # |r0 + u dr|² = |r0|² + 2u r0·dr + u²|dr|², never below 0 through rounding
+    d2 = np.einsum("ij,ij->i", r0, r0) + u * (2.0 * rd + u * dd)
+    return np.sqrt(np.maximum(d2, 0.0)), u
 
 
 def separation_pairs(
@@ -151,7 +153,7 @@ def separation_pairs(
         a = np.asarray(p[:, k], dtype=np.float64)
         b = np.asarray(p[:, k + 1], dtype=np.float64)
         d = b - a
-        step2 = (d * d).sum(axis=1)
+        step2 = np.einsum("ij,ij->i", d, d)
         stationary = not step2.any()
         same_seg = seg_of_interval is None or k == 0 or seg_of_interval[k] == seg_of_interval[k - 1]
         # A standstill repeats the previous interval's end state, already checked at u = 1.
@@ -305,7 +307,7 @@ def validate(traj: Trajectories, limits: Limits, *, at_rest: bool = True) -> Val
             del v
             if vx.shape[1] >= 2:
                 acc = np.diff(vx, axis=1) / (0.5 * (dts[:-1] + dts[1:]))[None, :, None]
-                am = np.sqrt((acc * acc).sum(axis=2))
+                am = np.sqrt(np.einsum("ijk,ijk->ij", acc, acc))
                 _track(worst, per_drone, "accel", am, limits.max_accel_ms2, ids, tk)
             del vx
         _track(worst, per_drone, "ceiling", z, ceiling, ids, t)

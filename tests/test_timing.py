@@ -155,3 +155,24 @@ def test_keyframe_times_even_and_inclusive() -> None:
     assert t[0] == 0.0 and t[-1] == pytest.approx(3.2)
     assert np.diff(t).max() <= 0.5 + 1e-12
     assert len(t) == math.ceil(3.2 / 0.5) + 1
+
+
+def test_arc_clock_puts_every_drone_at_the_same_fraction_of_its_path() -> None:
+    paths = jittery_paths(3)
+    tm = timing.time_apf_paths(paths, LIMITS, 0.5, clock="arc")
+    assert tm.clock == "arc"
+    np.testing.assert_array_equal(tm.positions[:, 0], paths[:, 0])
+    np.testing.assert_allclose(tm.positions[:, -1], paths[:, -1], atol=1e-9)
+    ext = timing.keyframe_extremes(tm.positions, tm.t)
+    assert ext["accel_ms2"] <= LIMITS.max_accel_ms2
+    assert ext["speed_h_ms"] <= LIMITS.max_speed_h_ms
+    # a drone's path length travelled so far, over its whole length, is the clock's fraction
+    sm = tm.paths
+    total = np.linalg.norm(np.diff(sm, axis=1), axis=2).sum(axis=1)
+    k = len(tm.t) // 3
+    sigma = tm.profile.at(tm.t[k])
+    dense = timing.sample_arc(sm, timing._arc_fractions(sm), np.linspace(0, sigma, 4000))
+    travelled = np.linalg.norm(np.diff(dense, axis=1), axis=2).sum(axis=1)
+    np.testing.assert_allclose(travelled / total, sigma, atol=2e-3)
+    with pytest.raises(Exception, match="clock"):
+        timing.time_apf_paths(paths, LIMITS, 0.5, clock="wall")
