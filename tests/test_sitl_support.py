@@ -36,7 +36,9 @@ class Ground:
         compid: int = 190,
         signing_key: bytes | None = None,
         sign: bool = True,
+        timeout_s: float = 1.5,
     ) -> None:
+        self.timeout_s = timeout_s  # the spec's default timeout; tests may shorten it
         self.sock = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
         self.sock.bind(("127.0.0.1", port))
         self.port = self.sock.getsockname()[1]
@@ -121,11 +123,13 @@ class Ground:
         items: Sequence[Any],
         mission_type: int = 0,
         sysid: int = 1,
-        timeout_s: float = 1.5,
+        timeout_s: float | None = None,
         item_timeout_s: float = 0.25,
         retries: int = 5,
+        request_wait_s: float = 1.2,
     ) -> tuple[int | None, list[str]]:
         """Upload MISSION_ITEM_INT messages; (final MISSION_ACK type or None, event log)."""
+        timeout_s = self.timeout_s if timeout_s is None else timeout_s
         events: list[str] = []
         count = self.mav.mission_count_encode(sysid, 1, len(items), mission_type)
         tries = 0
@@ -134,7 +138,7 @@ class Ground:
         last_item: Any = None
         while True:
             # the vehicle drives the upload and re-requests after 1 s (ArduPilot)
-            wait = timeout_s if expected_first else max(item_timeout_s, 1.2)
+            wait = timeout_s if expected_first else max(item_timeout_s, request_wait_s)
             m = self.wait(
                 ("MISSION_REQUEST_INT", "MISSION_REQUEST", "MISSION_ACK"),
                 wait,
@@ -169,11 +173,12 @@ class Ground:
         self,
         mission_type: int = 0,
         sysid: int = 1,
-        timeout_s: float = 1.5,
+        timeout_s: float | None = None,
         item_timeout_s: float = 0.25,
         retries: int = 5,
     ) -> tuple[list[Any] | None, list[str]]:
         """Download; (MISSION_ITEM_INT messages or None on failure, event log)."""
+        timeout_s = self.timeout_s if timeout_s is None else timeout_s
         events: list[str] = []
         count_msg = None
         for _ in range(retries + 1):
