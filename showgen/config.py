@@ -107,6 +107,7 @@ class Apf:
     seed: int
     schedule: str = "fixed"  # "fixed" (constant step, shrinking near goal) | "paper" (l·decay^k)
     path_tolerance_m: float | None = None  # path thinning tolerance; None = 5% of min separation
+    keep_apart_m: float | None = None  # step limiter distance; None = 1.1 x min separation, 0 off
 
 
 @dataclass(frozen=True)
@@ -530,10 +531,12 @@ def _choreography(root: _Node) -> Choreography:
             "seed",
             "schedule",
             "path_tolerance_m",
+            "keep_apart_m",
         },
     )
     step = a.number("step_m", 0.5, gt=0.0)
     path_tol = a.child("path_tolerance_m").value
+    keep_apart = a.child("keep_apart_m").value
     max_it = a.child("max_iterations").value
     return Choreography(
         objective=c.choice("objective", ("squared", "distance", "bottleneck"), "squared"),
@@ -555,6 +558,7 @@ def _choreography(root: _Node) -> Choreography:
             path_tolerance_m=None
             if path_tol is None
             else a.number("path_tolerance_m", gt=0.0),
+            keep_apart_m=None if keep_apart is None else a.number("keep_apart_m", ge=0.0),
         ),
         sample_s=c.number("sample_s", 0.5, gt=0.0, le=10.0),
     )
