@@ -94,9 +94,9 @@ class _Move:
     name: str
     kind: str  # segment kind: "takeoff" | "transition" | "landing"
     duration_s: float
-    keyframe_t: np.ndarray  # local keyframe times
-    sample: Callable[[np.ndarray], np.ndarray]  # local times -> (N, k, 3)
-    progress: Callable[[np.ndarray], np.ndarray]  # local times -> (k,) 0..1 (colour blend)
+    keyframe_t: np.ndarray  # local keyframe times (k,)
+    keyframes: Callable[[], np.ndarray]  # -> positions (N, k, 3) at keyframe_t
+    progress: np.ndarray  # (k,) 0..1 at keyframe_t, for the colour blend
     start: np.ndarray
     goal: np.ndarray
     planner: str
@@ -108,13 +108,14 @@ def _straight_move(
 ) -> _Move:
     prof = timing.straight_profile(start, goal, limits, sample_s)
     _, _, facts = timing.straight_rate_bounds(start, goal, limits)
+    kt = timing.keyframe_times(prof.duration_s, sample_s)
     return _Move(
         name=name,
         kind=kind,
         duration_s=prof.duration_s,
-        keyframe_t=timing.keyframe_times(prof.duration_s, sample_s),
-        sample=lambda tt: timing.sample_straight(start, goal, prof.fraction(tt)),
-        progress=prof.fraction,
+        keyframe_t=kt,
+        keyframes=lambda: timing.sample_straight(start, goal, prof.fraction(kt)),
+        progress=prof.fraction(kt),
         start=start,
         goal=goal,
         planner="straight",
@@ -169,13 +170,15 @@ def _apf_move(
 ) -> _Move:
     tm = timing.time_apf_paths(paths, show.limits, show.choreography.sample_s, clock=clock)
     what = "iteration index m(t)" if clock == "iteration" else "path-length fraction σ(t)"
+    # Keep only the keyframes (what the show is made of), not the full iteration history.
+    positions = tm.positions
     return _Move(
         name=name,
         kind="transition",
         duration_s=tm.profile.duration_s,
         keyframe_t=tm.t,
-        sample=tm.sample,
-        progress=tm.fraction,
+        keyframes=lambda: positions,
+        progress=tm.fraction(tm.t),
         start=start,
         goal=goal,
         planner="apf",
@@ -204,7 +207,7 @@ def _best_apf(
 def _move_check(move: _Move, limits: Limits) -> tuple[ValidationResult, np.ndarray]:
     """Validate one move alone (it starts and ends at rest between holds)."""
     t = move.keyframe_t
-    pos = move.sample(t)
+    pos = move.keyframes()
     traj = Trajectories(
         t=t,
         positions=pos,
@@ -455,8 +458,8 @@ def _assemble(
         t_all[k0 : k1 + 1] = t0 + tl
         if idx >= 0:
             move, _, c_from, c_to, _ = plan[idx]
-            pos[:, k0 : k1 + 1] = move.sample(tl)
-            f = np.clip(move.progress(tl), 0.0, 1.0)[None, :, None]
+            pos[:, k0 : k1 + 1] = move.keyframes()
+            f = np.clip(move.progress, 0.0, 1.0)[None, :, None]
             blend = (1.0 - f) * c_from[:, None, :].astype(np.float64) + f * c_to[:, None, :]
             col[:, k0 : k1 + 1] = np.rint(blend).astype(np.uint8)
         else:
