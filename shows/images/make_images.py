@@ -162,50 +162,52 @@ def draw_dragon() -> np.ndarray:
 
     # the head, facing left at the neck's start
     hx, hy = c[0]
-    head = np.array(
+    skull = np.array(
         [
-            [hx + 30, hy - 60],
-            [hx - 60, hy - 70],
-            [hx - 150, hy - 40],
-            [hx - 175, hy - 10],
-            [hx - 110, hy - 5],
-            [hx - 170, hy + 30],
-            [hx - 140, hy + 55],
-            [hx - 40, hy + 50],
-            [hx + 30, hy + 45],
+            [hx + 30, hy - 70],
+            [hx - 70, hy - 82],
+            [hx - 165, hy - 52],
+            [hx - 205, hy - 22],
+            [hx - 120, hy - 8],
+            [hx + 30, hy - 6],
         ]
     )
-    # mane
-    for k in range(7):
-        a = -1.9 + k * 0.45
-        root = np.array([hx + 10, hy])
-        tip = root + 110 * np.array([math.cos(a) * 0.6 + 0.6, math.sin(a)])
-        side = root + 40 * np.array([math.cos(a + 0.5), math.sin(a + 0.5)])
-        cv2.fillPoly(img, [pts(np.array([root, tip, side]))], ORANGE, cv2.LINE_AA)
-    cv2.fillPoly(img, [pts(head)], GREEN, cv2.LINE_AA)
-    cv2.polylines(img, [pts(head[[3, 4, 5]])], False, (0, 0, 0), 6, cv2.LINE_AA)  # open jaw
-    # teeth
+    jaw = np.array(
+        [
+            [hx + 30, hy + 6],
+            [hx - 110, hy + 14],
+            [hx - 190, hy + 48],
+            [hx - 150, hy + 70],
+            [hx - 40, hy + 58],
+            [hx + 30, hy + 52],
+        ]
+    )
+    # mane: four flames behind the head
     for k in range(4):
-        x0 = hx - 160 + k * 28
-        cv2.line(img, (int(x0), int(hy - 8)), (int(x0 + 8), int(hy + 12)), WHITE, 3)
+        a = -1.5 + k * 0.75
+        root = np.array([hx + 15, hy])
+        tip = root + 120 * np.array([math.cos(a) * 0.5 + 0.7, math.sin(a)])
+        side = root + 50 * np.array([math.cos(a + 0.6), math.sin(a + 0.6)])
+        cv2.fillPoly(img, [pts(np.array([root, tip, side]))], ORANGE, cv2.LINE_AA)
+    cv2.fillPoly(img, [pts(skull)], GREEN, cv2.LINE_AA)
+    cv2.fillPoly(img, [pts(jaw)], GREEN, cv2.LINE_AA)
     # horns
-    for dx, length in ((0, 150), (35, 120)):
+    for dx, length in ((0, 150), (45, 120)):
         horn = np.array(
-            [[hx - 40 + dx, hy - 65], [hx + dx, hy - 130], [hx + 40 + dx, hy - 60 - length]]
+            [[hx - 40 + dx, hy - 75], [hx + dx, hy - 135], [hx + 40 + dx, hy - 65 - length]]
         )
-        cv2.polylines(img, [pts(horn)], False, GOLD, 10, cv2.LINE_AA)
-    # eye and nostril
-    cv2.circle(img, (int(hx - 70), int(hy - 38)), 14, WHITE, -1, cv2.LINE_AA)
-    cv2.circle(img, (int(hx - 70), int(hy - 38)), 6, (0, 0, 0), -1, cv2.LINE_AA)
-    cv2.circle(img, (int(hx - 155), int(hy - 30)), 5, (0, 0, 0), -1, cv2.LINE_AA)
+        cv2.polylines(img, [pts(horn)], False, GOLD, 8, cv2.LINE_AA)
+    # eye: a white ring round a red pupil
+    cv2.circle(img, (int(hx - 75), int(hy - 42)), 20, WHITE, 4, cv2.LINE_AA)
+    cv2.circle(img, (int(hx - 75), int(hy - 42)), 6, RED, -1, cv2.LINE_AA)
     # whiskers, trailing back over the neck
     for sign in (-1, 1):
         s_ = np.linspace(0, 1, 60)
-        wx = hx - 150 + 260 * s_
-        wy = hy + 40 + sign * 14 + 60 * s_**2 + sign * 18 * np.sin(7 * s_)
+        wx = hx - 160 + 270 * s_
+        wy = hy + 75 + sign * 16 + 50 * s_**2 + sign * 18 * np.sin(7 * s_)
         cv2.polylines(img, [pts(np.stack([wx, wy], 1))], False, GOLD, 4, cv2.LINE_AA)
     # fire breath: flame tongues from the open jaw down towards the pearl
-    mouth = np.array([hx - 178, hy + 12])
+    mouth = np.array([hx - 200, hy + 12])
     for k, col in enumerate((RED, ORANGE, GOLD, ORANGE, RED)):
         s_ = np.linspace(0, 1, 50)
         spread = (k - 2) * 40
@@ -264,37 +266,75 @@ def _text_on_circle(
         np.maximum(region, tile[: region.shape[0], : region.shape[1]], out=region)
 
 
+def _arc(cx: float, cy: float, rx: float, ry: float, a0: float, a1: float) -> list:
+    """Points of an elliptic arc in the unit letter box (y up), angles in degrees."""
+    a = np.radians(np.linspace(a0, a1, 40))
+    return list(zip(cx + rx * np.cos(a), cy + ry * np.sin(a), strict=True))
+
+
+# Single-stroke glyphs in a unit box (x right, y up): a list of polylines each. OpenCV's
+# own putText fills its glyphs; a drone letter wants one line of drones per stroke.
+GLYPHS: dict[str, list[list[tuple[float, float]]]] = {
+    "U": [[(0, 1), (0, 0.32)] + _arc(0.5, 0.32, 0.5, 0.32, 180, 360) + [(1, 1)]],
+    "E": [[(1, 1), (0, 1), (0, 0), (1, 0)], [(0, 0.52), (0.78, 0.52)]],
+    "S": [
+        _arc(0.5, 0.76, 0.46, 0.24, 20, 90)
+        + _arc(0.5, 0.76, 0.46, 0.24, 90, 270)
+        + _arc(0.5, 0.26, 0.5, 0.26, 90, -90)
+        + _arc(0.5, 0.26, 0.5, 0.26, -90, -200)
+    ],
+    "T": [[(0, 1), (1, 1)], [(0.5, 1), (0.5, 0)]],
+    "C": [_arc(0.56, 0.5, 0.56, 0.5, 40, 320)],
+    "1": [[(0.2, 0.78), (0.55, 1), (0.55, 0)], [(0.2, 0), (0.9, 0)]],
+    "9": [_arc(0.5, 0.68, 0.42, 0.32, 0, 360), _arc(-0.1, 0.68, 1.02, 0.68, 0, -80)],
+    "5": [[(0.92, 1), (0.18, 1), (0.12, 0.56)] + _arc(0.48, 0.32, 0.44, 0.32, 135, -160)],
+    "6": [_arc(0.5, 0.3, 0.42, 0.3, 0, 360), _arc(1.1, 0.3, 1.02, 0.7, 180, 90)],
+}
+
+
+def draw_text(
+    img: np.ndarray,
+    text: str,
+    x0: float,
+    y_base: float,
+    height: float,
+    width: float,
+    gap: float,
+    color: tuple[int, int, int],
+    thickness: int,
+) -> None:
+    """Single-stroke capitals and digits, lower-left of the first glyph at (x0, y_base) px."""
+    for k, ch in enumerate(text):
+        left = x0 + k * (width + gap)
+        for stroke in GLYPHS[ch]:
+            xy = np.array([[left + u * width, y_base - v * height] for u, v in stroke])
+            cv2.polylines(img, [pts(xy)], False, color, thickness, cv2.LINE_AA)
+
+
 def draw_uestc() -> np.ndarray:
+    """A round seal: double ring, a braided band, an atom emblem, UESTC and 1956.
+
+    Drawn for drones: lines at least 3 m apart, letters 18 m tall in single strokes (text
+    round the ring at drone spacing would not read, so the band carries a braid instead).
+    """
     img = np.zeros((SIZE, SIZE, 3), np.uint8)
-    c = (SIZE // 2, SIZE // 2)
-    cv2.circle(img, c, 480, BLUE, 5, cv2.LINE_AA)
-    cv2.circle(img, c, 455, BLUE, 5, cv2.LINE_AA)
-    cv2.circle(img, c, 345, BLUE, 5, cv2.LINE_AA)
-    cv2.circle(img, c, 322, LIGHT_BLUE, 3, cv2.LINE_AA)
-    _text_on_circle(img, "UNIVERSITY OF ELECTRONIC SCIENCE", c, 400, 180, 180, GOLD, 1.9, 4)
-    _text_on_circle(img, "AND TECHNOLOGY OF CHINA", c, 400, 160, -140, GOLD, 1.9, 4, inward=True)
-    for a in (170, 10):  # stars between the two lines of text
-        x = int(c[0] + 400 * math.cos(math.radians(a)))
-        y = int(c[1] + 400 * math.sin(math.radians(a)))
-        star = [
-            (
-                x + 22 * math.cos(math.radians(-90 + 144 * k)),
-                y + 22 * math.sin(math.radians(-90 + 144 * k)),
-            )
-            for k in range(5)
-        ]
-        cv2.polylines(img, [pts(np.array(star))], True, RED, 4, cv2.LINE_AA)
+    c = np.array([SIZE / 2, SIZE / 2])
+    for r in (482, 452, 322):
+        cv2.circle(img, tuple(pts(c).ravel()), r, BLUE, 5, cv2.LINE_AA)
+    # the braid: two waves in antiphase round the band between the rings
+    th = np.linspace(0, 2 * math.pi, 1500)
+    for phase, color in ((0.0, GOLD), (math.pi, LIGHT_BLUE)):
+        r = 387 + 38 * np.sin(20 * th + phase)
+        ring = np.stack([c[0] + r * np.cos(th), c[1] + r * np.sin(th)], axis=1)
+        cv2.polylines(img, [pts(ring)], True, color, 4, cv2.LINE_AA)
     # the emblem: electron orbits round a nucleus, above the name
-    e = (c[0], c[1] - 140)
+    e = (int(c[0]), int(c[1] - 195))
     for a in (0, 60, 120):
-        cv2.ellipse(img, e, (150, 48), a, 0, 360, LIGHT_BLUE, 4, cv2.LINE_AA)
-    cv2.circle(img, e, 22, RED, -1, cv2.LINE_AA)
-    # UESTC in bold capitals
-    font = cv2.FONT_HERSHEY_TRIPLEX
-    (tw, th), _ = cv2.getTextSize("UESTC", font, 4.6, 22)
-    cv2.putText(img, "UESTC", (c[0] - tw // 2, c[1] + 110), font, 4.6, GOLD, 22, cv2.LINE_AA)
-    (tw, th), _ = cv2.getTextSize("1956", font, 2.2, 8)
-    cv2.putText(img, "1956", (c[0] - tw // 2, c[1] + 230), font, 2.2, RED, 8, cv2.LINE_AA)
+        cv2.ellipse(img, e, (122, 40), a, 0, 360, LIGHT_BLUE, 4, cv2.LINE_AA)
+    cv2.circle(img, e, 18, RED, -1, cv2.LINE_AA)
+    # UESTC, 18 m tall, and 1956 (11 m) under it
+    draw_text(img, "UESTC", c[0] - 287, c[1] + 110, 150, 86, 36, GOLD, 6)
+    draw_text(img, "1956", c[0] - 158, c[1] + 255, 95, 58, 28, RED, 5)
     return img
 
 
