@@ -170,3 +170,25 @@ def write_fleet(path: Path, networks: list[tuple[int, str, list[int]]]) -> Path:
         lines += [f"  - network: {net}", f'    connection: "{conn}"', f"    sysids: {sysids}"]
     atomic_write_text(path, "\n".join(lines) + "\n")
     return path
+
+
+def free_port_block(k: int) -> int:
+    """A base port b with b..b+k-1 all free on 127.0.0.1 a moment ago (one per network)."""
+    import random
+
+    rng = random.Random()
+    for _ in range(200):
+        base = rng.randrange(20000, 60000 - k)
+        socks = []
+        try:
+            for p in range(base, base + k):
+                s = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+                socks.append(s)
+                s.bind(("127.0.0.1", p))
+        except OSError:
+            continue
+        finally:
+            for s in socks:
+                s.close()
+        return base
+    raise RuntimeError(f"no block of {k} free UDP ports found")

@@ -11,6 +11,7 @@ https://mavlink.io/en/services/mission.html ("Timeouts and Retries": 1500 ms def
 from __future__ import annotations
 
 import asyncio
+import math
 import socket
 from collections import deque
 from dataclasses import dataclass, field
@@ -53,20 +54,34 @@ _SOCKET_BUFFER_BYTES = 4 * 1024 * 1024  # bursts from hundreds of vehicles must 
 class RetryPolicy:
     """Timeouts and retries of the mission protocol (defaults: the MAVLink devguide's).
 
+    ``retries`` is the devguide's 5 on a clean link. On a lossy one (the loss measured from
+    the gaps in the vehicle's MAVLink packet sequence numbers) a step gets as many retries as
+    make its failure less likely than ``step_failure`` (at most ``max_retries``): 30 % loss
+    each way needs about 20, and 5 would fail one step in 55. A vehicle that answers nothing
+    on a clean link still fails after 5.
     ``restarts``: after a step used up its retries, the whole transfer starts again (keeping
-    what a download already holds) — only if the failed attempt made progress, so a lossy link
-    finishes while a vehicle that never answers fails in bounded time.
+    what a download already holds) — only if the failed attempt made progress.
     """
 
     timeout_s: float = 1.5
     item_timeout_s: float = 0.25
     retries: int = 5
     restarts: int = 8
+    step_failure: float = 1e-6
+    max_retries: int = 30
 
-    @property
-    def stall_s(self) -> float:
+    def retries_at(self, loss: float) -> int:
+        """Retries of one step when a fraction ``loss`` of datagrams is lost each way."""
+        loss = min(max(loss, 0.0), 0.95)
+        p_try = 1.0 - (1.0 - loss) ** 2  # the request or its answer is lost
+        if p_try <= 0.0:
+            return self.retries
+        tries = math.ceil(math.log(self.step_failure) / math.log(p_try))
+        return max(self.retries, min(self.max_retries, tries - 1))
+
+    def stall_s(self, loss: float = 0.0) -> float:
         """How long a transfer may go without progress before it is abandoned."""
-        return self.timeout_s * (self.retries + 1)
+        return self.timeout_s * (self.retries_at(loss) + 1)
 
 
 class TransferFailed(Exception):
@@ -148,6 +163,32 @@ class Vehicle:
         self.heard = asyncio.Event()
         self.inbox: Inbox | None = None
         self.stats = TransferStats()
+        self._last_seq: dict[int, int] = {}  # per source component
+        self.rx_packets = 0
+        self.rx_lost = 0  # packets missing from the vehicle's sequence numbers
+
+    def link_loss(self) -> float:
+        """The fraction of this vehicle's packets that did not reach us (0 until we have a
+        dozen samples); the link is taken to lose as much the other way."""
+        total = self.rx_packets + self.rx_lost
+        return self.rx_lost / total if self.rx_packets >= 12 else 0.0
+
+    def retries(self, policy: RetryPolicy) -> int:
+        return policy.retries_at(self.link_loss())
+
+    def stall_s(self, policy: RetryPolicy) -> float:
+        return policy.stall_s(self.link_loss())
+
+    def _count_sequence(self, msg: Any) -> None:
+        comp = msg.get_srcComponent()
+        seq = msg.get_seq()
+        last = self._last_seq.get(comp)
+        self._last_seq[comp] = seq
+        self.rx_packets += 1
+        if last is not None:
+            gap = (seq - last - 1) % 256
+            if gap < 128:  # a bigger jump is a reboot or a reordering, not loss
+                self.rx_lost += gap
 
     @property
     def armed(self) -> bool:
@@ -157,6 +198,7 @@ class Vehicle:
     # ---- routing -------------------------------------------------------------------------
 
     def on_message(self, msg: Any, mtype: str) -> None:
+        self._count_sequence(msg)
         if mtype == "HEARTBEAT":
             # The autopilot's heartbeat names the component to talk to; a GCS or a companion
             # computer sharing the system id does not.
@@ -232,8 +274,9 @@ class Vehicle:
         self.send(count_msg)
         highest = -1  # highest seq requested in this attempt
         last_sent: int | None = None
-        tries = 0
-        stall_at = loop.time() + policy.stall_s
+        tries = 0  # re-sends since the last progress
+        nacked = False  # the vehicle NACKed our re-send: it has the item, wait for its request
+        stall_at = loop.time() + self.stall_s(policy)
 
         def fail(kind_: str, step: str, message: str, result: str | None = None) -> TransferFailed:
             exc = TransferFailed(kind_, step, message, result)
@@ -248,36 +291,36 @@ class Vehicle:
                     raise fail(
                         "timeout",
                         "MISSION_COUNT",
-                        f"{kind} upload: no MISSION_REQUEST after MISSION_COUNT",
+                        f"{kind} upload: no answer to MISSION_COUNT "
+                        f"(sent {tries + 1} times in {self.stall_s(policy):.1f} s)",
                     )
                 raise fail(
                     "timeout",
-                    f"item {highest}",
-                    f"{kind} upload stalled: no progress past item {highest} of {count} "
-                    f"for {policy.stall_s:.1f} s",
+                    f"item {highest + 1}",
+                    f"{kind} upload: no request for item {highest + 1} of {count} after "
+                    f"item {last_sent} for {self.stall_s(policy):.1f} s (re-sent it {tries} times)",
                 )
-            msg = await inbox.get(min(policy.timeout_s, stall_at - now))
+            # After an item, the devguide's item timeout (250 ms): re-sending it soon gets a
+            # lost item through without waiting for the vehicle's own re-request (ArduPilot:
+            # 1 s). Once the fast re-sends are used up, or the vehicle NACKed one (it has the
+            # item and will ask for the next), wait the default timeout between re-sends.
+            fast = last_sent is not None and not nacked and tries < self.retries(policy)
+            wait = policy.item_timeout_s if fast else policy.timeout_s
+            msg = await inbox.get(min(wait, stall_at - now))
             if msg is None:
-                if loop.time() >= stall_at and tries < policy.retries:
+                if loop.time() >= stall_at:
                     continue  # the stall check above reports it
-                if tries >= policy.retries:
-                    if last_sent is None:
-                        raise fail(
-                            "timeout",
-                            "MISSION_COUNT",
-                            f"{kind} upload: no answer to MISSION_COUNT "
-                            f"(sent {tries + 1} times, {policy.timeout_s:g} s apart)",
-                        )
-                    if highest == count - 1:
-                        self.stats.acked = False
-                        self.stats.notes.append(f"no MISSION_ACK after the last {kind} item")
-                        return
+                if last_sent is None and tries >= self.retries(policy):
                     raise fail(
                         "timeout",
-                        f"item {highest + 1}",
-                        f"{kind} upload: no request for item {highest + 1} of {count} after "
-                        f"item {last_sent} (re-sent {tries} times)",
+                        "MISSION_COUNT",
+                        f"{kind} upload: no answer to MISSION_COUNT "
+                        f"(sent {tries + 1} times, {policy.timeout_s:g} s apart)",
                     )
+                if highest == count - 1 and tries >= self.retries(policy):
+                    self.stats.acked = False
+                    self.stats.notes.append(f"no MISSION_ACK after the last {kind} item")
+                    return
                 tries += 1
                 self.stats.retries += 1
                 if last_sent is None:
@@ -292,10 +335,11 @@ class Vehicle:
                 seq = msg.seq
                 if not 0 <= seq < count:
                     continue  # stale, from another transfer; the stall check bounds a loop of them
+                nacked = False
                 if seq > highest:
                     highest = seq
                     tries = 0
-                    stall_at = loop.time() + policy.stall_s
+                    stall_at = loop.time() + self.stall_s(policy)
                 elif seq == last_sent:
                     self.stats.rerequests += 1
                 if last_sent is None:
@@ -322,6 +366,7 @@ class Vehicle:
                     # ArduPilot's answer to an item it did not request (our re-send crossed
                     # its next request): recoverable, the vehicle requests again.
                     self.stats.invalid_sequence += 1
+                    nacked = True
                     continue
                 name = mission_result_name(result)
                 if result == mavlink.MAV_MISSION_ERROR and highest == count - 1 and tries > 0:
@@ -378,11 +423,13 @@ class Vehicle:
         ts, tc = self._target()
         kind = MISSION_TYPE_NAMES.get(mission_type, str(mission_type))
         request = mavlink.MAVLink_mission_request_list_message(ts, tc, mission_type)
-        for attempt in range(policy.retries + 1):
+        loop = asyncio.get_running_loop()
+        attempt = 0
+        while attempt <= self.retries(policy):
             if attempt:
                 self.stats.retries += 1
+            attempt += 1
             self.send(request)
-            loop = asyncio.get_running_loop()
             until = loop.time() + policy.timeout_s
             while (left := until - loop.time()) > 0:
                 msg = await self.inbox.get(left)
@@ -408,7 +455,7 @@ class Vehicle:
             "timeout",
             "read-back MISSION_REQUEST_LIST",
             f"{kind} read-back: no MISSION_COUNT in answer to MISSION_REQUEST_LIST "
-            f"(sent {policy.retries + 1} times)",
+            f"(sent {attempt} times)",
         )
 
     async def _request_items(
@@ -423,9 +470,11 @@ class Vehicle:
                 continue
             request = mavlink.MAVLink_mission_request_int_message(ts, tc, seq, mission_type)
             got = False
-            for attempt in range(policy.retries + 1):
+            attempt = 0
+            while attempt <= self.retries(policy):
                 if attempt:
                     self.stats.retries += 1
+                attempt += 1
                 self.send(request)
                 until = loop.time() + policy.item_timeout_s
                 while (left := until - loop.time()) > 0:
@@ -458,8 +507,7 @@ class Vehicle:
                 raise TransferFailed(
                     "timeout",
                     f"read-back item {seq}",
-                    f"{kind} read-back: no item {seq} of {count} "
-                    f"(requested {policy.retries + 1} times)",
+                    f"{kind} read-back: no item {seq} of {count} (requested {attempt} times)",
                 )
 
 
