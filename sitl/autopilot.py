@@ -6,11 +6,14 @@ vehicle must send (MISSION_CURRENT, MISSION_ITEM_REACHED, STATUSTEXT) in ``outbo
 
 Mission semantics (ArduCopter 4.x):
 - seq 0 is home and is never flown; AUTO starts at the current item (1 after an upload).
-- a NAV command starts, then every DO command after it up to the next NAV command runs at
-  once (DO_CHANGE_SPEED: p1 0/1 horizontal, 2 climb, 3 descent, p2 m/s; -1 = no change).
+- the DO commands between two NAV commands run when the first completes, right before the
+  second starts (AP_Mission::advance_current_nav_cmd); DO_CHANGE_SPEED: p1 0/1 horizontal,
+  2 climb, 3 descent, p2 m/s (-1 = no change); a leg in flight takes the new speed at once.
 - NAV_WAYPOINT: fly there, then hold int(p1) whole seconds; MISSION_ITEM_REACHED when the
   hold ends. A waypoint with no hold followed by another waypoint is flown through (a
-  "fast waypoint") at the speed the turn allows. p2 > 0 is the acceptance radius (else
+  "fast waypoint"): at each corner of such a run the speed is at most min(speeds) x the
+  cosine of the turn, and it brakes in time to stop at the run's end. p2 > 0 is the
+  acceptance radius (else
   ``wp_radius_m``); it matters when wind pushes the vehicle off its path.
 - NAV_DELAY: p1 > 0 waits p1 seconds; otherwise waits until the UTC time of day p2:p3:p4
   (hh:mm:ss, -1 = any), as AP_RTC::get_time_utc computes it.
@@ -444,22 +447,14 @@ class Autopilot:
                 seq = self._jump(seq, item)
                 continue
             if item.command >= _NAV_LAST:
-                # a DO item reached as the next command runs at once
+                # the DO items between two NAV items run when the first completes, right
+                # before the second starts (AP_Mission::advance_current_nav_cmd)
                 self._do(t, seq, item)
                 seq += 1
                 continue
             break
         self._set_current(seq)
         self._start_nav(t, seq, items[seq])
-        # the DO commands up to the next NAV command run now
-        j = seq + 1
-        while j < len(items) and items[j].command >= _NAV_LAST:
-            if items[j].command == _CMD.MAV_CMD_DO_JUMP:
-                break
-            self._do(t, j, items[j])
-            j += 1
-        if self.step is not None:
-            self.step.data["next"] = j
 
     def _jump(self, seq: int, item: Item) -> int:
         target, repeat = int(item.param1), int(item.param2)
@@ -525,16 +520,14 @@ class Autopilot:
             target = self.target_of(item, pos)
             hold = max(0, int(item.param1)) if cmd != _CMD.MAV_CMD_NAV_LOITER_UNLIM else -1
             radius = item.param2 if (cmd == _CMD.MAV_CMD_NAV_WAYPOINT and item.param2 > 0) else None
-            v_end = 0.0
-            if cmd == _CMD.MAV_CMD_NAV_WAYPOINT and hold == 0:
-                nxt = self._next_nav(seq)
-                if nxt is not None and nxt.command == _CMD.MAV_CMD_NAV_WAYPOINT:
-                    v_end = self._pass_speed(pos, target, self.target_of(nxt, target))
+            v_end = (
+                self._run_end_speed(seq, pos, target) if cmd == _CMD.MAV_CMD_NAV_WAYPOINT else 0.0
+            )
             speed = float(np.linalg.norm(vel))
             v0 = 0.0
             delta = target - pos
-            if speed > 1e-6 and np.linalg.norm(delta) > 1e-6:
-                v0 = max(0.0, float(np.dot(vel, delta / np.linalg.norm(delta))))
+            if speed > 1e-6 and float(np.dot(vel, delta)) > 0:
+                v0 = speed  # through a corner: its speed already paid for the turn
             leg = Leg(pos, target, t, self.limits, v0=v0, v_end=v_end)
             self.motion = leg
             self.step = _Step(
@@ -570,25 +563,54 @@ class Autopilot:
             # a NAV command this model does not fly: skip it
             self.step = _Step(seq, "hold", t)
 
-    def _next_nav(self, seq: int) -> Item | None:
-        items = self._mission()
-        for j in range(seq + 1, len(items)):
-            if items[j].command < _NAV_LAST:
-                return items[j]
-            if items[j].command == _CMD.MAV_CMD_DO_JUMP:
-                return None
-        return None
+    def _run_after(self, seq: int) -> list[Item]:
+        """The waypoints flown through after waypoint ``seq`` (its run), in order.
 
-    def _pass_speed(self, a: np.ndarray, b: np.ndarray, c: np.ndarray) -> float:
-        d1, d2 = b - a, c - b
-        n1, n2 = np.linalg.norm(d1), np.linalg.norm(d2)
-        if n1 < 1e-6 or n2 < 1e-6:
+        A waypoint with no hold followed (past DO items) by another waypoint is flown
+        through; the run ends at a waypoint with a hold or before any other NAV item."""
+        items = self._mission()
+        run: list[Item] = []
+        cur = items[seq]
+        j = seq + 1
+        while cur.command == _CMD.MAV_CMD_NAV_WAYPOINT and int(cur.param1) <= 0:
+            while j < len(items) and items[j].command >= _NAV_LAST:
+                if items[j].command == _CMD.MAV_CMD_DO_JUMP:
+                    return run
+                j += 1
+            if j >= len(items) or items[j].command != _CMD.MAV_CMD_NAV_WAYPOINT:
+                return run
+            cur = items[j]
+            run.append(cur)
+            j += 1
+        return run
+
+    def _run_end_speed(self, seq: int, pos: np.ndarray, target: np.ndarray) -> float:
+        """Speed at waypoint ``seq``: limited by each corner of its run (the turn's cosine)
+        and by braking in time to stop at the run's end (a backward pass over the run)."""
+        run = self._run_after(seq)
+        if not run:
             return 0.0
-        u1, u2 = d1 / n1, d2 / n2
-        cos = float(np.dot(u1, u2))
-        v1, _ = self.limits.along(u1)
-        v2, _ = self.limits.along(u2)
-        return max(0.0, min(v1, v2) * cos)
+        points = [pos, target]
+        for it in run:
+            points.append(self.target_of(it, points[-1]))
+        legs = [points[k + 1] - points[k] for k in range(len(points) - 1)]
+        cap = 0.0  # speed at the run's last waypoint
+        for k in range(len(legs) - 1, 0, -1):
+            # corner at points[k] between legs[k-1] and legs[k]; cap is the speed at points[k+1]
+            n_out = float(np.linalg.norm(legs[k]))
+            if n_out < 1e-6:
+                continue
+            u_out = legs[k] / n_out
+            v_out, a_out = self.limits.along(u_out)
+            brake = math.sqrt(cap * cap + 2 * a_out * n_out)
+            n_in = float(np.linalg.norm(legs[k - 1]))
+            corner = 0.0
+            if n_in > 1e-6:
+                u_in = legs[k - 1] / n_in
+                v_in, _ = self.limits.along(u_in)
+                corner = min(v_in, v_out) * max(0.0, float(np.dot(u_in, u_out)))
+            cap = min(corner, brake, v_out)
+        return cap
 
     def _settle_end(self, step: _Step) -> None:
         """With wind, a waypoint is reached only once within its acceptance radius."""
@@ -734,4 +756,4 @@ class Autopilot:
         if step.seq < 0 or not self.mission_running:
             return
         self._reached(t, step.seq)
-        self._run_from(t, step.data.get("next", step.seq + 1))
+        self._run_from(t, step.seq + 1)
