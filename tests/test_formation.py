@@ -295,6 +295,7 @@ def test_auto_n_is_capped_at_the_launch_grid(tmp_path: Path) -> None:
 def test_spare_drones_park_lights_off_behind_the_picture(tmp_path: Path) -> None:
     def edit(doc):
         doc["displays"][1]["points"] = 8
+        doc["displays"] = doc["displays"][:2]
 
     show = show_from(tmp_path, edit)
     dfs = F.build_displays(show)
@@ -309,8 +310,8 @@ def test_spare_drones_park_lights_off_behind_the_picture(tmp_path: Path) -> None
     # behind the picture: away from an audience that looks north, lit points on y = 0
     assert np.allclose(f.positions[f.lit, 1], 0.0)
     assert (f.positions[~f.lit, 1] >= spacing).all()
-    # the other displays light every drone
-    assert dfs[0].formation.lit.all() and dfs[2].formation.lit.all()
+    # the other display lights every drone
+    assert dfs[0].formation.lit.all()
 
 
 def test_spare_drones_of_a_horizontal_display_park_beyond_its_far_edge(tmp_path: Path) -> None:
@@ -359,29 +360,36 @@ def test_default_show_builds_within_its_limits() -> None:
 # ---------------------------------------------------------------- bad input
 
 
-def _error(tmp_path: Path, edit) -> str:
+def _error(tmp_path: Path, edit, keep: int | None = None) -> str:
+    """The ShowgenError message of a show edited so; ``keep``: that display only (faster)."""
+
+    def edit_keep(doc):
+        edit(doc)
+        if keep is not None:
+            doc["displays"] = [doc["displays"][keep]]
+
     with pytest.raises(ShowgenError) as info:
-        F.build_displays(show_from(tmp_path, edit))
+        F.build_displays(show_from(tmp_path, edit_keep))
     return str(info.value)
 
 
 def test_missing_image_names_the_display_and_path(tmp_path: Path) -> None:
     missing = tmp_path / "nope.png"
-    msg = _error(tmp_path, lambda d: d["displays"][1].update(image=str(missing)))
+    msg = _error(tmp_path, lambda d: d["displays"][1].update(image=str(missing)), keep=1)
     assert "'uestc'" in msg and str(missing) in msg and "does not exist" in msg
 
 
 def test_unreadable_image_names_the_display_and_path(tmp_path: Path) -> None:
     bad = tmp_path / "bad.png"
     bad.write_text("not a png")
-    msg = _error(tmp_path, lambda d: d["displays"][2].update(image=str(bad)))
+    msg = _error(tmp_path, lambda d: d["displays"][2].update(image=str(bad)), keep=2)
     assert "'firework'" in msg and str(bad) in msg and "cannot be read" in msg
 
 
 def test_image_without_edges(tmp_path: Path) -> None:
     blank = tmp_path / "blank.png"
     cv2.imwrite(str(blank), np.full((100, 100, 3), 30, np.uint8))
-    msg = _error(tmp_path, lambda d: d["displays"][0].update(image=str(blank)))
+    msg = _error(tmp_path, lambda d: d["displays"][0].update(image=str(blank)), keep=0)
     assert "'dragon'" in msg and "no edges" in msg
 
 
@@ -390,7 +398,7 @@ def test_fleet_larger_than_the_display_holds(tmp_path: Path) -> None:
         doc["fleet"]["count"] = 200
         doc["launch"].update(rows=10, cols=20)
 
-    msg = _error(tmp_path, edit)
+    msg = _error(tmp_path, edit, keep=1)
     assert "hold only" in msg and "200" in msg and "2.13" in msg
     assert "size_m" in msg and "formation.spacing_m" in msg and "fleet.count" in msg
 
@@ -399,23 +407,23 @@ def test_horizontal_display_above_the_ceiling(tmp_path: Path) -> None:
     def edit(doc):
         doc["displays"][0].update(plane="horizontal", size_m=80)
 
-    msg = _error(tmp_path, edit)
+    msg = _error(tmp_path, edit, keep=0)
     assert "'dragon'" in msg and "max_altitude_m 150" in msg and "66.5 m" in msg
     assert "180.4" in msg  # h = 80 / (2 tan 12.5 deg)
 
 
 def test_vertical_display_above_the_ceiling(tmp_path: Path) -> None:
-    msg = _error(tmp_path, lambda d: d["displays"][2].update(base_altitude_m=130))
+    msg = _error(tmp_path, lambda d: d["displays"][2].update(base_altitude_m=130), keep=2)
     assert "'firework'" in msg and "130 + 24.0 = 154.0 m" in msg and "max_altitude_m 150" in msg
 
 
 def test_display_outside_the_geofence(tmp_path: Path) -> None:
-    msg = _error(tmp_path, lambda d: d["limits"]["geofence"].update(box_m=16))
+    msg = _error(tmp_path, lambda d: d["limits"]["geofence"].update(box_m=16), keep=0)
     assert "outside the geofence" in msg and "'dragon'" in msg
 
 
 def test_points_above_the_fleet(tmp_path: Path) -> None:
-    msg = _error(tmp_path, lambda d: d["displays"][0].update(points=21))
+    msg = _error(tmp_path, lambda d: d["displays"][0].update(points=21), keep=0)
     assert "points 21" in msg and "20 drones" in msg
 
 
