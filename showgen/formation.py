@@ -360,7 +360,9 @@ def _where(show: Any, i: int) -> str:
 def read_image_rgb(path: Path, where: str) -> np.ndarray:
     """(H, W, 3) uint8 RGB, or ShowgenError naming the display and the path."""
     if not path.is_file():
-        raise ShowgenError(f"{where}: image {path} does not exist or is not a file; fix displays[].image")
+        raise ShowgenError(
+            f"{where}: image {path} does not exist or is not a file; fix displays[].image"
+        )
     bgr = cv2.imread(str(path), cv2.IMREAD_COLOR)
     if bgr is None or bgr.size == 0:
         raise ShowgenError(
@@ -404,8 +406,8 @@ def _fleet_size(show: Any, prepared: Sequence[_Prepared]) -> tuple[int, str]:
     """N and the rule in words."""
     grid = show.launch.rows * show.launch.cols
     if show.fleet.count is not None:
-        return show.fleet.count, "configured"
-    fixed = [getattr(show.displays[p.index], "points", None) for p in prepared]
+        return show.fleet.count, f"configured: fleet.count {show.fleet.count}"
+    fixed = [show.displays[p.index].points for p in prepared]
     free = [p for p, f in zip(prepared, fixed, strict=True) if f is None]
     if free:
         low = min(free, key=lambda p: p.capacity)
@@ -594,12 +596,12 @@ def build_displays(show: Any) -> tuple[DisplayFormation, ...]:
     """Every display's formation with exactly N slots (N = fleet.count or auto)."""
     spacing = show.formation_spacing_m
     prepared = [_prepare(show, i) for i in range(len(show.displays))]
-    n, _why_n = _fleet_size(show, prepared)
+    n, why_n = _fleet_size(show, prepared)
     out: list[DisplayFormation] = []
     for p in prepared:
         i, d = p.index, show.displays[p.index]
         where = _where(show, i)
-        points = getattr(d, "points", None)
+        points = d.points
         n_lit = n if points is None else points
         if n_lit > n:
             raise ShowgenError(
@@ -661,6 +663,7 @@ def build_displays(show: Any) -> tuple[DisplayFormation, ...]:
                 capacity=p.capacity,
                 binding_limit=_binding_limit(show, d, geo, lit_pos, p.capacity, n_lit),
                 nn_spread=spread,
+                fleet_rule=why_n,
             )
         )
     return tuple(out)
@@ -693,6 +696,7 @@ def formation_document(df: DisplayFormation) -> dict[str, Any]:
         "capacity": int(df.capacity),
         "binding_limit": df.binding_limit,
         "nn_spread": {k: float(v) for k, v in df.nn_spread.items()},
+        "fleet_rule": df.fleet_rule,
         "positions_m": [[round(float(c), 6) for c in p] for p in f.positions],
         "colors_rgb": [[int(c) for c in rgb] for rgb in f.colors],
         "lit": [bool(v) for v in f.lit],

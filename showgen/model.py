@@ -52,6 +52,7 @@ class DisplayFormation:
     capacity: int  # the most points the edges hold at spacing_m
     binding_limit: str  # which limit bounds this display's size, in words
     nn_spread: dict[str, float] = field(default_factory=dict)  # nearest-neighbour stats
+    fleet_rule: str = ""  # how N was chosen: "configured" or the auto rule with numbers
 
 
 @dataclass(frozen=True)

@@ -275,6 +275,8 @@ def test_auto_n_is_the_smallest_capacity_over_displays(tmp_path: Path) -> None:
     dfs = F.build_displays(show)
     n = min(df.capacity for df in dfs)
     assert n < 400
+    low = min(dfs, key=lambda df: df.capacity).formation.name
+    assert dfs[0].fleet_rule.startswith(f"auto: display {low!r} holds {n} points at 2.13 m")
     for df in dfs:
         assert len(df.formation.positions) == n
         assert df.point_count == n
@@ -289,6 +291,7 @@ def test_auto_n_is_capped_at_the_launch_grid(tmp_path: Path) -> None:
 
     dfs = F.build_displays(show_from(tmp_path, edit))
     assert all(len(df.formation.positions) == 12 for df in dfs)
+    assert "capped at the launch grid's 12 slots" in dfs[0].fleet_rule
     assert all(df.capacity > 12 for df in dfs)
 
 
