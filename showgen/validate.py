@@ -124,46 +124,45 @@ def _closest_approach(
     return np.sqrt(np.maximum(d2, 0.0)), u
 
 
-def separation_pairs(
-    traj: Trajectories, radius_m: float, *, exempt_ground: bool = True
-) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
-    """Every pair's closest approach below ``radius_m``, one row per pair and keyframe interval.
+_EMPTY = (np.zeros(0, np.int64), np.zeros(0, np.int64), np.zeros(0), np.zeros(0))
 
-    Returns (i, j, t_s, distance_m) with 0-based drone indices i < j. Exact for piecewise
-    linear motion; candidates come from a KD-tree per interval, never all pairs.
+
+def _interval_pairs(traj: Trajectories, radius_m: float, exempt_ground: bool = True):
+    """Per keyframe interval: (i, j, t_s, distance_m) of the pairs closer than ``radius_m``.
+
+    Exact closest approach for linear motion between keyframes; candidates from a KD-tree
+    on the interval's midpoints within radius + the interval's largest displacement.
     """
     p = traj.positions
     t = np.asarray(traj.t, dtype=np.float64)
     n, k_count = p.shape[0], p.shape[1]
-    ground = _Ground(traj) if exempt_ground else None
-    out_i, out_j, out_t, out_d = [], [], [], []
     if n < 2:
-        return (np.zeros(0, np.int64),) * 2 + (np.zeros(0), np.zeros(0))  # type: ignore[return-value]
+        return
     if k_count == 1:
         a = np.asarray(p[:, 0], dtype=np.float64)
         pairs = cKDTree(a).query_pairs(radius_m, output_type="ndarray")
         if len(pairs):
-            dist = np.sqrt(((a[pairs[:, 0]] - a[pairs[:, 1]]) ** 2).sum(axis=1))
+            i, j = pairs[:, 0], pairs[:, 1]
+            dist, _ = _closest_approach(a, np.zeros_like(a), i, j)
             keep = dist < radius_m
-            return pairs[keep, 0], pairs[keep, 1], np.full(keep.sum(), t[0]), dist[keep]
-        return (np.zeros(0, np.int64),) * 2 + (np.zeros(0), np.zeros(0))  # type: ignore[return-value]
+            yield i[keep], j[keep], np.full(int(keep.sum()), t[0]), dist[keep]
+        return
+    ground = _Ground(traj) if exempt_ground else None
     seg_of_interval = ground.seg_of_interval if ground is not None else None
-    prev_a = None
     for k in range(k_count - 1):
         a = np.asarray(p[:, k], dtype=np.float64)
-        b = np.asarray(p[:, k + 1], dtype=np.float64)
-        d = b - a
+        d = np.asarray(p[:, k + 1], dtype=np.float64) - a
         step2 = np.einsum("ij,ij->i", d, d)
-        stationary = not step2.any()
         same_seg = seg_of_interval is None or k == 0 or seg_of_interval[k] == seg_of_interval[k - 1]
         # A standstill repeats the previous interval's end state, already checked at u = 1.
-        if stationary and prev_a is not None and same_seg:
-            prev_a = a
+        if k > 0 and same_seg and not step2.any():
             continue
-        prev_a = a
         reach = float(np.sqrt(step2.max()))
         mid = a + 0.5 * d
-        pairs = cKDTree(mid).query_pairs(radius_m + reach, output_type="ndarray")
+        # sliding-midpoint tree: builds several times faster, same exact pairs
+        tree = cKDTree(mid, balanced_tree=False, compact_nodes=False)
+        pairs = tree.query_pairs(radius_m + reach, output_type="ndarray")
+        del tree, mid
         if len(pairs) == 0:
             continue
         i, j = pairs[:, 0], pairs[:, 1]
@@ -175,18 +174,51 @@ def separation_pairs(
         dist, u = _closest_approach(a, d, i, j)
         keep = dist < radius_m
         if keep.any():
-            out_i.append(i[keep])
-            out_j.append(j[keep])
-            out_t.append(t[k] + u[keep] * (t[k + 1] - t[k]))
-            out_d.append(dist[keep])
-    if not out_i:
-        return (np.zeros(0, np.int64),) * 2 + (np.zeros(0), np.zeros(0))  # type: ignore[return-value]
-    return (
-        np.concatenate(out_i).astype(np.int64),
-        np.concatenate(out_j).astype(np.int64),
-        np.concatenate(out_t),
-        np.concatenate(out_d),
-    )
+            yield i[keep], j[keep], t[k] + u[keep] * (t[k + 1] - t[k]), dist[keep]
+
+
+def separation_pairs(
+    traj: Trajectories, radius_m: float, *, exempt_ground: bool = True
+) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+    """Every pair's closest approach below ``radius_m``, one row per pair and keyframe interval.
+
+    Returns (i, j, t_s, distance_m) with 0-based drone indices i < j. Exact for piecewise
+    linear motion; candidates come from a KD-tree per interval, never all pairs.
+    """
+    parts = list(_interval_pairs(traj, radius_m, exempt_ground))
+    if not parts:
+        return _EMPTY
+    i, j, ts, ds = (np.concatenate([q[c] for q in parts]) for c in range(4))
+    return i.astype(np.int64), j.astype(np.int64), ts, ds
+
+
+def _scan_separation(
+    traj: Trajectories, radius_m: float, limit_m: float
+) -> tuple[tuple[float, int, int, float] | None, tuple[np.ndarray, ...]]:
+    """The closest approach below ``radius_m`` (d, i, j, t) and every pair's worst breach of
+    ``limit_m`` (i, j, t, d arrays, one row per pair), in memory bounded by the breaches."""
+    n = traj.positions.shape[0]
+    best: tuple[float, int, int, float] | None = None
+    acc: list[tuple[np.ndarray, ...]] = []
+    rows = 0
+    for i, j, ts, ds in _interval_pairs(traj, radius_m):
+        w = int(np.argmin(ds))
+        if best is None or ds[w] < best[0]:
+            best = (float(ds[w]), int(i[w]), int(j[w]), float(ts[w]))
+        bad = ds < limit_m - 1e-9
+        if bad.any():
+            acc.append((i[bad], j[bad], ts[bad], ds[bad]))
+            rows += int(bad.sum())
+            if rows > 1_000_000:  # compact: keep each pair's worst so far
+                acc = [_compact(acc, n)]
+                rows = len(acc[0][0])
+    return best, (_compact(acc, n) if acc else _EMPTY)
+
+
+def _compact(parts: list[tuple[np.ndarray, ...]], n: int) -> tuple[np.ndarray, ...]:
+    i, j, ts, ds = (np.concatenate([q[c] for q in parts]) for c in range(4))
+    keep = _worst_per_key(i.astype(np.int64) * n + j, ds, larger_is_worse=False)
+    return i[keep], j[keep], ts[keep], ds[keep]
 
 
 def _worst_per_key(keys: np.ndarray, values: np.ndarray, larger_is_worse: bool) -> np.ndarray:
@@ -388,34 +420,29 @@ def validate(traj: Trajectories, limits: Limits, *, at_rest: bool = True) -> Val
     # --- separation in continuous time
     lim = limits.min_separation_m
     radius = REPORT_RADIUS_FACTOR * lim
-    i, j, ts, ds = separation_pairs(traj, radius)
+    best, (bi, bj, bt, bd) = _scan_separation(traj, radius, lim)
     tries = 0
-    while len(ds) == 0 and n >= 2 and tries < 4:  # nobody within the radius: widen it
+    while best is None and n >= 2 and tries < 4:  # nobody within the radius: widen it
         radius *= 4.0
         tries += 1
-        i, j, ts, ds = separation_pairs(traj, radius)
-    if len(ds):
-        w = int(np.argmin(ds))
-        min_sep = float(ds[w])
-        at = (int(i[w]) + 1, int(j[w]) + 1, float(ts[w]))
+        best, (bi, bj, bt, bd) = _scan_separation(traj, radius, lim)
+    if best is not None:
+        min_sep, at = best[0], (best[1] + 1, best[2] + 1, best[3])
     else:
         min_sep, at = math.inf, (0, 0, 0.0)
-    bad = ds < lim - 1e-9
-    if bad.any():
-        bi, bj, bt, bd = i[bad], j[bad], ts[bad], ds[bad]
-        for r in _worst_per_key(bi * n + bj, bd, larger_is_worse=False):
-            a_id, b_id = int(bi[r]) + 1, int(bj[r]) + 1
-            violations.append(
-                Violation(
-                    "separation",
-                    (a_id, b_id),
-                    float(bt[r]),
-                    float(bd[r]),
-                    lim,
-                    f"drones {a_id} and {b_id} come {bd[r]:.2f} m apart at "
-                    f"t = {bt[r]:.2f} s (limit {lim:g} m)",
-                )
+    for r in np.argsort(bd, kind="stable"):
+        a_id, b_id = int(bi[r]) + 1, int(bj[r]) + 1
+        violations.append(
+            Violation(
+                "separation",
+                (a_id, b_id),
+                float(bt[r]),
+                float(bd[r]),
+                lim,
+                f"drones {a_id} and {b_id} come {bd[r]:.2f} m apart at "
+                f"t = {bt[r]:.2f} s (limit {lim:g} m)",
             )
+        )
     violations.sort(key=_severity)
     return ValidationResult(
         min_separation_m=min_sep,
