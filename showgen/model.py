@@ -124,7 +124,7 @@ class Violation:
 @dataclass(frozen=True)
 class ValidationResult:
     min_separation_m: float
-    min_separation_at: tuple[int, int, float]  # (drone a, drone b, t seconds)
+    min_separation_at: tuple[int, int, float]  # (drone index a, drone index b, t s), 0-based
     max_speed_h_ms: float
     max_speed_v_ms: float
     max_accel_ms2: float

@@ -18,7 +18,8 @@ column) are exempt from the minimum altitude, and a pair of such drones from the
 check: they are at least the launch grid spacing apart and cannot close in.
 
 Violations name 1-based drone ids (as in files and messages), the time and the value; one
-violation per drone (or pair) and kind, at its worst.
+violation per drone (or pair) and kind, at its worst. ``min_separation_at`` holds 0-based
+drone indices, like every array.
 """
 
 from __future__ import annotations
@@ -427,7 +428,7 @@ def validate(traj: Trajectories, limits: Limits, *, at_rest: bool = True) -> Val
         tries += 1
         best, (bi, bj, bt, bd) = _scan_separation(traj, radius, lim)
     if best is not None:
-        min_sep, at = best[0], (best[1] + 1, best[2] + 1, best[3])
+        min_sep, at = best[0], (best[1], best[2], best[3])
     else:
         min_sep, at = math.inf, (0, 0, 0.0)
     for r in np.argsort(bd, kind="stable"):
@@ -509,7 +510,7 @@ def describe(result: ValidationResult) -> str:
         if math.isfinite(result.min_separation_m):
             return (
                 f"safe: closest approach {result.min_separation_m:.2f} m "
-                f"(drones {a} and {b} at t = {t:.2f} s)"
+                f"(drones {a + 1} and {b + 1} at t = {t:.2f} s)"
             )
         return "safe: no two drones come near each other"
     worst = result.violations[0]
@@ -522,7 +523,7 @@ def summary_text(result: ValidationResult, limits: Limits) -> str:
     """A short multi-line summary for ``showgen validate``."""
     a, b, t = result.min_separation_at
     sep = (
-        f"{result.min_separation_m:.2f} m (drones {a} and {b} at t = {t:.2f} s)"
+        f"{result.min_separation_m:.2f} m (drones {a + 1} and {b + 1} at t = {t:.2f} s)"
         if math.isfinite(result.min_separation_m)
         else "no pair within reach"
     )

@@ -67,7 +67,7 @@ def test_planted_near_collision_is_found_mid_segment() -> None:
     assert v.t_s == pytest.approx(5.0, abs=1e-9)
     assert v.value == pytest.approx(0.5, abs=1e-9)
     assert res.min_separation_m == pytest.approx(0.5, abs=1e-9)
-    assert res.min_separation_at[:2] == (1, 2)
+    assert res.min_separation_at[:2] == (0, 1)  # 0-based indices, like every array
     line = describe(res)
     assert "drones 1 and 2" in line and "0.50 m" in line and "t = 5.00 s" in line
     assert "UNSAFE" in summary_text(res, LIMITS)
