@@ -85,20 +85,21 @@ def cmd_build(args: argparse.Namespace) -> int:
         )
     with progress.stage("wind sensitivity"):
         wind = sensitivity.wind_sensitivity(show, choreo)
-    with progress.stage("export"), staged_folder(show.output) as stage:
-        write_formations(stage, planned["displays"])
-        mission.write_mission_set(stage, show, missions)
-        summary = report.summarize(
-            show,
-            planned["displays"],
-            choreo,
-            check,
-            check_flown,
-            missions,
-            wind,
-            progress.timings,
-        )
-        atomic_write_json(stage / "report.json", summary)
+    with staged_folder(show.output) as stage:
+        with progress.stage("export"):
+            write_formations(stage, planned["displays"])
+            mission.write_mission_set(stage, show, missions)
+            summary = report.summarize(
+                show,
+                planned["displays"],
+                choreo,
+                check,
+                check_flown,
+                missions,
+                wind,
+                progress.timings,
+            )
+            atomic_write_json(stage / "report.json", summary)
         with progress.stage("report"):
             if show.report.enabled and not args.no_report:
                 report.write_report(stage / "report", show, planned["displays"], choreo, summary)
