@@ -736,8 +736,14 @@ def read_formation(path: Path) -> Formation:
         name = str(doc["name"])
     except (KeyError, ValueError, TypeError) as exc:
         raise ShowgenError(f"{path}: formation file is malformed ({exc})") from None
-    if not (len(pos) == len(col) == len(lit)) or col.min(initial=0) < 0 or col.max(initial=0) > 255:
+    if (
+        not (len(pos) == len(col) == len(lit))
+        or not np.isfinite(pos).all()
+        or col.min(initial=0) < 0
+        or col.max(initial=0) > 255
+    ):
         raise ShowgenError(
-            f"{path}: positions_m, colors_rgb and lit must have one entry per slot, colours 0..255"
+            f"{path}: positions_m (finite metres), colors_rgb (0..255) and lit must have one "
+            "entry per slot"
         )
     return Formation(name=name, positions=pos, colors=col.astype(np.uint8), lit=lit)

@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import json
 import math
+import re
 from pathlib import Path
 from typing import Any
 
@@ -107,9 +108,21 @@ def test_auto_operator_rule_is_recorded_with_numbers() -> None:
     assert rule.startswith("auto:")
     for name in EDGE_OPERATORS:
         assert name in rule
-    # the rule's own words: the fewest pixels among the operators that cover the outline
+    # the rule's own figures: coverage and pixels per operator; the choice follows them
+    figures = {
+        m[0]: (float(m[1]), int(m[2])) for m in re.findall(r"(\w+) ([\d.]+)%/(\d+) px", rule)
+    }
+    assert set(figures) == set(EDGE_OPERATORS)
     counts = {k: int(v.sum()) for k, v in maps.items()}
-    assert counts[op] == min(counts[k] for k in EDGE_OPERATORS if f"{k} 9" in rule or k == op)
+    assert all(figures[k][1] == counts[k] for k in EDGE_OPERATORS)
+    covering = [k for k in EDGE_OPERATORS if figures[k][0] >= 97.0]
+    assert op == min(covering, key=lambda k: counts[k])
+    # a thick-lined operator alone cannot win when a thin one covers as well: drop canny
+    # and laplacian (the thinnest here) and the choice moves to another operator
+    rest = {k: v for k, v in maps.items() if k not in ("canny", "laplacian")}
+    rest.update(canny=np.zeros_like(maps["canny"]), laplacian=np.zeros_like(maps["canny"]))
+    op2, _ = F.choose_operator(rest)
+    assert op2 in ("sobel", "roberts", "prewitt") and op2 != op
 
 
 # ---------------------------------------------------------------- the sampler
@@ -452,6 +465,11 @@ def test_write_and_read_formations(tmp_path: Path, small_built) -> None:
     doc["version"] = 99
     path.write_text(json.dumps(doc))
     with pytest.raises(ShowgenError, match="version 99"):
+        F.read_formation(path)
+    doc["version"] = F.FORMATION_FORMAT_VERSION
+    doc["lit"] = doc["lit"][:-1]
+    path.write_text(json.dumps(doc))
+    with pytest.raises(ShowgenError, match="one entry per slot"):
         F.read_formation(path)
     with pytest.raises(ShowgenError, match="no such formation file"):
         F.read_formation(out / "missing.json")
