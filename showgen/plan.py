@@ -41,6 +41,9 @@ _TINY_FORCE = 1e-9
 _NO_PROGRESS_ITERATIONS = 10
 # Coincident drones: distances are floored at this fraction of R (direction then fixed).
 _RHO_FLOOR = 1e-6
+# Rounding slack of the step limiter (metres): without it a drone held at exactly the
+# limiter distance by two neighbours stops dead on a 1e-17 residual.
+_APART_SLACK_M = 1e-9
 
 
 @dataclass(frozen=True)
@@ -224,6 +227,60 @@ def apf_step(
     return _advance(q, d, f, scale, step_m, apf, rng, stuck)[0]
 
 
+def keep_apart(
+    q: np.ndarray,
+    delta: np.ndarray,
+    distance_m: float,
+    i: np.ndarray,
+    j: np.ndarray,
+    rho: np.ndarray,
+    frozen: np.ndarray | None = None,
+    *,
+    slide_passes: int = 8,
+) -> np.ndarray:
+    """Limit each drone's displacement ``delta`` (N, 3) so no pair ends closer than
+    ``distance_m`` (or closer than it was, if it already was).
+
+    For each pair (i, j, rho) from a neighbour search, a drone's approach toward the other
+    (its displacement projected on the line between them) is held within its share of
+    ``rho - distance_m``: half when both move, all of it when the other is ``frozen``. The
+    pair's projection then stays >= distance_m, and so does its distance.
+    First ``slide_passes`` rounds remove only the excess approach (the drone slides
+    around the other instead of stopping: a blocked drone finds its way round, out of the
+    display plane if need be); then every step still over its share is shortened, which
+    makes the guarantee exact whatever the slide left.
+    """
+    n_drones = len(q)
+    frozen = np.zeros(n_drones, dtype=bool) if frozen is None else frozen
+    if len(i) == 0:
+        return delta
+    u = (q[j] - q[i]) / np.maximum(rho, 1e-12)[:, None]  # from i toward j
+    budget = np.maximum(rho - distance_m, 0.0)
+    both = ~frozen[i] & ~frozen[j]
+    share = np.where(both, 0.5, 1.0) * budget
+    delta = delta.copy()
+    for _ in range(slide_passes):
+        fix = np.zeros((n_drones, 3))
+        any_over = False
+        for me, sign in ((i, 1.0), (j, -1.0)):
+            approach = sign * np.einsum("pk,pk->p", delta[me], u)
+            excess = np.where(approach > share + _APART_SLACK_M, approach - share, 0.0)
+            if excess.any():
+                any_over = True
+                for axis in range(3):
+                    fix[:, axis] -= np.bincount(me, sign * excess * u[:, axis], n_drones)
+        if not any_over:
+            return delta
+        delta += np.where(frozen[:, None], 0.0, fix)
+    scale = np.ones(n_drones)
+    for me, sign in ((i, 1.0), (j, -1.0)):
+        approach = sign * np.einsum("pk,pk->p", delta[me], u)
+        over = approach > share + _APART_SLACK_M
+        if over.any():
+            np.minimum.at(scale, me[over], share[over] / approach[over])
+    return delta * scale[:, None]
+
+
 # ---------------------------------------------------------------- the O(N^2) reference
 
 
@@ -335,6 +392,43 @@ def _iteration_cap(apf: Apf, longest_m: float) -> tuple[int, str]:
     return cap, why
 
 
+def _keep_apart_distance(
+    apf: Apf, start: np.ndarray, goal: np.ndarray, min_separation_m: float
+) -> tuple[float, str]:
+    """The step limiter's distance and its rule in words (0: off, the paper's pure step)."""
+    if apf.keep_apart_m == 0.0:
+        return 0.0, "off (apf.keep_apart_m = 0): the paper's step, no limiter"
+    want = apf.keep_apart_m if apf.keep_apart_m is not None else 1.1 * min_separation_m
+    why = (
+        f"apf.keep_apart_m = {want:g} m"
+        if apf.keep_apart_m is not None
+        else f"1.1 x min separation {min_separation_m:g} m = {want:g} m"
+    )
+    spacing = min(_nearest_spacing(start), _nearest_spacing(goal))
+    if spacing < want:
+        # Slots closer than the limiter distance must stay reachable.
+        return 0.999 * spacing, f"{why}, lowered to the closest slot spacing {spacing:.3f} m"
+    return want, why
+
+
+def _formation_normal(points: np.ndarray) -> np.ndarray:
+    """Unit normal of the plane the points lie closest to (least-variance direction)."""
+    if len(points) < 3:
+        return np.array([0.0, 0.0, 1.0])
+    centred = points - points.mean(axis=0)
+    _, vecs = np.linalg.eigh(centred.T @ centred)
+    n = vecs[:, 0]
+    k = int(np.abs(n).argmax())
+    return n if n[k] > 0 else -n  # a stable sign: the dominant component positive
+
+
+def _nearest_spacing(points: np.ndarray) -> float:
+    if len(points) < 2:
+        return math.inf
+    d, _ = cKDTree(points).query(points, k=2)
+    return float(d[:, 1].min())
+
+
 def _schedule_text(apf: Apf, cap_why: str) -> str:
     if apf.schedule == "paper":
         return (
@@ -413,19 +507,28 @@ def plan_apf(start: np.ndarray, goal: np.ndarray, apf: Apf, *, min_separation_m:
     longest = float(dist0.max(initial=0.0))
     cap, cap_why = _iteration_cap(apf, longest)
     schedule = _schedule_text(apf, cap_why)
-    query_radius = max(apf.radius_m, min_separation_m)
+    apart, apart_why = _keep_apart_distance(apf, start, goal, min_separation_m)
+    reach = 2.0 * (apf.step_m + apf.perturbation_m) + 1e-9  # a pair closes at most this much
+    query_radius = max(apf.radius_m, min_separation_m, apart + reach if apart > 0 else 0.0)
 
     q = start.copy()
     converged = dist0 <= apf.converge_m
     q[converged] = goal[converged]
     history = [q.copy()]
-    best = dist0.copy()
+    # Where each drone is headed: its goal, or a detour sub-goal off the formation's plane.
+    target = goal.copy()
+    detour = np.zeros(n_drones, dtype=bool)
+    normal = _formation_normal(goal)
+    detour_m = 1.5 * max(apart, min_separation_m)
+    best = dist0.copy()  # closest approach to the current target
     since_best = np.zeros(n_drones, dtype=np.int64)
     inside_count = np.zeros(n_drones, dtype=np.int64)
     progress_eps = 0.25 * min(apf.min_step_m, apf.step_m)
     min_sep, min_sep_at = math.inf, (-1, -1, -1)
     below_iterations = 0
     kicks = 0
+    held = 0
+    detours = 0
     snap_max = 0.0
     iterations = 0
 
@@ -440,7 +543,7 @@ def plan_apf(start: np.ndarray, goal: np.ndarray, apf: Apf, *, min_separation_m:
             if rho[k] < min_sep:
                 min_sep, min_sep_at = float(rho[k]), (int(i[k]), int(j[k]), it)
             below_iterations += int(rho[k] < min_separation_m)
-        d, fa, f1, f2, f = _forces(q, goal, apf, i, j, rho)
+        d, fa, f1, f2, f = _forces(q, target, apf, i, j, rho)
         if apf.schedule == "paper":
             step: float | np.ndarray = apf.step_m * apf.decay**it
         else:
@@ -453,26 +556,59 @@ def plan_apf(start: np.ndarray, goal: np.ndarray, apf: Apf, *, min_separation_m:
             )
         # Stuck: no progress for a while and hardly any net motion (oscillating in a
         # local minimum), not merely pushed aside by a neighbour.
-        stuck = since_best >= _NO_PROGRESS_ITERATIONS
+        stuck = (since_best >= _NO_PROGRESS_ITERATIONS) & ~converged
         if stuck.any() and len(history) > _NO_PROGRESS_ITERATIONS:
             net = np.linalg.norm(q - history[-1 - _NO_PROGRESS_ITERATIONS], axis=1)
             stuck &= net < 0.2 * _NO_PROGRESS_ITERATIONS * np.asarray(step)
+        if apart > 0.0:
+            # With the limiter a block is hard: a stuck drone heads first for a point
+            # off the formation's plane beside its goal, on the side it leans to, then
+            # comes in square to the plane, where parked neighbours are a slot apart.
+            start_detour = stuck & ~detour
+            if start_detour.any():
+                lean = (q[start_detour] - goal[start_detour]) @ normal
+                coin = np.where(rng.random(len(lean)) < 0.5, -1.0, 1.0)
+                side = np.where(np.abs(lean) > 0.05, np.sign(lean), coin)
+                target[start_detour] = goal[start_detour] + (side * detour_m)[:, None] * normal
+                detour |= start_detour
+                detours += int(start_detour.sum())
+                best[start_detour] = np.linalg.norm(target[start_detour] - q[start_detour], axis=1)
+                since_best[start_detour] = 0
+                stuck &= ~start_detour
         scale = np.linalg.norm(fa, axis=1) + np.linalg.norm(f1, axis=1) + np.linalg.norm(f2, axis=1)
-        q_new, kicked = _advance(q, d, f, scale, step, apf, rng, stuck & ~converged)
+        q_new, kicked = _advance(q, d, f, scale, step, apf, rng, stuck)
         active = ~converged
         kicks += int((kicked & active).sum())
-        q[active] = q_new[active]
+        delta = np.where(active[:, None], q_new - q, 0.0)
+        if apart > 0.0:
+            near = rho < apart + reach
+            limited = keep_apart(q, delta, apart, i[near], j[near], rho[near], converged)
+            held += int((np.abs(limited - delta).sum(axis=1) > 0.0).sum())
+            delta = limited
+        q += delta
         since_best[kicked] = 0
-        d_new = np.linalg.norm(goal - q, axis=1)
+        d_new = np.linalg.norm(target - q, axis=1)
         improved = d_new < best - progress_eps
         best = np.minimum(best, d_new)
         since_best[improved] = 0
         since_best[~improved & active & ~kicked] += 1
-        arrived = active & (d_new <= apf.converge_m)
+        # A detour ends at its sub-goal (or when stuck again there): back to the goal.
+        done = detour & (
+            (d_new <= max(apf.step_m, apf.converge_m)) | (since_best >= 3 * _NO_PROGRESS_ITERATIONS)
+        )
+        if done.any():
+            target[done] = goal[done]
+            detour &= ~done
+            best[done] = np.linalg.norm(goal[done] - q[done], axis=1)
+            since_best[done] = 0
+        d_goal = np.linalg.norm(goal - q, axis=1)
+        arrived = active & (d_goal <= apf.converge_m)
         if arrived.any():
-            snap_max = max(snap_max, float(d_new[arrived].max()))
+            snap_max = max(snap_max, float(d_goal[arrived].max()))
             q[arrived] = goal[arrived]  # within converge_m: the drone holds its slot
             converged |= arrived
+            target[arrived] = goal[arrived]
+            detour &= ~arrived
         history.append(q.copy())
 
     paths_full = np.stack(history, axis=1)  # (N, iterations + 1, 3)
@@ -505,6 +641,11 @@ def plan_apf(start: np.ndarray, goal: np.ndarray, apf: Apf, *, min_separation_m:
         "iterations_below_min_separation": below_iterations,
         "min_separation_m": min_separation_m,
         "perturbations": kicks,
+        "keep_apart_m": apart,
+        "keep_apart_rule": apart_why,
+        "steps_held_back": held,
+        "detours": detours,
+        "detour_normal": [float(x) for x in normal],
         "thinned_points": int(len(keep)),
         "thinning_tolerance_m": tol,
         "path_length_max_m": float(length.max(initial=0.0)),

@@ -162,9 +162,12 @@ def test_cancelled_force_gets_a_seeded_kick() -> None:
 
 
 def test_crossing_converges_and_keeps_drones_apart_better_than_no_repulsion() -> None:
+    # The paper's step alone (no limiter): the repulsion is what keeps them apart.
     start, goal = crossing_case()
-    with_rep = plan_apf(start, goal, paper_apf(), min_separation_m=1.5)
-    without = plan_apf(start, goal, paper_apf(k_repulse=0.0), min_separation_m=1.5)
+    with_rep = plan_apf(start, goal, paper_apf(keep_apart_m=0.0), min_separation_m=1.5)
+    without = plan_apf(
+        start, goal, paper_apf(k_repulse=0.0, keep_apart_m=0.0), min_separation_m=1.5
+    )
     for r in (with_rep, without):
         assert r.converged.all()
         np.testing.assert_array_equal(r.paths[:, -1], goal)  # on the slot, exactly
@@ -184,6 +187,7 @@ def test_crossing_converges_and_keeps_drones_apart_better_than_no_repulsion() ->
     step = np.linalg.norm(np.diff(with_rep.paths, axis=1), axis=2)
     apf = paper_apf()
     assert np.all(step <= apf.step_m + apf.perturbation_m + apf.converge_m + 1e-12)
+    assert with_rep.details["keep_apart_m"] == 0.0 and with_rep.details["steps_held_back"] == 0
     # The thinned path stays within its tolerance of every iteration, same instant.
     tol = with_rep.details["thinning_tolerance_m"]
     assert tol == pytest.approx(0.05 * 1.5)
@@ -191,6 +195,55 @@ def test_crossing_converges_and_keeps_drones_apart_better_than_no_repulsion() ->
     for d in range(4):
         back = np.stack([np.interp(m, with_rep.keep, with_rep.thinned[d, :, k]) for k in range(3)])
         assert np.linalg.norm(back.T - with_rep.paths[d], axis=1).max() <= tol + 1e-9
+
+
+def test_the_step_limiter_keeps_pairs_apart_even_without_repulsion() -> None:
+    # Pure attraction through one point: only the limiter separates them, and it must,
+    # at every iteration (less at most the arrival snap) and in between (linear motion).
+    start, goal = crossing_case()
+    apf = paper_apf(k_repulse=0.0)
+    r = plan_apf(start, goal, apf, min_separation_m=1.5)
+    assert r.details["keep_apart_m"] == pytest.approx(1.65)
+    assert r.details["steps_held_back"] > 0
+    assert r.converged.all()  # kicks break the symmetric stand-off
+    d = np.linalg.norm(r.paths[:, None] - r.paths[None, :], axis=3)
+    d[np.arange(4), np.arange(4)] = np.inf
+    assert d.min() >= 1.65 - apf.converge_m
+    assert min_separation_along(r.paths) >= 1.5
+
+
+def test_keep_apart_on_a_random_crowd() -> None:
+    rng = np.random.default_rng(4)
+    q = rng.uniform(0.0, 10.0, (60, 3))
+    q = q[np.linalg.norm(q[:, None] - q[None], axis=2).__add__(np.eye(60) * 9).min(axis=1) > 1.0]
+    delta = rng.normal(0.0, 0.6, q.shape)
+    frozen = np.zeros(len(q), dtype=bool)
+    frozen[::5] = True
+    delta[frozen] = 0.0
+    from showgen.plan import keep_apart, neighbour_pairs
+
+    i, j, rho = neighbour_pairs(q, 1.2 + 2 * 3.0)
+    before = np.linalg.norm(q[:, None] - q[None], axis=2)
+    off = ~np.eye(len(q), dtype=bool)
+    free = ~frozen
+    moved = {}
+    for passes in (0, 8):
+        out = keep_apart(q, delta, 1.2, i, j, rho, frozen, slide_passes=passes)
+        after_q = q + out
+        after = np.linalg.norm(after_q[:, None] - after_q[None], axis=2)
+        # Nobody ends closer than 1.2 m unless it started closer, and then no closer.
+        assert np.all(after[off] >= np.minimum(before[off], 1.2) - 1e-8)
+        assert np.all(out[frozen] == 0.0)
+        moved[passes] = float(np.linalg.norm(out[free], axis=1).sum())
+        if passes == 0:  # plain shortening: directions kept, some steps cut, some not
+            scale = np.linalg.norm(out[free], axis=1) / np.linalg.norm(delta[free], axis=1)
+            assert np.all(scale <= 1.0 + 1e-12) and (scale < 1.0).any() and (scale == 1.0).any()
+            cos = np.einsum("pk,pk->p", out[free], delta[free]) / (
+                np.linalg.norm(out[free], axis=1) * np.linalg.norm(delta[free], axis=1) + 1e-300
+            )
+            assert np.all((cos > 1.0 - 1e-9) | (np.linalg.norm(out[free], axis=1) == 0.0))
+    # Sliding keeps more of the motion than stopping does.
+    assert moved[8] > moved[0]
 
 
 def test_plan_is_deterministic_with_its_seed() -> None:
