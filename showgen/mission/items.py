@@ -27,8 +27,11 @@ WPNAV_ACCEL_Z = ``mission.wp_accel_z_ms2``, WP_YAW_BEHAVIOR = 0 (yaw stays), and
 takeoff and landing, WPNAV_SPEED_UP / LAND_SPEED_HIGH = the show's vertical speed (some
 firmware versions climb and land at those parameters rather than the mission's speeds;
 takeoff and landing timing never carries into the show, the next NAV_DELAY re-synchronises).
-A NAV_DELAY whose time has passed makes ArduPilot wait until that time *tomorrow*: the
-builder refuses a drone whose modelled arrival leaves less than ``MIN_DELAY_SLACK_S``.
+A NAV_DELAY whose time has passed makes ArduPilot wait until that time *tomorrow*. Where a
+drone's modelled arrival leaves less than ``MIN_DELAY_SLACK_S`` before a transition's start,
+that NAV_DELAY is left out and the drone starts on arrival (its first leg's speed absorbs
+the difference; the next NAV_DELAY re-synchronises); ``mission_stats`` counts them. Plan
+holds of at least a second before each transition to keep every one.
 """
 
 from __future__ import annotations
@@ -45,16 +48,18 @@ from ..model import Choreography, DroneMission, MissionItem
 from . import geodesy
 from .kinematics import (
     AXIS_EPS,
+    CORNER_S,
     MIN_SPEED_MS,
     Speeds,
     axis_parts,
     braking_ends,
+    junction_caps,
     leg_profile,
     solve_speed,
     track_limit,
 )
 from .manifest import GeoPoint, network_of
-from .simplify import rdp
+from .simplify import rdp, rdp_timed
 
 # MAVLink numbers (common.xml)
 MAV_FRAME_GLOBAL = 0
@@ -87,6 +92,9 @@ SCRIPT_MESSAGE_COLOR = 1
 STILL_M = 1e-4
 #: Horizontal drift below this counts as a vertical climb or descent (m).
 VERTICAL_M = 0.01
+#: The timing simplification runs at this multiple of the tolerance: constant-speed motion
+#: between waypoints is coarser than what the autopilot flies, the refinement mends the rest.
+TIMING_TOLERANCE_FACTOR = 2.0
 #: Least time a drone's modelled arrival must leave before the next NAV_DELAY (s).
 MIN_DELAY_SLACK_S = 0.5
 
@@ -99,6 +107,10 @@ class _Builder:
     drone: int  # 0-based index
     home_enu: np.ndarray
     home_amsl: float
+    qx: np.ndarray  # (K,) int64 latitude × 1e7 of every keyframe of this drone
+    qy: np.ndarray  # (K,) int64 longitude × 1e7
+    qz: np.ndarray  # (K,) float32-exact altitude above home, m
+    qe: np.ndarray  # (K, 3) the show-frame position those fields stand for
     items: list[MissionItem] = field(default_factory=list)
     clock: float = -math.inf
     speeds: Speeds = Speeds(0.0, 0.0, 0.0)
@@ -106,6 +118,8 @@ class _Builder:
     path_t: list[float] = field(default_factory=list)
     path_p: list[np.ndarray] = field(default_factory=list)
     min_slack_s: float = math.inf
+    skipped_delays: int = 0
+    last_k: int = 0  # keyframe of the last position a nav item named
     fly_vertices: dict[tuple[int, int], np.ndarray] = field(default_factory=dict)
     max_deviation_m: float = math.nan
 
@@ -138,18 +152,6 @@ class _Builder:
         )
         self.items.append(it)
         return it
-
-    # -- positions: the builder flies exactly what the items say (quantized positions)
-    def global_of(self, enu: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-        lat, lon, alt = geodesy.enu_to_geodetic(self.show.site, enu)
-        x, y = geodesy.to_e7(lat), geodesy.to_e7(lon)
-        z = (alt - self.home_amsl).astype(np.float32).astype(np.float64)
-        return x, y, z
-
-    def enu_of(self, x: np.ndarray, y: np.ndarray, z: np.ndarray) -> np.ndarray:
-        return geodesy.geodetic_to_enu(
-            self.show.site, geodesy.from_e7(x), geodesy.from_e7(y), self.home_amsl + z
-        )
 
     # -- speeds
     def set_speed(self, kind: int, value: float) -> None:
@@ -293,14 +295,13 @@ def _split_takeoff_landing(
     return out
 
 
-def _vertices(p: np.ndarray, run: _Run, tol: float) -> np.ndarray:
-    """Keyframes kept as waypoints of a run (RDP in space, tolerance ``tol`` m)."""
-    idx = rdp(p[run.k0 : run.k1 + 1], tol)
-    return run.k0 + idx
-
-
-class _Late(Exception):
-    pass
+def _vertices(t: np.ndarray, p: np.ndarray, run: _Run, tol: float) -> np.ndarray:
+    """Keyframes kept as waypoints of a run: RDP in space (the shape) joined with RDP on the
+    synchronized distance (the timing), both at ``tol`` m; refinement adds more if needed."""
+    seg = p[run.k0 : run.k1 + 1]
+    shape = rdp(seg, tol)
+    timing = rdp_timed(seg, t[run.k0 : run.k1 + 1], TIMING_TOLERANCE_FACTOR * tol)
+    return run.k0 + np.union1d(shape, timing)
 
 
 def _fly_legs(
@@ -309,15 +310,19 @@ def _fly_legs(
     """NAV_WAYPOINTs (with speed and light items) through keyframes ks[1:], from rest to rest."""
     lim = b.show.limits
     acc_xy, acc_z = b.show.mission.wp_accel_ms2, b.show.mission.wp_accel_z_ms2
-    x, y, z = b.global_of(p[ks[1:]])
-    q = np.vstack([b.path_p[-1][None, :], b.enu_of(x, y, z)])
+    kk = np.asarray(ks[1:])
+    x, y, z = b.qx[kk], b.qy[kk], b.qz[kk]
+    q = np.vstack([b.path_p[-1][None, :], b.qe[kk]])
     seg = np.diff(q, axis=0)
     lengths = np.linalg.norm(seg, axis=1)
     keep = lengths > 1e-6
     dirs = [seg[j] / lengths[j] if keep[j] else np.zeros(3) for j in range(len(seg))]
     parts = [axis_parts(d) for d in dirs]
     accels = [track_limit(h, zz, acc_xy, acc_z, acc_z) for h, zz in parts]
-    b_end = braking_ends([float(v) for v in lengths], accels)
+    caps = junction_caps(
+        dirs, lim.max_speed_h_ms, lim.max_speed_v_ms, lim.max_speed_v_ms, CORNER_S * acc_xy
+    )
+    b_end = braking_ends([float(v) for v in lengths], accels, caps)
     u = 0.0
     for j in range(len(seg)):
         h, zz = parts[j]
@@ -339,6 +344,7 @@ def _fly_legs(
         )
         b.path_t.append(b.clock)
         b.path_p.append(q[j + 1])
+        b.last_k = k_target
         b.lights(colors[k_target])
 
 
@@ -367,7 +373,8 @@ def _climb_or_descend(b: _Builder, start: np.ndarray, z_end: float, t_end: float
 
 def _takeoff(b: _Builder, t: np.ndarray, p: np.ndarray, run: _Run) -> None:
     """NAV_TAKEOFF: a vertical climb from the launch slot to the takeoff layer."""
-    x, y, z = b.global_of(p[run.k1][None, :])
+    k = run.k1
+    x, y, z = b.qx[k : k + 1], b.qy[k : k + 1], b.qz[k : k + 1]
     start = b.path_p[-1]
     z_end = float(b.home_enu[2] + z[0])
     b.clock += _climb_or_descend(b, start, z_end, float(t[run.k1]))
@@ -381,18 +388,16 @@ def _takeoff(b: _Builder, t: np.ndarray, p: np.ndarray, run: _Run) -> None:
     )
     b.path_t.append(b.clock)
     b.path_p.append(np.array([start[0], start[1], z_end]))
+    b.last_k = k
 
 
-def _land(
-    b: _Builder, t: np.ndarray, p: np.ndarray, run: _Run, rtl: bool, land_e7: tuple[int, int]
-) -> None:
+def _land(b: _Builder, t: np.ndarray, p: np.ndarray, run: _Run, rtl: bool) -> None:
     """NAV_LAND at the landing slot (or RTL home): across at the current altitude if the
     vehicle is not above it, then down."""
-    _, _, z = b.global_of(p[run.k1][None, :])
-    if rtl:
-        spot = b.home_enu
-    else:
-        spot = b.enu_of(np.array([land_e7[0]]), np.array([land_e7[1]]), z)[0]
+    k = run.k1
+    land_e7 = (int(b.qx[k]), int(b.qy[k]))
+    z = b.qz[k : k + 1]
+    spot = b.home_enu if rtl else b.qe[k]
     start = b.path_p[-1]
     above = np.array([spot[0], spot[1], start[2]])
     across = float(np.linalg.norm(above - start))
@@ -432,24 +437,57 @@ def _tolerance(show: Show) -> float:
     return 0.1 * show.limits.min_separation_m
 
 
+@dataclass(frozen=True)
+class _Geo:
+    """Every drone's home and keyframes as the wire carries them, and back in the show frame."""
+
+    hx: np.ndarray  # (N,) int64 home latitude × 1e7
+    hy: np.ndarray
+    home_amsl: np.ndarray  # (N,) float32-exact
+    home_enu: np.ndarray  # (N, 3)
+    qx: np.ndarray  # (N, K) int64
+    qy: np.ndarray
+    qz: np.ndarray  # (N, K) float32-exact, relative to each drone's home
+    qe: np.ndarray  # (N, K, 3)
+
+
+def _quantize(show: Show, choreo: Choreography) -> _Geo:
+    """One vectorized pass through pymap3d for the whole fleet (each call costs ~1 ms)."""
+    site = show.site
+    launch = np.asarray(choreo.launch_positions, dtype=np.float64)
+    lat, lon, alt = geodesy.enu_to_geodetic(site, launch)
+    hx, hy = geodesy.to_e7(lat), geodesy.to_e7(lon)
+    h_amsl = alt.astype(np.float32).astype(np.float64)
+    home_enu = geodesy.geodetic_to_enu(site, geodesy.from_e7(hx), geodesy.from_e7(hy), h_amsl)
+    pos = choreo.trajectories.positions
+    n, k, _ = pos.shape
+    lat, lon, alt = geodesy.enu_to_geodetic(site, pos.reshape(-1, 3))
+    qx, qy = geodesy.to_e7(lat).reshape(n, k), geodesy.to_e7(lon).reshape(n, k)
+    qz = (alt.reshape(n, k) - h_amsl[:, None]).astype(np.float32).astype(np.float64)
+    qe = geodesy.geodetic_to_enu(
+        site,
+        geodesy.from_e7(qx).ravel(),
+        geodesy.from_e7(qy).ravel(),
+        (h_amsl[:, None] + qz).ravel(),
+    ).reshape(n, k, 3)
+    return _Geo(hx, hy, h_amsl, home_enu, qx, qy, qz, qe)
+
+
 def _build_drone(
     show: Show,
     choreo: Choreography,
     i: int,
     tol: float,
+    geo: _Geo,
     extra: dict[tuple[int, int], set[int]] | None = None,
 ) -> _Builder:
     traj = choreo.trajectories
     t, p, colors = traj.t, traj.positions[i], traj.colors[i]
     mission = show.mission
     launch = np.asarray(choreo.launch_positions[i], dtype=np.float64)
-    lat, lon, alt = geodesy.enu_to_geodetic(show.site, launch[None, :])
-    hx, hy = int(geodesy.to_e7(lat)[0]), int(geodesy.to_e7(lon)[0])
-    home_amsl = geodesy.f32(float(alt[0]))
-    home_enu = geodesy.geodetic_to_enu(
-        show.site, np.array([hx / 1e7]), np.array([hy / 1e7]), np.array([home_amsl])
-    )[0]
-    b = _Builder(show, i, home_enu, home_amsl)
+    hx, hy, home_amsl = int(geo.hx[i]), int(geo.hy[i]), float(geo.home_amsl[i])
+    home_enu = geo.home_enu[i]
+    b = _Builder(show, i, home_enu, home_amsl, geo.qx[i], geo.qy[i], geo.qz[i], geo.qe[i])
     lim = show.limits
     if not b.px4:
         b.add(MAV_FRAME_GLOBAL, MAV_CMD_NAV_WAYPOINT, (0.0, 0.0, 0.0, 0.0), hx, hy, home_amsl)
@@ -468,7 +506,6 @@ def _build_drone(
     syncs = _sync_keyframes(choreo)
     bounds = [*syncs, len(t) - 1]
     landing_z = float(choreo.landing_positions[i][2])
-    land_xy = b.global_of(np.asarray(choreo.landing_positions[i], float)[None, :])
     sections = []
     for m in range(len(syncs)):
         ka, kb = bounds[m], bounds[m + 1]
@@ -485,21 +522,17 @@ def _build_drone(
                 b.clock = 0.0  # the ground station starts the mission at liftoff
         else:
             wait_to = math.floor(first_start + 1e-6) if runs else t_sync
-            if b.clock > wait_to - MIN_DELAY_SLACK_S and m > 0:
-                hms = ":".join(f"{v:02d}" for v in _utc_hms(show, wait_to))
-                slack = wait_to - b.clock
-                raise _Late(
-                    f"drone {i + 1} arrives {slack:+.2f} s before the NAV_DELAY at show time "
-                    f"{wait_to:.0f} s (UTC {hms}), less than the {MIN_DELAY_SLACK_S} s margin; "
-                    "a NAV_DELAY whose time has passed makes ArduPilot wait until that time "
-                    "tomorrow. Lengthen the hold before that transition (displays[].hold_s) "
-                    "or lower the speeds"
-                )
+            slack = wait_to - b.clock
             if m > 0:
-                b.min_slack_s = min(b.min_slack_s, wait_to - b.clock)
-            hh, mm, ss = _utc_hms(show, wait_to)
-            b.add(MAV_FRAME_MISSION, MAV_CMD_NAV_DELAY, (-1.0, hh, mm, ss))
-            b.clock = float(wait_to)
+                b.min_slack_s = min(b.min_slack_s, slack)
+            if m == 0 or slack >= MIN_DELAY_SLACK_S - 1e-6:
+                hh, mm, ss = _utc_hms(show, wait_to)
+                b.add(MAV_FRAME_MISSION, MAV_CMD_NAV_DELAY, (-1.0, hh, mm, ss))
+                b.clock = float(wait_to)
+            else:
+                # Too little slack for an absolute NAV_DELAY (a missed time waits a day):
+                # start on arrival; the first leg's speed absorbs the difference.
+                b.skipped_delays += 1
             b.lights(colors[ka])
         for r_i, run in enumerate(runs):
             nxt_start = None
@@ -521,16 +554,9 @@ def _build_drone(
                         "returns to the launch slot; use mission.end: land or "
                         "launch.landing: own_slot"
                     )
-                _land(
-                    b,
-                    t,
-                    p,
-                    run,
-                    cmd == MAV_CMD_NAV_RETURN_TO_LAUNCH,
-                    (int(land_xy[0][0]), int(land_xy[1][0])),
-                )
+                _land(b, t, p, run, cmd == MAV_CMD_NAV_RETURN_TO_LAUNCH)
             else:
-                ks = _vertices(p, run, tol)
+                ks = _vertices(t, p, run, tol)
                 if extra and (run.k0, run.k1) in extra:
                     ks = np.union1d(ks, np.fromiter(extra[(run.k0, run.k1)], dtype=int))
                 b.fly_vertices[(run.k0, run.k1)] = ks
@@ -563,7 +589,8 @@ def _hold_here(b: _Builder, until: float) -> None:
     held = _held(b, until - b.clock)
     if held <= 0:
         return
-    x, y, z = b.global_of(b.path_p[-1][None, :])
+    k = b.last_k
+    x, y, z = b.qx[k : k + 1], b.qy[k : k + 1], b.qz[k : k + 1]
     b.add(
         MAV_FRAME_GLOBAL_RELATIVE_ALT_INT,
         MAV_CMD_NAV_WAYPOINT,
@@ -596,7 +623,9 @@ def _check_inputs(show: Show, choreo: Choreography) -> None:
 
 
 #: Most rounds of adding waypoints where the flown path strays from the plan.
-MAX_REFINE_ROUNDS = 12
+MAX_REFINE_ROUNDS = 8
+#: A refinement round must shrink the largest deviation below this fraction to go on.
+REFINE_GAIN = 0.8
 
 
 def _deviation(show: Show, choreo: Choreography, i: int, b: _Builder) -> np.ndarray:
@@ -614,13 +643,13 @@ def _deviation(show: Show, choreo: Choreography, i: int, b: _Builder) -> np.ndar
     return np.linalg.norm(flown - traj.positions[i], axis=1)
 
 
-def _build_refined(show: Show, choreo: Choreography, i: int, tol: float) -> _Builder:
+def _build_refined(show: Show, choreo: Choreography, i: int, tol: float, geo: _Geo) -> _Builder:
     """Build drone i, then add waypoints (each with its own speed) inside every leg along
     which the modelled flight strays more than ``tol`` from the plan: the autopilot's ramps
     differ from the planned timing curve, so a long move may need a few speed changes to stay
     on schedule. Keeps the best mission found within the capacity."""
     extra: dict[tuple[int, int], set[int]] = {}
-    b = _build_drone(show, choreo, i, tol)
+    b = _build_drone(show, choreo, i, tol, geo)
     dev = _deviation(show, choreo, i, b)
     best, best_dev = b, dev
 
@@ -642,12 +671,15 @@ def _build_refined(show: Show, choreo: Choreography, i: int, tol: float) -> _Bui
                     added = True
         if not added:
             break
-        nb = _build_drone(show, choreo, i, tol, extra)
+        nb = _build_drone(show, choreo, i, tol, geo, extra)
         if len(nb.items) > budget:
             break
         b, dev = nb, _deviation(show, choreo, i, nb)
-        if fly_max(b, dev) < fly_max(best, best_dev) - 1e-6:
+        before, after = fly_max(best, best_dev), fly_max(b, dev)
+        if after < before - 1e-6:
             best, best_dev = b, dev
+        if after > REFINE_GAIN * before:
+            break  # the rest is the autopilot's ramps, which more waypoints do not mend
     best.max_deviation_m = float(best_dev.max())
     return best
 
@@ -656,13 +688,11 @@ def build_missions(show: Show, choreo: Choreography) -> tuple[DroneMission, ...]
     """One timed mission per drone, in drone order (drone id = index + 1)."""
     _check_inputs(show, choreo)
     tol = _tolerance(show)
+    geo = _quantize(show, choreo)
     out = []
     n = choreo.trajectories.positions.shape[0]
     for i in range(n):
-        try:
-            b = _build_refined(show, choreo, i, tol)
-        except _Late as exc:
-            raise ShowgenError(str(exc)) from None
+        b = _build_refined(show, choreo, i, tol, geo)
         if len(b.items) > show.mission.capacity_items:
             raise ShowgenError(
                 f"drone {i + 1}: its mission needs {len(b.items)} items at simplification "

@@ -26,9 +26,13 @@ import math
 from dataclasses import dataclass
 
 import numpy as np
+from scipy.optimize import brentq
 
 #: Components below this fraction of a leg's length count as zero (a vertical leg, a level leg).
 AXIS_EPS = 1e-6
+#: A corner is taken at a speed whose velocity jump is at most this many seconds of the
+#: horizontal acceleration (a stand-in for the autopilot's corner blending; a reversal stops).
+CORNER_S = 0.5
 #: The slowest track speed the builder commands, m/s (ArduPilot clamps WPNAV_SPEED at 0.2 m/s
 #: horizontally; slower legs arrive early and wait).
 MIN_SPEED_MS = 0.2
@@ -127,14 +131,34 @@ def leg_profile(
     return pieces, total, vv[-1]
 
 
-def braking_ends(lengths: list[float], accels: list[float]) -> list[float]:
-    """Speed² at which each leg of a run may end so the vehicle can stop at the run's end."""
-    out = [0.0] * len(lengths)
-    acc = 0.0
-    for j in range(len(lengths) - 1, -1, -1):
-        out[j] = acc
-        acc += 2.0 * accels[j] * lengths[j]
+def braking_ends(
+    lengths: list[float], accels: list[float], caps_sq: list[float] | None = None
+) -> list[float]:
+    """Speed² at which each leg of a run may end: low enough to stop at the run's end, and
+    within ``caps_sq[j]``, the speed² the next leg allows (a corner into a steeper leg is
+    taken at that leg's axis-limited speed)."""
+    n = len(lengths)
+    out = [0.0] * n
+    for j in range(n - 2, -1, -1):
+        reach = out[j + 1] + 2.0 * accels[j + 1] * lengths[j + 1]
+        out[j] = min(reach, caps_sq[j]) if caps_sq is not None else reach
     return out
+
+
+def junction_caps(
+    dirs: list[np.ndarray], xy: float, up: float, down: float, corner_dv: float
+) -> list[float]:
+    """caps_sq for ``braking_ends``: at each corner, the next leg's track-speed limit and a
+    turn limit: the velocity may jump by at most ``corner_dv`` m/s (a reversal stops)."""
+    caps = []
+    for a, b in zip(dirs[:-1], dirs[1:], strict=True):
+        h, z = axis_parts(b)
+        cap = track_limit(h, z, xy, up, down)
+        jump = float(np.linalg.norm(b - a))  # 2·sin(θ/2) for unit directions
+        if jump > 1e-9:
+            cap = min(cap, corner_dv / jump)
+        caps.append(cap * cap)
+    return [*caps, 0.0]
 
 
 def leg_time(u: float, v: float, length: float, accel: float, b_end_sq: float) -> float:
@@ -150,16 +174,15 @@ def solve_speed(
         return v_max  # cannot be on time: as fast as allowed
     if leg_time(u, v_lo, length, accel, b_end_sq) <= target_s:
         return v_lo  # early even at the slowest: arrive early, wait at the run's end
-    lo, hi = v_lo, v_max
-    for _ in range(60):  # bisection: leg time decreases with v
-        mid = 0.5 * (lo + hi)
-        if leg_time(u, mid, length, accel, b_end_sq) > target_s:
-            lo = mid
-        else:
-            hi = mid
-        if hi - lo < 1e-9 * max(1.0, hi):
-            break
-    return 0.5 * (lo + hi)
+    return float(
+        brentq(
+            lambda v: leg_time(u, v, length, accel, b_end_sq) - target_s,
+            v_lo,
+            v_max,
+            xtol=1e-10,
+            rtol=1e-12,
+        )
+    )
 
 
 def pieces_of_leg(

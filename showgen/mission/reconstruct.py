@@ -30,9 +30,11 @@ from .items import (
     SPEED_TYPE_DESCENT,
 )
 from .kinematics import (
+    CORNER_S,
     Piece,
     axis_parts,
     braking_ends,
+    junction_caps,
     leg_profile,
     pieces_of_leg,
     sample_pieces,
@@ -131,7 +133,11 @@ def fly_mission(
             raise ShowgenError("the mission moves before its first NAV_DELAY; liftoff is unknown")
         starts = [pos] + [r[0] for r in run[:-1]]
         lengths = [float(np.linalg.norm(r[0] - s)) for r, s in zip(run, starts, strict=True)]
-        b_end = braking_ends(lengths, [r[2] for r in run])
+        dirs = [(r[0] - s0) / n for r, s0, n in zip(run, starts, lengths, strict=True)]
+        caps = junction_caps(
+            dirs, lim.max_speed_h_ms, lim.max_speed_v_ms, lim.max_speed_v_ms, CORNER_S * acc_xy
+        )
+        b_end = braking_ends(lengths, [r[2] for r in run], caps)
         u = 0.0
         for (target, v, a), s0, length, be in zip(run, starts, lengths, b_end, strict=True):
             prof, _, u = leg_profile(u, v, length, a, be)
