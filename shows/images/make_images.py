@@ -5,8 +5,10 @@ firework.png beside this script (1000 x 1000 px colour PNGs, bright lines on bla
 
 The pictures are drawn for drones: at the default show's 120 m size a pixel is 0.12 m
 and the formation spacing (2.13 m) is about 18 px, so detail finer than that merges into
-one line of drones. Each picture carries about 2.5 km of distinct edge line (about 1100
-to 1300 points at 2.13 m), so that 900 drones fit with room to spare.
+one line of drones. Each picture carries about 2.3 km of distinct edge line: at 2.13 m
+the auto operator's (Canny's) edges hold 1090 (dragon), 1035 (uestc) and 1037 (firework)
+points, so that 900 drones fit with 15 % or more to spare. The drawing is deterministic:
+running this script again reproduces the PNGs byte for byte.
 """
 
 from __future__ import annotations
