@@ -526,7 +526,8 @@ def test_write_report_writes_figures_animation_and_memo(tmp_path: Path) -> None:
     assert not list(out.glob(".*"))  # no temporary files left behind
 
 
-def test_no_animation_when_switched_off(tmp_path: Path) -> None:
+def test_no_animation_when_switched_off(tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
+    monkeypatch.setattr(figures, "all_figures", lambda *a: [])  # only the animation matters here
     t = tiny(tmp_path)
     rep = dataclasses.replace(t.show.report, animation=False)
     show = dataclasses.replace(t.show, report=rep)

@@ -21,6 +21,8 @@ matplotlib.use("Agg")  # no display: the report is written on servers and in CI
 import numpy as np  # noqa: E402
 from matplotlib.collections import LineCollection  # noqa: E402
 from matplotlib.figure import Figure  # noqa: E402
+from matplotlib.lines import Line2D  # noqa: E402
+from matplotlib.ticker import MaxNLocator  # noqa: E402
 from mpl_toolkits.mplot3d.art3d import Line3DCollection  # noqa: E402
 from scipy.spatial import cKDTree  # noqa: E402
 
@@ -95,6 +97,7 @@ def _style_3d(ax: Any) -> None:
     ax.set_ylabel("north (m)")
     ax.set_zlabel("up (m)")
     for axis in (ax.xaxis, ax.yaxis, ax.zaxis):
+        axis.set_major_locator(MaxNLocator(5))
         axis.set_pane_color((0.043, 0.071, 0.149, 1.0))
         axis._axinfo["grid"]["color"] = (0.25, 0.3, 0.42, 1.0)
 
@@ -115,17 +118,29 @@ def _stride(n: int, cap: int) -> np.ndarray:
 # ---------------------------------------------------------------- the figures
 
 
+def _block_max(img: np.ndarray, max_px: int = 400) -> np.ndarray:
+    """Shrink an image by whole blocks, keeping each block's maximum (one-pixel edges survive)."""
+    f = int(math.ceil(max(img.shape[:2]) / max_px))
+    if f <= 1:
+        return img
+    h, w = (img.shape[0] // f) * f, (img.shape[1] // f) * f
+    blocks = img[:h, :w].reshape(h // f, f, w // f, f, *img.shape[2:])
+    return blocks.max(axis=(1, 3))
+
+
 def operators_figure(d: DisplayFormation) -> bytes:
     """The source image and its five edge maps with their pixel counts (paper Figs 2, 5, 8)."""
     fig = Figure(figsize=(12, 7.2), facecolor="white")
     axes = fig.subplots(2, 3)
     ax0 = axes[0, 0]
-    ax0.imshow(d.image_rgb)
+    f = int(math.ceil(max(d.image_rgb.shape[:2]) / 400))
+    ax0.imshow(d.image_rgb[::f, ::f])
     ax0.set_title("source image", fontsize=11)
     for ax, op in zip(axes.flat[1:], EDGE_OPERATORS, strict=True):
         edges = d.edge_maps.get(op)
         if edges is not None:
-            ax.imshow(np.asarray(edges, dtype=bool), cmap="gray", interpolation="nearest")
+            small = _block_max(np.asarray(edges, dtype=np.uint8))
+            ax.imshow(small, cmap="gray", vmin=0, vmax=1, interpolation="nearest")
         chosen = op == d.operator
         label = f"{op.capitalize()}{'  (chosen)' if chosen else ''}"
         ax.set_title(
@@ -171,7 +186,7 @@ def launch_figure(launch_positions: np.ndarray, summary: Mapping[str, Any]) -> b
     ax.set_ylabel("north (m)")
     ax.set_aspect("equal")
     ax.grid(True, alpha=0.3)
-    ax.legend(loc="upper right", fontsize=9, framealpha=0.9)
+    ax.legend(loc="upper center", bbox_to_anchor=(0.5, -0.1), ncol=3, fontsize=9)
     fig.tight_layout()
     return _png(fig)
 
@@ -275,12 +290,22 @@ def trails_figure(traj: Trajectories, name: str, t0: float, t1: float, heading_d
     fig = Figure(figsize=(15, 6.5), facecolor="white")
     ax = fig.add_subplot(1, 2, 1, projection="3d")
     ax.add_collection3d(Line3DCollection(paths, colors=line_rgb, linewidths=0.6, alpha=0.8))
-    ax.scatter(*paths[:, 0].T, s=4, c="white", depthshade=False, label="start")
-    ax.scatter(*paths[:, -1].T, s=6, c=line_rgb, depthshade=False, label="end")
+    ax.scatter(*paths[:, 0].T, s=4, c="white", depthshade=False)
+    ax.scatter(*paths[:, -1].T, s=6, c=line_rgb, depthshade=False)
     _style_3d(ax)
     _equal_3d(ax, paths.reshape(-1, 3))
     ax.view_init(elev=18, azim=-60)
-    ax.legend(loc="upper left", fontsize=9)
+    lit_c = line_rgb[lit_end][0] if lit_end.any() else np.array([0.55, 0.57, 0.6])
+    handles = [Line2D([], [], marker="o", ls="", mfc="white", mec="#444", ms=5, label="start")]
+    if lit_end.any():
+        handles.append(
+            Line2D([], [], marker="o", ls="-", color=lit_c, ms=4, label="path, end in its light")
+        )
+    if (~lit_end).any():
+        handles.append(
+            Line2D([], [], marker="o", ls="-", color=(0.55, 0.57, 0.6), ms=4, label="lights off")
+        )
+    ax.legend(handles=handles, loc="upper left", fontsize=9)
     ax.set_title("in the show frame")
     across, _ = audience_axes(heading_deg)
     ax2 = fig.add_subplot(1, 2, 2)
@@ -288,14 +313,14 @@ def trails_figure(traj: Trajectories, name: str, t0: float, t1: float, heading_d
     u = paths[..., :2] @ across
     segs = np.stack([u, paths[..., 2]], axis=-1)
     ax2.add_collection(LineCollection(segs, colors=line_rgb, linewidths=0.6, alpha=0.8))
-    ax2.scatter(segs[:, 0, 0], segs[:, 0, 1], s=4, c="white", label="start")
-    ax2.scatter(segs[:, -1, 0], segs[:, -1, 1], s=6, c=line_rgb, label="end")
+    ax2.scatter(segs[:, 0, 0], segs[:, 0, 1], s=4, c="white")
+    ax2.scatter(segs[:, -1, 0], segs[:, -1, 1], s=6, c=line_rgb)
     ax2.autoscale()
     ax2.set_aspect("equal", adjustable="datalim")
     ax2.set_xlabel("across, audience's right (m)")
     ax2.set_ylabel("up (m)")
     ax2.set_title("as the audience sees it")
-    ax2.legend(loc="upper right", fontsize=9, facecolor="white", framealpha=0.9)
+    ax2.legend(handles=handles, loc="upper right", fontsize=9, facecolor="white", framealpha=0.9)
     shown = f"{len(drones)} of {n} drones" if len(drones) < n else f"all {n} drones"
     fig.suptitle(
         f"Transition '{name}': t = {t0:.0f} s to {t1:.0f} s ({shown}; colour = light at arrival, "
@@ -369,12 +394,14 @@ def safety_figure(traj: Trajectories, summary: Mapping[str, Any]) -> bytes:
     ax.step(tm, vv, where="mid", color="#ff7f0e", lw=1, label="fastest drone, vertical")
     ax.axhline(lim["max_speed_h_ms"], color="#1f77b4", ls="--", lw=1, label="horizontal limit")
     ax.axhline(lim["max_speed_v_ms"], color="#ff7f0e", ls="--", lw=1, label="vertical limit")
+    ax.set_ylim(0, 1.3 * max(lim["max_speed_h_ms"], lim["max_speed_v_ms"]))
     ax.set_ylabel("speed (m/s)")
     ax.legend(loc="upper right", fontsize=8, ncol=2)
     ax = axes[1]
     if len(acc):
         ax.plot(traj.t[1:-1], acc, color="#9467bd", lw=1, label="largest acceleration")
     ax.axhline(lim["max_accel_ms2"], color=LIMIT, ls="--", lw=1, label="limit")
+    ax.set_ylim(0, 1.3 * max(lim["max_accel_ms2"], float(acc.max()) if len(acc) else 0.0))
     ax.set_ylabel("acceleration (m/s²)")
     ax.legend(loc="upper right", fontsize=8)
     ax = axes[2]
@@ -389,6 +416,16 @@ def safety_figure(traj: Trajectories, summary: Mapping[str, Any]) -> bytes:
         ls="",
         label=f"validator's minimum in continuous time: {summary['min_separation_m']:.2f} m",
     )
+    fat = summary["flown"]["min_separation_at"]
+    if summary["flown"]["min_separation_m"] is not None:
+        ax.plot(
+            [fat["t_s"]],
+            [summary["flown"]["min_separation_m"]],
+            marker="^",
+            color="#ff7f0e",
+            ls="",
+            label=f"the same, as the missions fly it: {summary['flown']['min_separation_m']:.2f} m",
+        )
     ax.set_ylabel("separation (m)")
     ax.set_xlabel("time after liftoff (s); shaded: displays held")
     ax.set_ylim(0, max(np.nanmax(dn) if len(dn) else 1.0, lim["min_separation_m"]) * 1.1)
@@ -413,6 +450,7 @@ def wind_figure(summary: Mapping[str, Any]) -> bytes | None:
     ax = axes[0]
     if seps:
         ax.hist(seps, bins=min(30, max(5, len(seps))), color="#2ca02c", edgecolor="white")
+    ax.yaxis.set_major_locator(MaxNLocator(integer=True))
     ax.axvline(
         summary["limits"]["min_separation_m"], color=LIMIT, ls="--", label="separation limit"
     )
@@ -424,6 +462,7 @@ def wind_figure(summary: Mapping[str, Any]) -> bytes | None:
     ax = axes[1]
     if errs:
         ax.hist(errs, bins=min(30, max(5, len(errs))), color="#1f77b4", edgecolor="white")
+    ax.yaxis.set_major_locator(MaxNLocator(integer=True))
     ax.set_xlabel("largest arrival error in the replay (m)")
     ax.set_ylabel("wind replays")
     ax.set_title("arrival error in wind")
@@ -464,6 +503,20 @@ def airspace_figure(
             ax.plot(poly[:, 0], poly[:, 1], color=LIMIT, lw=1.5, ls="--", label="geofence")
             lp = np.asarray(choreo.launch_positions)
             ax.scatter(lp[:, 0], lp[:, 1], s=2, c="#333", label="launch grid")
+            from .animation import audience_camera  # here: animation imports this module
+
+            cam = audience_camera(displays, summary["site"]["heading_deg"])
+            ax.plot(*cam.position[:2], marker="*", ms=14, color="#9467bd", ls="", label="audience")
+            ax.annotate(
+                "",
+                xy=cam.position[:2]
+                + 0.35
+                * cam.distance_m
+                * cam.forward[:2]
+                / max(np.linalg.norm(cam.forward[:2]), 1e-9),
+                xytext=cam.position[:2],
+                arrowprops={"arrowstyle": "->", "color": "#9467bd", "lw": 1.5},
+            )
         else:
             ax.axhline(
                 summary["limits"]["max_altitude_m"], color=LIMIT, ls="--", lw=1.5, label="ceiling"
@@ -489,6 +542,7 @@ def airspace_figure(
 
 
 def _slug(name: str) -> str:
+    name = name.replace("->", "_to_").replace(" ", "_")
     return "".join(ch if ch.isalnum() or ch in "-_" else "_" for ch in name)
 
 

@@ -70,13 +70,14 @@ def memo_blocks(s: Mapping[str, Any], figures: Sequence[FigureRef]) -> list[Bloc
 
     b.append(Block("h2", "Recommendation"))
     b.append(Block("verdict", VERDICT_WORDS[rec["verdict"]], extra={"verdict": rec["verdict"]}))
-    b.append(Block("p", rec["headline"]))
     if rec["blockers"]:
         b.append(Block("p", "What stops it:"))
         b.append(Block("ul", items=tuple(rec["blockers"])))
-    if rec["conditions"]:
-        b.append(Block("p", "The conditions:"))
+    elif rec["conditions"]:
+        b.append(Block("p", "Hold it only if:"))
         b.append(Block("ul", items=tuple(rec["conditions"])))
+    else:
+        b.append(Block("p", rec["headline"]))
     if rec["notes"]:
         b.append(Block("p", "Worth knowing:"))
         b.append(Block("ul", items=tuple(rec["notes"])))
@@ -103,8 +104,7 @@ def memo_blocks(s: Mapping[str, Any], figures: Sequence[FigureRef]) -> list[Bloc
                     "Air space",
                     f"{num(size['east_m'], 1)} m east–west × {num(size['north_m'], 1)} m "
                     f"north–south, up to {num(air['requested_m']['up_m'][1], 1)} m above ground "
-                    f"({num(air['ceiling_amsl_m'], 1)} m above sea level), margin "
-                    f"{num(air['margin_m'], 1)} m included",
+                    f"({num(air['ceiling_amsl_m'], 1)} m above sea level), margins included",
                 ),
                 (
                     "Duration",
@@ -129,18 +129,23 @@ def memo_blocks(s: Mapping[str, Any], figures: Sequence[FigureRef]) -> list[Bloc
 
     b.append(Block("h2", "Where the show flies"))
     occ = air["occupied_m"]
+    req = air["requested_m"]
     b.append(
         Block(
             "p",
             f"The drones stay within east {_range(occ['east_m'])} m, north "
             f"{_range(occ['north_m'])} m and up {_range(occ['up_m'])} m of the show origin "
             f"(latitude {num(s['site']['lat_deg'], 7)}, longitude {num(s['site']['lon_deg'], 7)}, "
-            f"{num(s['site']['alt_amsl_m'], 1)} m above sea level). Ask for that box widened by "
-            f"{num(air['margin_m'], 1)} m on every side and above — what a drone covers in "
-            f"{num(air['failsafe_reaction_s'], 0)} s at the top horizontal speed before a failsafe "
-            f"acts. It keeps {num(air['geofence_margin_m'], 1)} m inside the geofence and "
-            f"{num(air['ceiling_margin_m'], 1)} m under the "
-            f"{num(lim['max_altitude_m'], 0)} m ceiling. Its corners:",
+            f"{num(s['site']['alt_amsl_m'], 1)} m above sea level), "
+            f"{num(air['geofence_margin_m'], 1)} m inside the geofence and "
+            f"{num(air['ceiling_margin_m'], 1)} m under the {num(lim['max_altitude_m'], 0)} m "
+            f"ceiling. Ask for east {_range(req['east_m'])} m, north {_range(req['north_m'])} m, "
+            f"from the ground up to {num(req['up_m'][1], 1)} m "
+            f"({num(air['ceiling_amsl_m'], 1)} m above sea level): the show widened by "
+            f"{num(air['margin_m'], 1)} m (what a drone covers in "
+            f"{num(air['failsafe_reaction_s'], 0)} s at the top horizontal speed before a "
+            "failsafe acts), but no further than the geofence and the ceiling, where the "
+            "autopilots' fence stops a drone. Its corners:",
         )
     )
     b.append(
@@ -241,6 +246,7 @@ def memo_blocks(s: Mapping[str, Any], figures: Sequence[FigureRef]) -> list[Bloc
         if facts:
             detail_items.append(f"{t['name']}: {facts}")
     if detail_items:
+        b.append(Block("p", "What each planner reported:"))
         b.append(Block("ul", items=tuple(detail_items)))
 
     b.append(Block("h2", "Safety"))

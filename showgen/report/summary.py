@@ -229,9 +229,21 @@ def _airspace(show: Any, choreo: Choreography) -> dict:
     lo = pos.min(axis=(0, 1))
     hi = pos.max(axis=(0, 1))
     margin = max(AIRSPACE_MARGIN_FLOOR_M, FAILSAFE_REACTION_S * show.limits.max_speed_h_ms)
-    ask_lo = np.array([lo[0] - margin, lo[1] - margin, 0.0])
-    ask_hi = np.array([hi[0] + margin, hi[1] + margin, hi[2] + margin])
     gf = show.limits.geofence
+    # the margin, but no further than the geofence and the ceiling: there the autopilot's
+    # fence stops a drone (a show that already crosses them keeps its own extent)
+    fence = np.asarray(gf.polygon_en_m, dtype=float)
+    f_lo, f_hi = fence.min(axis=0), fence.max(axis=0)
+    ask_lo = np.array(
+        [min(lo[0], max(lo[0] - margin, f_lo[0])), min(lo[1], max(lo[1] - margin, f_lo[1])), 0.0]
+    )
+    ask_hi = np.array(
+        [
+            max(hi[0], min(hi[0] + margin, f_hi[0])),
+            max(hi[1], min(hi[1] + margin, f_hi[1])),
+            max(hi[2], min(hi[2] + margin, show.limits.max_altitude_m)),
+        ]
+    )
     hull = _xy_hull(pos)
     fence_margin = _polygon_margin_m(hull, gf.polygon_en_m)
     site = show.site
@@ -482,10 +494,17 @@ def recommend(s: Mapping[str, Any]) -> dict:
             pct = m[f"{key}_pct"]
             if pct is not None and 0 <= pct < THIN_MARGIN_PCT:
                 value_key = "max_accel_ms2" if key == "accel" else f"max_{key}_ms"
-                notes.append(
-                    f"the {what} comes within {num(pct, 1)} % of its limit "
-                    f"({num(s['flown'][value_key], 2)} of {num(lim[value_key], 2)} {unit})"
-                )
+                if pct < 0.05:
+                    notes.append(
+                        f"the {what} runs at its limit ({num(s['flown'][value_key], 2)} of "
+                        f"{num(lim[value_key], 2)} {unit}): the timing uses the whole allowance, "
+                        "so the autopilots' own limits must be set no lower"
+                    )
+                else:
+                    notes.append(
+                        f"the {what} comes within {num(pct, 1)} % of its limit "
+                        f"({num(s['flown'][value_key], 2)} of {num(lim[value_key], 2)} {unit})"
+                    )
 
     if blockers:
         verdict = VERDICT_DO_NOT_HOLD
