@@ -212,3 +212,20 @@ def test_ground_slots_are_exempt_from_min_altitude_and_separation() -> None:
     # the same motion called a transition is not exempt
     res = validate(traj(t, pos), low)
     assert {v.kind for v in res.violations} == {"separation", "altitude"}
+
+
+def test_closest_approach_time_off_centre_matches_fine_sampling() -> None:
+    """Drone 2 lags by 0.5 s: closest at t = 5.25 s, sqrt(0.75) m, inside keyframes 4..6."""
+    t = np.arange(0.0, 10.1, 2.0)
+    a = np.stack([2 * t - 10, np.zeros_like(t), np.full_like(t, 20.0)], axis=1)
+    b = np.stack([np.zeros_like(t), 2 * t - 11, np.full_like(t, 20.5)], axis=1)
+    res = validate(traj(t, np.stack([a, b])), LIMITS)
+    fine = np.linspace(0, 10, 200_001)
+    pa = np.stack([2 * fine - 10, 0 * fine, 20 + 0 * fine], 1)
+    pb = np.stack([0 * fine, 2 * fine - 11, 20.5 + 0 * fine], 1)
+    d = np.linalg.norm(pa - pb, axis=1)
+    (v,) = [v for v in res.violations if v.kind == "separation"]
+    assert v.value == pytest.approx(d.min(), abs=1e-6)
+    assert v.value == pytest.approx(np.sqrt(0.75), abs=1e-9)
+    assert v.t_s == pytest.approx(fine[d.argmin()], abs=1e-4)
+    assert v.t_s == pytest.approx(5.25, abs=1e-9)
