@@ -23,7 +23,9 @@ Rules stated once, here:
   gives the display's capacity; for fewer points the spacing is raised until the walk
   yields just enough, and the surplus with the closest neighbours is dropped.
 - ``fleet.count: auto``: N = the smallest capacity over the displays that light the whole
-  fleet, capped at launch.rows * launch.cols.
+  fleet (no ``displays[].points``), capped at launch.rows * launch.cols; when every display
+  gives ``points``, N = the largest of them (same cap). The rule, with its numbers, is
+  recorded in ``DisplayFormation.fleet_rule``.
 - Placement: a vertical display stands in the plane through the origin perpendicular to
   ``site.heading_deg``, facing the audience; image right is the audience's right, image up
   is +z, the image's bottom edge at ``base_altitude_m``, the image centred on the origin
