@@ -216,7 +216,9 @@ def test_cli_reports_a_config_error_in_one_line(tmp_path: Path, capsys, case) ->
     from showgen import cli
 
     old, new, key, words, needle = case
-    text = edited(old, new).replace("output: missions", "output: out")
+    text = edited(old, new)
+    assert text.count("output: ../../missions") == 1
+    text = text.replace("output: ../../missions", "output: out")
     path = write(tmp_path, text)
     rc = cli.main(["build", str(path), "--quiet"])
     err = capsys.readouterr().err

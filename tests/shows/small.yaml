@@ -82,4 +82,4 @@ report: {enabled: true, animation: true, animation_fps: 10, animation_seconds: 5
 
 rehearsal: {max_deviation_m: 2.0, arrival_tolerance_m: 1.0}
 
-output: missions
+output: ../../missions        # the repo's missions/ (git-ignored): missions/small-show
