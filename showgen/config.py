@@ -107,7 +107,7 @@ class Apf:
     seed: int
     schedule: str = "fixed"  # "fixed" (constant step, shrinking near goal) | "paper" (l·decay^k)
     path_tolerance_m: float | None = None  # path thinning tolerance; None = 5% of min separation
-    keep_apart_m: float | None = None  # step limiter distance; None = 1.1 x min separation, 0 off
+    keep_apart_m: float | None = None  # step limiter distance; None = 1.2 x min separation, 0 off
 
 
 @dataclass(frozen=True)
@@ -722,6 +722,6 @@ def load_show(path: str | Path) -> Show:
             arrival_tolerance_m=reh.number("arrival_tolerance_m", 1.0, gt=0.0),
             min_separation_m=None if reh_sep is None else reh.number("min_separation_m", gt=0.0),
         ),
-        output=(base_dir / output / name),
+        output=(base_dir / output / name).resolve(),
         raw=data,
     )
