@@ -176,6 +176,11 @@ class _Builder:
     def command_track_speed(self, v: float, h: float, z: float) -> float:
         """Emit the DO_CHANGE_SPEED items that make the track speed v; return the one in force."""
         need_xy, need_z = v * h, v * abs(z)
+        if self.px4:
+            # vertical speed is the autopilot's own: pace every leg with the horizontal one
+            if h > AXIS_EPS:
+                self.set_speed(SPEED_TYPE_GROUNDSPEED, max(need_xy, MIN_SPEED_MS))
+            return track_limit(h, z, self.speeds.xy, self.speeds.up, self.speeds.down)
         z_kind = SPEED_TYPE_CLIMB if z > 0 else SPEED_TYPE_DESCENT
         z_cur = self.speeds.up if z > 0 else self.speeds.down
         if h > AXIS_EPS and need_xy >= MIN_SPEED_MS:
@@ -278,20 +283,24 @@ def _split_takeoff_landing(
         if k > r.k0:
             rest = [_Run(k, r.k1, "fly")] if k < r.k1 else []
             out = [_Run(r.k0, k, "takeoff"), *rest, *out[1:]]
-    if last and out:
-        r = out[-1]
-        xy1 = p[r.k1, :2]
-        if abs(p[r.k1, 2] - ground_z) <= 0.05:
+    if last:
+        r = out[-1] if out else None
+        if r is not None and r.kind == "fly" and abs(p[r.k1, 2] - ground_z) <= 0.05:
             k = r.k1
             while (
                 k > r.k0
-                and np.linalg.norm(p[k - 1, :2] - xy1) <= VERTICAL_M
+                and np.linalg.norm(p[k - 1, :2] - p[r.k1, :2]) <= VERTICAL_M
                 and p[k - 1, 2] >= p[k, 2]
             ):
                 k -= 1
-            if k < r.k1:
-                head = [_Run(r.k0, k, r.kind)] if k > r.k0 else []
-                out = [*out[:-1], *head, _Run(k, r.k1, "land")]
+            if k == r.k1:  # no vertical tail: the last stretch down is the landing
+                k = r.k1 - 1
+            head = [_Run(r.k0, k, r.kind)] if k > r.k0 else []
+            out = [*out[:-1], *head, _Run(k, r.k1, "land")]
+        elif r is None or r.kind != "land":
+            # the plan ends in the air: land where it ends, after its last keyframe
+            k_end = len(p) - 1
+            out = [*out, _Run(k_end, k_end, "land")]
     return out
 
 
@@ -564,7 +573,7 @@ def _build_drone(
                 if nxt_start is not None:
                     _hold_last_waypoint(b, nxt_start)
                 continue
-            if nxt_start is not None and nxt_start - b.clock > 0:
+            if nxt_start is not None and _held(b, nxt_start - b.clock) > 0:
                 # a pause after takeoff/land: a hold on a waypoint at the same place
                 _hold_here(b, nxt_start)
     return b
@@ -586,22 +595,28 @@ def _hold_last_waypoint(b: _Builder, until: float) -> None:
 
 
 def _hold_here(b: _Builder, until: float) -> None:
-    held = _held(b, until - b.clock)
-    if held <= 0:
-        return
+    """A waypoint where the vehicle is (after takeoff), holding until ``until``."""
     k = b.last_k
-    x, y, z = b.qx[k : k + 1], b.qy[k : k + 1], b.qz[k : k + 1]
+    spot = b.qe[k]
+    step = float(np.linalg.norm(spot - b.path_p[-1]))
+    if step > 1e-6:  # the wire's rounding moves the spot by micrometres: fly it, as it is
+        h, z = axis_parts((spot - b.path_p[-1]) / step)
+        v = track_limit(h, z, b.speeds.xy, b.speeds.up, b.speeds.down)
+        m = b.show.mission
+        a = track_limit(h, z, m.wp_accel_ms2, m.wp_accel_z_ms2, m.wp_accel_z_ms2)
+        b.clock += leg_profile(0.0, v, step, a, 0.0)[1]
+    held = _held(b, until - b.clock)
     b.add(
         MAV_FRAME_GLOBAL_RELATIVE_ALT_INT,
         MAV_CMD_NAV_WAYPOINT,
         (held, b.show.mission.acceptance_radius_m, 0.0, math.nan),
-        int(x[0]),
-        int(y[0]),
-        float(z[0]),
+        int(b.qx[k]),
+        int(b.qy[k]),
+        float(b.qz[k]),
     )
     b.clock += held
     b.path_t.append(b.clock)
-    b.path_p.append(b.path_p[-1])
+    b.path_p.append(spot.copy())
 
 
 def _check_inputs(show: Show, choreo: Choreography) -> None:
