@@ -125,6 +125,31 @@ def _display(name: str, lit_pts: np.ndarray, rgb: tuple[int, int, int]) -> Displ
     )
 
 
+def wind_dict(min_sep: list[float], arrival: list[float]) -> dict:
+    """A sensitivity result of showgen.sensitivity's shape (the keys the report reads)."""
+    runs = len(min_sep)
+    stats = {
+        "min": min(min_sep),
+        "p5": min(min_sep),
+        "p50": float(np.median(min_sep)),
+        "p95": max(min_sep),
+        "max": max(min_sep),
+    }
+    worst = int(np.argmin(min_sep))
+    return {
+        "version": 1,
+        "settings": {"runs": runs, "max_force_ms2": 0.5, "gust_s": 3.0, "seed": 0},
+        "min_separation_m": {**stats, "per_run": list(min_sep)},
+        "worst": {"run": worst, "drone_ids": [4, 5], "t_s": 35.0, "distance_m": min_sep[worst]},
+        "runs_below_limit": int(sum(x < 1.5 for x in min_sep)),
+        "max_deviation_m": {"per_run": [a * 1.5 for a in arrival]},
+        "arrival_error_m": [
+            {"transition": "to ring", "t_s": 30.0, "max_m": max(arrival), "per_run_max_m": arrival},
+            {"transition": "to logo2026", "t_s": 60.0, "max_m": 0.1, "per_run_max_m": [0.1] * runs},
+        ],
+    }
+
+
 def tiny(tmp_path: Path) -> Tiny:
     (tmp_path / "show.yaml").write_text(SHOW_YAML)
     show = load_show(tmp_path / "show.yaml")
@@ -192,13 +217,7 @@ def tiny(tmp_path: Path) -> Tiny:
         for i in range(N)
     ]
     rng = np.random.default_rng(1)
-    wind = {
-        "version": 1,
-        "runs": 10,
-        "max_force_ms2": 0.5,
-        "min_separation_m": list(1.9 + 0.1 * rng.random(10)),
-        "arrival_error_m": list(0.2 + 0.1 * rng.random(10)),
-    }
+    wind = wind_dict(list(1.9 + 0.1 * rng.random(10)), list(0.2 + 0.1 * rng.random(10)))
     timings = {"formations": 0.51, "choreography": 1.25, "validation": 0.33}
     return Tiny(show, [d1, d2], choreo, check, flown, missions, wind, timings)
 
@@ -281,7 +300,7 @@ def test_summary_is_strict_json_with_the_issues_keys(tmp_path: Path) -> None:
 
 def test_nan_in_a_stage_result_becomes_null(tmp_path: Path) -> None:
     t = tiny(tmp_path)
-    t.wind["arrival_error_m"] = [float("nan")] * 10
+    t.wind["arrival_error_m"][0]["per_run_max_m"] = [float("nan")] * 10
     s = t.summary(
         planned=dataclasses.replace(t.planned, max_accel_ms2=float("nan")),
     )
@@ -391,7 +410,7 @@ def test_the_memo_is_rendered_from_the_dict(tmp_path: Path) -> None:
 def test_numbers_in_a_failing_memo_also_come_from_report_json(tmp_path: Path) -> None:
     t = tiny(tmp_path)
     bad = Violation("separation", (3, 4), 35.0, 0.5, 1.5, "drones 4 and 5 at 0.50 m")
-    t.wind["min_separation_m"] = [1.0] * 10
+    t.wind = wind_dict([1.0] * 10, [0.2] * 10)
     s = t.summary(
         flown=dataclasses.replace(t.flown, violations=(bad,), min_separation_m=0.5),
         show=dataclasses.replace(
@@ -444,11 +463,11 @@ def test_recommendation_with_battery_short_and_battery_tight(tmp_path: Path) -> 
 
 def test_recommendation_follows_the_wind_replays(tmp_path: Path) -> None:
     t = tiny(tmp_path)
-    some = dict(t.wind, min_separation_m=[2.0] * 8 + [1.2, 1.4])
+    some = wind_dict([2.0] * 8 + [1.2, 1.4], [0.2] * 10)
     r = t.summary(wind=some)["recommendation"]
     assert r["verdict"] == "hold_if"
     assert "2 of 10 runs came as close as 1.20 m" in r["conditions"][0]
-    most = dict(t.wind, min_separation_m=[1.0] * 7 + [2.0] * 3)
+    most = wind_dict([1.0] * 7 + [2.0] * 3, [0.2] * 10)
     r = t.summary(wind=most)["recommendation"]
     assert r["verdict"] == "do_not_hold"
     assert "7 of 10 runs below it" in r["blockers"][0]
@@ -611,7 +630,7 @@ def test_small_show_end_to_end(tmp_path: Path) -> None:
     out = tmp_path / "report"
     report.write_report(
         out,
-        dataclasses.replace(show, report=dataclasses.replace(show.report, animation_seconds=2.0)),
+        dataclasses.replace(show, report=dataclasses.replace(show.report, animation=False)),
         planned["displays"],
         choreo,
         s,

@@ -27,7 +27,7 @@ from mpl_toolkits.mplot3d.art3d import Line3DCollection  # noqa: E402
 from scipy.spatial import cKDTree  # noqa: E402
 
 from ..model import EDGE_OPERATORS, Choreography, DisplayFormation, Trajectories  # noqa: E402
-from .summary import _per_run  # noqa: E402
+from .summary import wind_series  # noqa: E402
 
 SKY = "#0b1226"  # the night sky behind lit drones
 GROUND = "#8a8f98"  # launch slots and spare drones
@@ -438,34 +438,35 @@ def safety_figure(traj: Trajectories, summary: Mapping[str, Any]) -> bytes:
 
 
 def wind_figure(summary: Mapping[str, Any]) -> bytes | None:
-    """Distributions over the wind replays: closest approach and arrival error."""
-    wind = summary["wind"]
+    """Distributions over the wind replays: closest approach, deviation, arrival error."""
+    series = wind_series(summary["wind"])
     wf = summary["wind_figures"]
-    seps = _per_run(wind, "min_separation_m")
-    errs = _per_run(wind, "arrival_error_m") or _per_run(wind, "max_arrival_error_m")
-    if not seps and not errs:
+    if not series:
         return None
-    fig = Figure(figsize=(12, 4.6), facecolor="white")
-    axes = fig.subplots(1, 2)
-    ax = axes[0]
-    if seps:
-        ax.hist(seps, bins=min(30, max(5, len(seps))), color="#2ca02c", edgecolor="white")
-    ax.yaxis.set_major_locator(MaxNLocator(integer=True))
-    ax.axvline(
-        summary["limits"]["min_separation_m"], color=LIMIT, ls="--", label="separation limit"
-    )
-    ax.axvline(summary["min_separation_m"], color="black", ls=":", label="without wind")
-    ax.set_xlabel("closest approach over the show (m)")
-    ax.set_ylabel("wind replays")
-    ax.legend(fontsize=8)
-    ax.set_title("separation in wind")
-    ax = axes[1]
-    if errs:
-        ax.hist(errs, bins=min(30, max(5, len(errs))), color="#1f77b4", edgecolor="white")
-    ax.yaxis.set_major_locator(MaxNLocator(integer=True))
-    ax.set_xlabel("largest arrival error in the replay (m)")
-    ax.set_ylabel("wind replays")
-    ax.set_title("arrival error in wind")
+    panels = [
+        ("min_separation_m", "closest approach in the replay (m)", "separation in wind", "#2ca02c"),
+        ("max_deviation_m", "largest deviation from the plan (m)", "drift off the plan", "#9467bd"),
+        ("arrival_error_m", "largest arrival error in the replay (m)", "arrival error", "#1f77b4"),
+    ]
+    panels = [p for p in panels if p[0] in series]
+    fig = Figure(figsize=(5.2 * len(panels), 4.6), facecolor="white")
+    axes = np.atleast_1d(fig.subplots(1, len(panels)))
+    for ax, (key, xlabel, title, colour) in zip(axes, panels, strict=True):
+        vals = series[key]
+        ax.hist(vals, bins=min(30, max(5, len(vals) // 2)), color=colour, edgecolor="white")
+        ax.yaxis.set_major_locator(MaxNLocator(integer=True))
+        if key == "min_separation_m":
+            ax.axvline(
+                summary["limits"]["min_separation_m"],
+                color=LIMIT,
+                ls="--",
+                label="separation limit",
+            )
+            ax.axvline(summary["min_separation_m"], color="black", ls=":", label="without wind")
+            ax.legend(fontsize=8)
+        ax.set_xlabel(xlabel)
+        ax.set_ylabel("wind replays")
+        ax.set_title(title)
     fig.suptitle(
         f"Wind sensitivity: {wf['runs']} replays, random wind up to {wf['max_force_ms2']:g} m/s², "
         f"gusts of {wf['gust_s']:g} s, seed {wf['seed']}"

@@ -350,24 +350,31 @@ def _wind_text(s: Mapping[str, Any]) -> str:
     if not w["available"]:
         return "The show was not replayed in wind; its robustness to wind is not measured."
     sep = w["min_separation_m"]
-    err = w["arrival_error_m"]
     text = (
         f"The show was replayed {w['runs']} times in a random wind pushing each drone with up "
         f"to {num(w['max_force_ms2'], 2)} m/s² (gusts lasting about {num(w['gust_s'], 1)} s, "
         f"seed {w['seed']}). The closest approach was {num(sep['min'], 2)} m at worst and "
-        f"{num(sep['median'], 2)} m in the median run"
+        f"{num(sep['median'], 2)} m in the median run; one run in twenty came closer than "
+        f"{num(sep['p05'], 2)} m. {w['runs_below_limit']} of {w['runs']} runs went under the "
+        f"{num(w['limit_m'], 2)} m limit"
     )
-    if sep.get("p05") is not None:
-        text += f"; one run in twenty came closer than {num(sep['p05'], 2)} m"
-    if w["runs_below_limit"] is not None:
+    worst = w.get("worst")
+    if worst:
         text += (
-            f". {w['runs_below_limit']} of {w['runs']} runs went under the "
-            f"{num(w['limit_m'], 2)} m limit"
+            f" (worst: drones {worst['drones'][0]} and {worst['drones'][1]}, "
+            f"{num(worst['distance_m'], 2)} m apart at t = {num(worst['t_s'], 1)} s)"
         )
-    if err.get("max") is not None:
+    dev = w.get("max_deviation_m")
+    if dev:
         text += (
-            f". Drones missed their marks by {num(err['median'], 2)} m in the median run and "
-            f"{num(err['max'], 2)} m at most"
+            f". Drones drifted up to {num(dev['median'], 2)} m off the plan in the median run "
+            f"and {num(dev['max'], 2)} m at most"
+        )
+    err = w.get("arrival_error_m")
+    if err:
+        text += (
+            f"; they missed their marks by up to {num(err['median'], 2)} m in the median run "
+            f"and {num(err['max'], 2)} m at most"
         )
     return text + "."
 

@@ -301,75 +301,76 @@ def _battery(show: Any, duration_s: float) -> dict:
     }
 
 
-def _per_run(wind: Mapping[str, Any], key: str) -> list[float] | None:
-    """Per-run values of ``key`` wherever the sensitivity dict keeps them."""
-    for holder in (wind, wind.get("per_run"), wind.get("samples"), wind.get("runs")):
-        if isinstance(holder, Mapping):
-            v = holder.get(key)
-            if isinstance(v, list | tuple) and all(isinstance(x, int | float) for x in v):
-                return [float(x) for x in v]
-        elif isinstance(holder, list | tuple) and holder and isinstance(holder[0], Mapping):
-            vals = [r.get(key) for r in holder]
-            if all(isinstance(x, int | float) for x in vals):
-                return [float(x) for x in vals]
-    return None
+def wind_series(wind: Mapping[str, Any]) -> dict[str, list[float]]:
+    """Per-run figures of the sensitivity dict: closest approach, largest deviation from the
+    plan, largest arrival error (over every transition), each a list over the runs."""
+    out: dict[str, list[float]] = {}
 
+    def floats(v: Any) -> list[float] | None:
+        if isinstance(v, list | tuple) and v and all(isinstance(x, int | float) for x in v):
+            return [float(x) for x in v]
+        return None
 
-def _stat(wind: Mapping[str, Any], key: str, stat: str) -> float | None:
-    v = wind.get(key)
-    if isinstance(v, Mapping) and isinstance(v.get(stat), int | float):
-        return float(v[stat])
-    v = wind.get(f"{key}_{stat}") or wind.get(f"{stat}_{key}")
-    return float(v) if isinstance(v, int | float) else None
+    for key in ("min_separation_m", "max_deviation_m"):
+        part = wind.get(key)
+        vals = floats(part.get("per_run")) if isinstance(part, Mapping) else None
+        if vals:
+            out[key] = vals
+    arrivals = wind.get("arrival_error_m")
+    if isinstance(arrivals, list) and arrivals:
+        per = [floats(a.get("per_run_max_m")) for a in arrivals if isinstance(a, Mapping)]
+        per = [p for p in per if p]
+        if per and len({len(p) for p in per}) == 1:
+            out["arrival_error_m"] = [float(x) for x in np.max(np.asarray(per), axis=0)]
+    return out
 
 
 def _wind_figures(wind: Mapping[str, Any], show: Any) -> dict:
     """The few wind figures the memo quotes, from the sensitivity stage's dict."""
     limit = show.limits.min_separation_m
-    seps = _per_run(wind, "min_separation_m")
-    errs = _per_run(wind, "arrival_error_m") or _per_run(wind, "max_arrival_error_m")
-    runs = wind.get("runs")
-    if not isinstance(runs, int) or isinstance(runs, bool):
-        runs = len(seps) if seps else show.wind.runs
+    settings = wind.get("settings") if isinstance(wind.get("settings"), Mapping) else {}
+    series = wind_series(wind)
+    seps = series.get("min_separation_m")
+    runs = settings.get("runs", len(seps) if seps else 0)
     out: dict[str, Any] = {
         "runs": int(runs),
-        "max_force_ms2": _r(wind.get("max_force_ms2", show.wind.max_force_ms2), 3),
-        "gust_s": _r(wind.get("gust_s", show.wind.gust_s), 2),
-        "seed": int(wind.get("seed", show.wind.seed)),
+        "max_force_ms2": _r(settings.get("max_force_ms2", show.wind.max_force_ms2), 3),
+        "gust_s": _r(settings.get("gust_s", show.wind.gust_s), 2),
+        "seed": int(settings.get("seed", show.wind.seed)),
         "limit_m": limit,
+        "available": bool(seps),
     }
+    for key, name in (
+        ("min_separation_m", "min_separation_m"),
+        ("max_deviation_m", "max_deviation_m"),
+        ("arrival_error_m", "arrival_error_m"),
+    ):
+        vals = series.get(key)
+        if vals:
+            arr = np.asarray(vals)
+            out[name] = {
+                "min": _r(arr.min(), 3),
+                "p05": _r(np.percentile(arr, 5), 3),
+                "median": _r(np.median(arr), 3),
+                "p95": _r(np.percentile(arr, 95), 3),
+                "max": _r(arr.max(), 3),
+            }
+        else:
+            out[name] = None
     if seps:
-        arr = np.asarray(seps)
-        out["min_separation_m"] = {
-            "min": _r(arr.min(), 3),
-            "p05": _r(np.percentile(arr, 5), 3),
-            "median": _r(np.median(arr), 3),
-            "max": _r(arr.max(), 3),
-        }
-        out["runs_below_limit"] = int((arr < limit).sum())
-        out["runs_below_limit_pct"] = _r(100.0 * (arr < limit).mean(), 1)
+        below = int((np.asarray(seps) < limit).sum())
+        out["runs_below_limit"] = below
+        out["runs_below_limit_pct"] = _r(100.0 * below / len(seps), 1)
     else:
-        stats = {s: _stat(wind, "min_separation_m", s) for s in ("min", "p05", "median", "max")}
-        out["min_separation_m"] = {k: _r(v, 3) for k, v in stats.items()}
-        below = wind.get("runs_below_limit")
-        out["runs_below_limit"] = int(below) if isinstance(below, int | float) else None
-        out["runs_below_limit_pct"] = (
-            _r(100.0 * out["runs_below_limit"] / out["runs"], 1)
-            if out["runs_below_limit"] is not None and out["runs"]
-            else None
-        )
-    if errs:
-        arr = np.asarray(errs)
-        out["arrival_error_m"] = {
-            "median": _r(np.median(arr), 3),
-            "p95": _r(np.percentile(arr, 95), 3),
-            "max": _r(arr.max(), 3),
+        out["runs_below_limit"] = None
+        out["runs_below_limit_pct"] = None
+    worst = wind.get("worst")
+    if isinstance(worst, Mapping) and "drone_ids" in worst:
+        out["worst"] = {
+            "drones": [int(d) for d in worst["drone_ids"]],
+            "t_s": _r(worst.get("t_s"), 1),
+            "distance_m": _r(worst.get("distance_m"), 3),
         }
-    else:
-        out["arrival_error_m"] = {
-            s: _r(_stat(wind, "arrival_error_m", s), 3) for s in ("median", "p95", "max")
-        }
-    out["available"] = out["min_separation_m"]["min"] is not None
     return out
 
 
