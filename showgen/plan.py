@@ -21,6 +21,17 @@ forces and fixes the schedule (``apf.schedule = "fixed"``): a constant step l un
 is within d*_goal of its goal, then l·decay^k (k = iterations spent inside), never below
 ``min_step_m``; an iteration cap that follows from the longest distance and the step. The
 paper's own schedule stays available (``apf.schedule = "paper"``) to show the difference.
+
+The paper's step moves every drone a full l whatever its neighbours do, so in a dense
+formation (slots 2.13 m apart, inside R = 3 m) it brings pairs well under the minimum
+separation (measured on the default show: 0.88-1.03 m). ``plan_apf`` therefore limits each
+step (``keep_apart``, distance ``apf.keep_apart_m``, default 1.2 x the minimum separation,
+0 = the paper's step alone): a drone's approach toward a neighbour is held within its share
+of the gap above that distance, first by sliding (removing only the approach), then by
+shortening, so no pair closes below it at any iteration. A drone blocked for good (entering
+a formation between parked slots) takes a detour: a sub-goal beside its goal off the
+formation's plane, then in square to the plane. The forces are the paper's throughout;
+``apf_step`` is the paper's step, unlimited.
 """
 
 from __future__ import annotations
@@ -272,6 +283,20 @@ def keep_apart(
         if not any_over:
             return delta
         delta += np.where(frozen[:, None], 0.0, fix)
+    if slide_passes:
+        # Constraints at wide angles (a drone wedged between two neighbours) make the
+        # rounds above converge slowly: for the drones still over, remove exactly the
+        # span of their violated directions, keeping the motion free of all of them.
+        sides = []
+        for me, sign in ((i, 1.0), (j, -1.0)):
+            approach = sign * np.einsum("pk,pk->p", delta[me], u)
+            over = approach > share + _APART_SLACK_M
+            sides.append((me[over], sign * u[over]))
+        me_all = np.concatenate([m for m, _ in sides])
+        dirs = np.concatenate([d for _, d in sides])
+        for drone in np.unique(me_all):
+            rows = dirs[me_all == drone]  # (m, 3)
+            delta[drone] -= rows.T @ (np.linalg.pinv(rows @ rows.T) @ (rows @ delta[drone]))
     scale = np.ones(n_drones)
     for me, sign in ((i, 1.0), (j, -1.0)):
         approach = sign * np.einsum("pk,pk->p", delta[me], u)
@@ -398,17 +423,53 @@ def _keep_apart_distance(
     """The step limiter's distance and its rule in words (0: off, the paper's pure step)."""
     if apf.keep_apart_m == 0.0:
         return 0.0, "off (apf.keep_apart_m = 0): the paper's step, no limiter"
-    want = apf.keep_apart_m if apf.keep_apart_m is not None else 1.1 * min_separation_m
+    want = apf.keep_apart_m if apf.keep_apart_m is not None else 1.2 * min_separation_m
     why = (
         f"apf.keep_apart_m = {want:g} m"
         if apf.keep_apart_m is not None
-        else f"1.1 x min separation {min_separation_m:g} m = {want:g} m"
+        else f"1.2 x min separation {min_separation_m:g} m = {want:g} m"
     )
     spacing = min(_nearest_spacing(start), _nearest_spacing(goal))
     if spacing < want:
         # Slots closer than the limiter distance must stay reachable.
         return 0.999 * spacing, f"{why}, lowered to the closest slot spacing {spacing:.3f} m"
     return want, why
+
+
+def _detour_side(
+    tree: cKDTree,
+    q: np.ndarray,
+    goal: np.ndarray,
+    idx: np.ndarray,
+    normal: np.ndarray,
+    detour_m: float,
+    pairs: tuple[np.ndarray, np.ndarray, np.ndarray],
+    apart: float,
+    frozen: np.ndarray,
+    step_m: float,
+    rng: np.random.Generator,
+) -> np.ndarray:
+    """+1 or -1 per drone in ``idx``: the side of the plane the drone can move to now (the
+    larger share of a step along it the limiter allows), then the side with more room at
+    the sub-goal, then the side it leans to, then a coin."""
+    i, j, rho = pairs
+    free = []
+    room = []
+    for sign in (1.0, -1.0):
+        delta = np.zeros_like(q)
+        delta[idx] = sign * step_m * normal
+        moved = keep_apart(q, delta, apart, i, j, rho, frozen, slide_passes=0)
+        free.append(np.linalg.norm(moved[idx], axis=1))
+        cand = goal[idx] + sign * detour_m * normal
+        dist, who = tree.query(cand, k=2)
+        room.append(np.where(who[:, 0] == idx, dist[:, 1], dist[:, 0]))
+    lean = (q[idx] - goal[idx]) @ normal
+    coin = np.where(rng.random(len(idx)) < 0.5, -1.0, 1.0)
+    side = np.where(np.abs(lean) > 0.05, np.sign(lean), coin)
+    tie_room = np.abs(room[0] - room[1]) <= 1e-9
+    side = np.where(tie_room, side, np.where(room[0] > room[1], 1.0, -1.0))
+    tie_free = np.abs(free[0] - free[1]) <= 1e-3 * step_m
+    return np.where(tie_free, side, np.where(free[0] > free[1], 1.0, -1.0))
 
 
 def _formation_normal(points: np.ndarray) -> np.ndarray:
@@ -518,6 +579,7 @@ def plan_apf(start: np.ndarray, goal: np.ndarray, apf: Apf, *, min_separation_m:
     # Where each drone is headed: its goal, or a detour sub-goal off the formation's plane.
     target = goal.copy()
     detour = np.zeros(n_drones, dtype=bool)
+    detour_count = np.zeros(n_drones, dtype=np.int64)
     normal = _formation_normal(goal)
     detour_m = 1.5 * max(apart, min_separation_m)
     best = dist0.copy()  # closest approach to the current target
@@ -566,12 +628,25 @@ def plan_apf(start: np.ndarray, goal: np.ndarray, apf: Apf, *, min_separation_m:
             # comes in square to the plane, where parked neighbours are a slot apart.
             start_detour = stuck & ~detour
             if start_detour.any():
-                lean = (q[start_detour] - goal[start_detour]) @ normal
-                coin = np.where(rng.random(len(lean)) < 0.5, -1.0, 1.0)
-                side = np.where(np.abs(lean) > 0.05, np.sign(lean), coin)
-                target[start_detour] = goal[start_detour] + (side * detour_m)[:, None] * normal
+                idx = np.flatnonzero(start_detour)
+                near = rho < apart + reach
+                side = _detour_side(
+                    tree,
+                    q,
+                    goal,
+                    idx,
+                    normal,
+                    detour_m,
+                    (i[near], j[near], rho[near]),
+                    apart,
+                    converged,
+                    apf.step_m,
+                    rng,
+                )
+                target[idx] = goal[idx] + (side * detour_m)[:, None] * normal
                 detour |= start_detour
-                detours += int(start_detour.sum())
+                detour_count[idx] += 1
+                detours += len(idx)
                 best[start_detour] = np.linalg.norm(target[start_detour] - q[start_detour], axis=1)
                 since_best[start_detour] = 0
                 stuck &= ~start_detour
@@ -645,6 +720,7 @@ def plan_apf(start: np.ndarray, goal: np.ndarray, apf: Apf, *, min_separation_m:
         "keep_apart_rule": apart_why,
         "steps_held_back": held,
         "detours": detours,
+        "detours_max_per_drone": int(detour_count.max(initial=0)),
         "detour_normal": [float(x) for x in normal],
         "thinned_points": int(len(keep)),
         "thinning_tolerance_m": tol,

@@ -203,12 +203,12 @@ def test_the_step_limiter_keeps_pairs_apart_even_without_repulsion() -> None:
     start, goal = crossing_case()
     apf = paper_apf(k_repulse=0.0)
     r = plan_apf(start, goal, apf, min_separation_m=1.5)
-    assert r.details["keep_apart_m"] == pytest.approx(1.65)
+    assert r.details["keep_apart_m"] == pytest.approx(1.8)
     assert r.details["steps_held_back"] > 0
     assert r.converged.all()  # kicks break the symmetric stand-off
     d = np.linalg.norm(r.paths[:, None] - r.paths[None, :], axis=3)
     d[np.arange(4), np.arange(4)] = np.inf
-    assert d.min() >= 1.65 - apf.converge_m
+    assert d.min() >= 1.8 - apf.converge_m
     assert min_separation_along(r.paths) >= 1.5
 
 
@@ -244,6 +244,34 @@ def test_keep_apart_on_a_random_crowd() -> None:
             assert np.all((cos > 1.0 - 1e-9) | (np.linalg.norm(out[free], axis=1) == 0.0))
     # Sliding keeps more of the motion than stopping does.
     assert moved[8] > moved[0]
+
+
+def lattice_reshuffle() -> tuple[np.ndarray, np.ndarray]:
+    """An 8 x 8 display (2.13 m) turned 0.3 rad and moved 15 m in its own vertical plane,
+    assigned by squared distance: latecomers must enter between parked slots."""
+    r, c = np.divmod(np.arange(64), 8)
+    a = np.c_[c * 2.13, np.zeros(64), 20 + r * 2.13]
+    ca, sa = np.cos(0.3), np.sin(0.3)
+    rot = np.array([[ca, 0, -sa], [0, 1, 0], [sa, 0, ca]])
+    b = (a - a.mean(0)) @ rot.T + a.mean(0) + [15.0, 0.0, 0.0]
+    from scipy.optimize import linear_sum_assignment
+    from scipy.spatial.distance import cdist
+
+    _, cols = linear_sum_assignment(cdist(a, b, "sqeuclidean"))
+    return a, b[cols]
+
+
+def test_limiter_and_detours_keep_separation_where_the_papers_step_breaks_it() -> None:
+    start, goal = lattice_reshuffle()
+    paper = plan_apf(start, goal, paper_apf(keep_apart_m=0.0), min_separation_m=1.5)
+    fixed = plan_apf(start, goal, paper_apf(), min_separation_m=1.5)
+    assert min_separation_along(paper.paths) < 1.4  # the paper's step squeezes through
+    assert fixed.converged.all()
+    np.testing.assert_array_equal(fixed.paths[:, -1], goal)
+    assert fixed.details["detours"] > 0  # blocked drones went round, off the plane
+    assert fixed.details["detour_normal"] == [0.0, 1.0, 0.0]
+    assert np.abs(fixed.paths[:, :, 1]).max() > 1.0
+    assert min_separation_along(fixed.paths) >= 1.8 - paper_apf().converge_m
 
 
 def test_plan_is_deterministic_with_its_seed() -> None:
