@@ -439,3 +439,27 @@ def test_mission_stats_and_networks():
         (3, 1, 150),
     ]
     assert network_of(251, 250) == (1, 1) and network_of(900, 250) == (3, 150)
+
+
+def test_small_show_end_to_end(tmp_path):
+    """tests/shows/small.yaml through the real stages: the missions as they fly validate."""
+    from showgen import validate
+    from showgen.cli import Progress, plan_show
+    from showgen.fsio import staged_folder
+    from showgen.mission import mission_stats, read_manifest, verify_files, write_mission_set
+
+    show = load_show(ROOT / "tests" / "shows" / "small.yaml")
+    planned = plan_show(show, Progress(3, quiet=True))
+    choreo = planned["choreography"]
+    missions = build_missions(show, choreo)
+    flown = reconstruct_trajectories(show, missions, choreo)
+    check = validate.validate(flown, show.limits)
+    assert check.ok, validate.describe(check)
+    stats = mission_stats(missions)
+    assert stats["mission_items_max"] <= show.mission.capacity_items
+    assert stats["networks"] == [{"network": 0, "sysids": [1, 20], "drones": 20}]
+    with staged_folder(tmp_path / "small-show") as stage:
+        write_mission_set(stage, show, missions)
+    man = read_manifest(tmp_path / "small-show")
+    verify_files(tmp_path / "small-show", man)
+    assert [d.items for d in man.drones] == [len(m.items) for m in missions]

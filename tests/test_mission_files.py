@@ -237,3 +237,108 @@ def test_failed_write_leaves_previous_set_whole(tmp_path, monkeypatch):
     assert after == before
     verify_files(final, read_manifest(final))
     assert [p.name for p in tmp_path.iterdir()] == ["set"]  # no staging folder left behind
+
+
+# ---------------------------------------------------------------- built missions, from files
+
+
+@pytest.fixture(scope="module")
+def built_sets(tmp_path_factory):
+    """The hand-made show of test_mission_build, built and written in both dialects."""
+    from test_mission_build import make_choreography, make_show
+
+    from showgen.mission import build_missions
+
+    choreo = make_choreography()
+    out = {}
+    for dialect in ("ardupilot", "px4"):
+        show = make_show(dialect)
+        missions = build_missions(show, choreo)
+        folder = tmp_path_factory.mktemp(dialect)
+        write_mission_set(folder, show, missions)
+        out[dialect] = (show, missions, folder)
+    return choreo, out
+
+
+def test_built_files_load_unchanged_with_pymavlink(built_sets):
+    _, sets = built_sets
+    for _show, missions, folder in sets.values():
+        man = read_manifest(folder)
+        verify_files(folder, man)
+        for m, e in zip(missions, man.drones, strict=True):
+            loader = mavwp.MAVWPLoader()
+            assert loader.load(str(folder / e.files["waypoints"])) == len(m.items) == e.items
+            for it in m.items:
+                w = loader.wp(it.seq)
+                got = MissionItem(
+                    seq=w.seq,
+                    frame=w.frame,
+                    command=w.command,
+                    current=w.current,
+                    autocontinue=w.autocontinue,
+                    param1=float(np.float32(w.param1)),
+                    param2=float(np.float32(w.param2)),
+                    param3=float(np.float32(w.param3)),
+                    param4=float(np.float32(w.param4)),
+                    x=int(round(w.x * 1e7)),
+                    y=int(round(w.y * 1e7)),
+                    z=float(np.float32(w.z)),
+                )
+                assert _same(it, got), (it, got)
+            assert all(
+                _same(a, b)
+                for a, b in zip(m.items, read_plan(folder / e.files["plan"]).items, strict=True)
+            )
+
+
+def test_timed_path_rebuilt_from_the_files_alone(built_sets):
+    """Each drone's flight from its mission file (and, on PX4, the manifest's launch point)
+    matches the choreography: positions within 0.75 m (ArduPilot; PX4 between displays 1 m)
+    and, on ArduPilot, every transition starting at its planned UTC second."""
+    from showgen.mission import fly_mission
+
+    choreo, sets = built_sets
+    traj = choreo.trajectories
+    starts = [0.0] + [s.t_start_s for s in traj.segments if s.kind in ("transition", "landing")]
+    for dialect, (show, _, folder) in sets.items():
+        man = read_manifest(folder)
+        for e in man.drones:
+            items = read_waypoints(folder / e.files["waypoints"])
+            home = None if dialect == "ardupilot" else e.launch
+            flown = fly_mission(show, items, home)
+            dev = np.linalg.norm(flown.positions(traj.t) - traj.positions[e.id - 1], axis=1)
+            if dialect == "ardupilot":
+                assert dev.max() < 0.75
+                assert flown.delay_ends_s == starts
+                for t0 in starts:
+                    when = man.start_utc + __import__("datetime").timedelta(seconds=t0)
+                    assert when.microsecond == 0
+            else:
+                for s in traj.segments:
+                    if s.kind == "transition" and s.name != "to-landing":
+                        assert dev[s.k_start : s.k_end + 1].max() < 1.0
+
+
+def test_manifest_fields_match_the_missions(built_sets):
+    _, sets = built_sets
+    show, missions, folder = sets["ardupilot"]
+    data = json.loads((folder / "manifest.json").read_text())
+    assert data["version"] == 1 and data["show"] == show.name
+    assert data["start_utc"] == "2026-12-31T20:00:00Z" and data["dialect"] == "ardupilot"
+    assert data["origin"] == {"lat_deg": 30.7503, "lon_deg": 103.9306, "alt_amsl_m": 500.0}
+    assert data["networks"] == [{"network": 0, "sysids": [1, 4]}]
+    d1 = data["drones"][0]
+    assert set(d1) == {"id", "network", "sysid", "launch", "files", "items", "sha256"}
+    assert d1["files"] == {"waypoints": "drone_0001.waypoints", "plan": "drone_0001.plan"}
+    assert d1["items"] == len(missions[0].items)
+    assert data["fence"]["file"] == "fence.plan" and data["fence"]["items"] == 4
+    plan = json.loads((folder / "drone_0001.plan").read_text())
+    assert plan["fileType"] == "Plan" and plan["version"] == 1
+    assert plan["mission"]["version"] == 2 and plan["mission"]["firmwareType"] == 3
+    assert plan["geoFence"]["version"] == 2 and plan["rallyPoints"]["version"] == 2
+    # ArduPilot's home is the plan's plannedHomePosition, not one of its items
+    assert len(plan["mission"]["items"]) == len(missions[0].items) - 1
+    assert plan["mission"]["plannedHomePosition"][:2] == [
+        missions[0].items[0].x / 1e7,
+        missions[0].items[0].y / 1e7,
+    ]
