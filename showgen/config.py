@@ -150,6 +150,7 @@ class Wind:
     runs: int
     seed: int
     track_omega_rad_s: float = 1.5  # position-hold bandwidth of the drones' controller
+    common_fraction: float = 0.0  # 0 = each drone its own gusts (worst case), 1 = one wind for all
 
 
 @dataclass(frozen=True)
@@ -678,7 +679,10 @@ def load_show(path: str | Path) -> Show:
             "formation.spacing_m",
         )
     timing = root.section("timing", {"start_utc"}, required=True)
-    wind = root.section("wind", {"max_force_ms2", "gust_s", "runs", "seed", "track_omega_rad_s"})
+    wind = root.section(
+        "wind",
+        {"max_force_ms2", "gust_s", "runs", "seed", "track_omega_rad_s", "common_fraction"},
+    )
     rep = root.section(
         "report", {"enabled", "animation", "animation_fps", "animation_seconds", "flight_time_s"}
     )
@@ -709,6 +713,7 @@ def load_show(path: str | Path) -> Show:
             runs=wind.integer("runs", 20, ge=1, le=10_000),
             seed=wind.integer("seed", 0, ge=0),
             track_omega_rad_s=wind.number("track_omega_rad_s", 1.5, gt=0.0, le=20.0),
+            common_fraction=wind.number("common_fraction", 0.0, ge=0.0, le=1.0),
         ),
         report=ReportSettings(
             enabled=rep.boolean("enabled", True),
