@@ -124,6 +124,9 @@ def _straight_move(
             "peak_rate_per_s": prof.rate,
             "accel_per_s2": prof.accel,
             **facts,
+            # the paper's l_n / v (longest flight over the horizontal speed limit), for
+            # comparison with the profile's exact duration
+            "paper_l_over_v_s": facts["longest_m"] / limits.max_speed_h_ms,
         },
     )
 
@@ -182,8 +185,18 @@ def _apf_move(
         start=start,
         goal=goal,
         planner="apf",
-        details={**facts, "timing": f"trapezoid on the shared {what}", **tm.details},
+        details={
+            **facts,
+            "timing": f"trapezoid on the shared {what}",
+            **tm.details,
+            "paper_l_over_v_s": _longest_path_m(tm.paths) / show.limits.max_speed_h_ms,
+        },
     )
+
+
+def _longest_path_m(paths: np.ndarray) -> float:
+    seg = np.diff(paths, axis=1)
+    return float(np.sqrt(np.einsum("ijk,ijk->ij", seg, seg)).sum(axis=1).max(initial=0.0))
 
 
 #: The clock APF moves are flown on. The planner's iteration index keeps drones where the
