@@ -8,9 +8,11 @@ error e with a critically damped position loop of bandwidth ``wind.track_omega_r
 
 so the correction only gets the acceleration the plan leaves free (a bounded controller:
 during the plan's own ramps little is left and the wind wins). The wind ``w`` is each
-drone's own gust (the worst case for separation: neighbours pushed apart independently):
-an Ornstein-Uhlenbeck process per axis with correlation time ``wind.gust_s`` and unit RMS,
-scaled by ``wind.max_force_ms2`` and clipped to it, so ``|w| <= max_force_ms2`` always.
+drone's own gust (the worst case for separation: neighbours pushed apart independently),
+mixed with a gust all drones share by ``wind.common_fraction`` (0: own gusts only, 1: one
+wind for everyone): Ornstein-Uhlenbeck processes per axis with correlation time
+``wind.gust_s`` and unit RMS, scaled by ``wind.max_force_ms2`` and clipped to it, so
+``|w| <= max_force_ms2`` always.
 Drones on the ground (planned height under 0.1 m) sit still and feel no wind.
 
 Runs are seeded from ``wind.seed`` (run r has its own stream, the same whatever the number
@@ -115,10 +117,26 @@ def replay_wind(show: Show, traj: Trajectories, runs: int | None = None) -> Wind
     a_plan = _keyframe_accel(pos, t)
     authority = np.maximum(a_max - a_plan, 0.0)  # (N, K)
 
-    streams = [np.random.default_rng(s) for s in np.random.SeedSequence(wind.seed).spawn(runs)]
+    # Run r draws its drones' gusts from stream (seed, r, 0) and the wind they share from
+    # (seed, r, 1): the same whatever the number of runs.
+    streams = [
+        np.random.default_rng(np.random.SeedSequence(wind.seed, spawn_key=(r, 0)))
+        for r in range(runs)
+    ]
+    common_streams = [
+        np.random.default_rng(np.random.SeedSequence(wind.seed, spawn_key=(r, 1)))
+        for r in range(runs)
+    ]
+    mix = wind.common_fraction
+    mix_norm = 1.0 / math.hypot(mix, 1.0 - mix)  # keeps the mixed gust at unit RMS
     sigma = 1.0 / math.sqrt(3.0)  # per axis: unit RMS magnitude before the clip
     # Component-major (3, runs, N): norms are sums over contiguous planes.
     gust = np.stack([r.standard_normal((3, n_drones)) for r in streams], axis=1) * sigma
+    shared = (
+        np.stack([r.standard_normal((3, 1)) for r in common_streams], axis=1) * sigma
+        if mix > 0.0
+        else None
+    )
     err = np.zeros((3, runs, n_drones))
     err_v = np.zeros((3, runs, n_drones))
 
@@ -173,7 +191,13 @@ def replay_wind(show: Show, traj: Trajectories, runs: int | None = None) -> Wind
         phi = math.exp(-h_key / wind.gust_s)
         noise = np.stack([r.standard_normal((3, n_drones)) for r in streams], axis=1)
         gust = phi * gust + (math.sqrt(1.0 - phi * phi) * sigma) * noise
-        w = gust * (f_max / np.maximum(norm3(gust), 1.0))
+        if shared is not None:
+            fresh = np.stack([r.standard_normal((3, 1)) for r in common_streams], axis=1)
+            shared = phi * shared + (math.sqrt(1.0 - phi * phi) * sigma) * fresh
+            felt = (mix * shared + (1.0 - mix) * gust) * mix_norm
+        else:
+            felt = gust
+        w = felt * (f_max / np.maximum(norm3(felt), 1.0))
         n_sub = max(1, math.ceil(h_key / dt_target - 1e-9))
         h = h_key / n_sub
         z0, z1 = pos[:, k, 2], pos[:, k + 1, 2]
@@ -214,6 +238,7 @@ def replay_wind(show: Show, traj: Trajectories, runs: int | None = None) -> Wind
             "max_force_ms2": f_max,
             "gust_s": wind.gust_s,
             "seed": wind.seed,
+            "common_fraction": mix,
             "track_omega_rad_s": omega,
             "damping": DAMPING,
             "max_accel_ms2": a_max,
@@ -257,9 +282,9 @@ def wind_sensitivity(show: Show, choreo: Choreography, runs: int | None = None) 
         "version": SENSITIVITY_VERSION,
         "model": (
             "x = plan + e; e'' = u + w; u = -omega^2 e - 2 omega e' clipped to "
-            "max_accel - |plan accel|; w per drone: Ornstein-Uhlenbeck per axis (correlation "
-            "gust_s, unit RMS) x max_force, clipped to max_force; separation exact at every "
-            "keyframe"
+            "max_accel - |plan accel|; w: per-drone and shared Ornstein-Uhlenbeck gusts per "
+            "axis (correlation gust_s, unit RMS) mixed by common_fraction, x max_force, "
+            "clipped to max_force; separation exact at every keyframe"
         ),
         "settings": rep.settings,
         "drones": n_drones,
@@ -301,7 +326,8 @@ def summary_text(result: dict) -> str:
     s = result["settings"]
     lines = [
         f"wind: {s['runs']} runs, |w| <= {s['max_force_ms2']:g} m/s^2 per drone (gusts "
-        f"{s['gust_s']:g} s, seed {s['seed']}), position loop {s['track_omega_rad_s']:g} rad/s, "
+        f"{s['gust_s']:g} s, {100 * s.get('common_fraction', 0.0):.0f}% shared, seed "
+        f"{s['seed']}), position loop {s['track_omega_rad_s']:g} rad/s, "
         f"|a| <= {s['max_accel_ms2']:g} m/s^2"
     ]
     ms = result.get("min_separation_m")

@@ -149,6 +149,23 @@ def test_seeded_and_each_run_its_own_stream(base_show: Show) -> None:
     assert len(set(a["min_separation_m"]["per_run"])) == 4  # runs differ from each other
 
 
+def test_a_shared_wind_moves_drones_together(base_show: Show) -> None:
+    choreo = hand_choreography()
+    own = wind_sensitivity(with_wind(base_show, max_force_ms2=1.0, seed=2), choreo, runs=6)
+    half = wind_sensitivity(
+        with_wind(base_show, max_force_ms2=1.0, seed=2, common_fraction=0.5), choreo, runs=6
+    )
+    same = wind_sensitivity(
+        with_wind(base_show, max_force_ms2=1.0, seed=2, common_fraction=1.0), choreo, runs=6
+    )
+    plan = own["plan_min_separation_m"]
+    # One wind for all pushes the formation as a whole: drift without losing separation.
+    assert same["max_deviation_m"]["max"] > 0.3
+    assert same["min_separation_m"]["min"] == pytest.approx(plan, abs=1e-9)
+    assert own["min_separation_m"]["min"] < half["min_separation_m"]["min"] < plan
+    assert same["settings"]["common_fraction"] == 1.0
+
+
 def test_drones_on_the_ground_feel_no_wind(base_show: Show) -> None:
     show = with_wind(base_show, max_force_ms2=1.0)
     rep = replay_wind(show, hand_choreography(parked=True).trajectories, runs=3)
