@@ -47,6 +47,18 @@ _MISSION_MESSAGES = frozenset(
 _RESTARTABLE_RESULTS = frozenset(
     {mavlink.MAV_MISSION_OPERATION_CANCELLED, mavlink.MAV_MISSION_ERROR}
 )
+# Messages worth decoding: the heartbeat (armed, component) and the mission protocol.
+_DECODED_IDS = frozenset(
+    {
+        mavlink.MAVLINK_MSG_ID_HEARTBEAT,
+        mavlink.MAVLINK_MSG_ID_MISSION_ITEM,
+        mavlink.MAVLINK_MSG_ID_MISSION_REQUEST,
+        mavlink.MAVLINK_MSG_ID_MISSION_COUNT,
+        mavlink.MAVLINK_MSG_ID_MISSION_ACK,
+        mavlink.MAVLINK_MSG_ID_MISSION_REQUEST_INT,
+        mavlink.MAVLINK_MSG_ID_MISSION_ITEM_INT,
+    }
+)
 _SOCKET_BUFFER_BYTES = 4 * 1024 * 1024  # bursts from hundreds of vehicles must not overflow
 
 
@@ -163,6 +175,7 @@ class Vehicle:
         self.heard = asyncio.Event()
         self.inbox: Inbox | None = None
         self.stats = TransferStats()
+        self.last_item_sent_at = -1e9  # loop time of our last MISSION_ITEM_INT to it
         self._last_seq: dict[int, int] = {}  # per source component
         self.rx_packets = 0
         self.rx_lost = 0  # packets missing from the vehicle's sequence numbers
@@ -177,11 +190,11 @@ class Vehicle:
         return policy.retries_at(self.link_loss())
 
     def stall_s(self, policy: RetryPolicy) -> float:
-        return policy.stall_s(self.link_loss())
+        retries = self.retries(policy)
+        return max(policy.stall_s(self.link_loss()), (retries + 1) * self.link.rto())
 
-    def _count_sequence(self, msg: Any) -> None:
-        comp = msg.get_srcComponent()
-        seq = msg.get_seq()
+    def count_sequence(self, comp: int, seq: int) -> None:
+        """Note one packet of component ``comp`` with sequence number ``seq``."""
         last = self._last_seq.get(comp)
         self._last_seq[comp] = seq
         self.rx_packets += 1
@@ -198,7 +211,7 @@ class Vehicle:
     # ---- routing -------------------------------------------------------------------------
 
     def on_message(self, msg: Any, mtype: str) -> None:
-        self._count_sequence(msg)
+        self.count_sequence(msg.get_srcComponent(), msg.get_seq())
         if mtype == "HEARTBEAT":
             # The autopilot's heartbeat names the component to talk to; a GCS or a companion
             # computer sharing the system id does not.
@@ -222,6 +235,8 @@ class Vehicle:
 
     def send(self, msg: Any) -> None:
         self.stats.sent += 1
+        if msg.get_msgId() == mavlink.MAVLINK_MSG_ID_MISSION_ITEM_INT:
+            self.last_item_sent_at = asyncio.get_running_loop().time()
         self.link.send(self, msg)
 
     def _target(self) -> tuple[int, int]:
@@ -276,6 +291,10 @@ class Vehicle:
         last_sent: int | None = None
         tries = 0  # re-sends since the last progress
         nacked = False  # the vehicle NACKed our re-send: it has the item, wait for its request
+        strikes = 0  # MAV_MISSION_ERROR / CANCELLED NACKs since the last request
+        first_nack = ""
+        sent_at = loop.time()  # when the message now awaiting an answer was first sent
+        resent = False  # ... and whether it was sent again since (no RTT sample then)
         stall_at = loop.time() + self.stall_s(policy)
 
         def fail(kind_: str, step: str, message: str, result: str | None = None) -> TransferFailed:
@@ -283,6 +302,16 @@ class Vehicle:
             exc.progressed = highest > best
             exc.highest = max(highest, best)
             return exc
+
+        def resend() -> None:
+            nonlocal tries, resent
+            tries += 1
+            resent = True
+            self.stats.retries += 1
+            if last_sent is None:
+                self.send(count_msg)
+            else:
+                self.send(item_to_message(items[last_sent], ts, tc))
 
         while True:
             now = loop.time()
@@ -294,6 +323,10 @@ class Vehicle:
                         f"{kind} upload: no answer to MISSION_COUNT "
                         f"(sent {tries + 1} times in {self.stall_s(policy):.1f} s)",
                     )
+                if highest == count - 1:
+                    self.stats.acked = False
+                    self.stats.notes.append(f"no MISSION_ACK after the last {kind} item")
+                    return
                 raise fail(
                     "timeout",
                     f"item {highest + 1}",
@@ -304,8 +337,9 @@ class Vehicle:
             # lost item through without waiting for the vehicle's own re-request (ArduPilot:
             # 1 s). Once the fast re-sends are used up, or the vehicle NACKed one (it has the
             # item and will ask for the next), wait the default timeout between re-sends.
+            # Both stretch to the measured round trip when the link or the vehicles are slow.
             fast = last_sent is not None and not nacked and tries < self.retries(policy)
-            wait = policy.item_timeout_s if fast else policy.timeout_s
+            wait = self.link.timeout(policy.item_timeout_s if fast else policy.timeout_s)
             msg = await inbox.get(min(wait, stall_at - now))
             if msg is None:
                 if loop.time() >= stall_at:
@@ -315,18 +349,13 @@ class Vehicle:
                         "timeout",
                         "MISSION_COUNT",
                         f"{kind} upload: no answer to MISSION_COUNT "
-                        f"(sent {tries + 1} times, {policy.timeout_s:g} s apart)",
+                        f"(sent {tries + 1} times, {wait:.2g} s apart)",
                     )
                 if highest == count - 1 and tries >= self.retries(policy):
                     self.stats.acked = False
                     self.stats.notes.append(f"no MISSION_ACK after the last {kind} item")
                     return
-                tries += 1
-                self.stats.retries += 1
-                if last_sent is None:
-                    self.send(count_msg)
-                else:
-                    self.send(item_to_message(items[last_sent], ts, tc))
+                resend()
                 continue
             mtype = msg.get_type()
             if mtype in ("MISSION_REQUEST_INT", "MISSION_REQUEST"):
@@ -336,7 +365,10 @@ class Vehicle:
                 if not 0 <= seq < count:
                     continue  # stale, from another transfer; the stall check bounds a loop of them
                 nacked = False
+                strikes = 0
                 if seq > highest:
+                    if not resent:
+                        self.link.rtt_sample(loop.time() - sent_at)
                     highest = seq
                     tries = 0
                     stall_at = loop.time() + self.stall_s(policy)
@@ -346,12 +378,15 @@ class Vehicle:
                     tries = 0
                 self.send(item_to_message(items[seq], ts, tc))
                 last_sent = seq
+                sent_at, resent = loop.time(), False
             elif mtype == "MISSION_ACK":
                 if msg.mission_type != mission_type:
                     continue
                 result = msg.type
                 if result == mavlink.MAV_MISSION_ACCEPTED:
                     if highest == count - 1 or count == 0:
+                        if not resent and last_sent is not None:
+                            self.link.rtt_sample(loop.time() - sent_at)
                         return
                     if last_sent is None:
                         continue  # an ACK from an earlier transfer
@@ -369,15 +404,25 @@ class Vehicle:
                     nacked = True
                     continue
                 name = mission_result_name(result)
-                if result == mavlink.MAV_MISSION_ERROR and highest == count - 1 and tries > 0:
-                    # We re-sent the last item because its ACK did not come; a vehicle that
-                    # already finished answers an item outside an upload with MAV_MISSION_ERROR
-                    # (ArduPilot does). Whether it stored the mission, the read-back says.
-                    self.stats.acked = False
-                    self.stats.notes.append(
-                        f"final {kind} MISSION_ACK lost; the re-sent last item got {name}"
-                    )
-                    return
+                if result in _RESTARTABLE_RESULTS:
+                    if strikes == 0 and highest == count - 1 and tries > 0:
+                        # We re-sent the last item because its ACK did not come; a vehicle
+                        # that already finished answers an item outside an upload with
+                        # MAV_MISSION_ERROR (ArduPilot does). Whether it stored the mission,
+                        # the read-back says.
+                        self.stats.acked = False
+                        self.stats.notes.append(
+                            f"final {kind} MISSION_ACK lost; the re-sent last item got {name}"
+                        )
+                        return
+                    strikes += 1
+                    if strikes == 1:
+                        # Maybe stale (an answer to an earlier duplicate): ask once more. A
+                        # vehicle that forgot the upload (cancelled, rebooted) NACKs again.
+                        first_nack = name
+                        resend()
+                        continue
+                    name = first_nack
                 step = "MISSION_COUNT" if last_sent is None else f"item {last_sent}"
                 what = (
                     "in answer to MISSION_COUNT"
@@ -418,6 +463,22 @@ class Vehicle:
             )
             return tuple(received[i] for i in range(count))
 
+    def _refusal(self, msg: Any, strikes: list[int]) -> str | None:
+        """A download-side error ACK: its MAV_MISSION_RESULT name if it counts as a refusal.
+
+        Answers to our upload's last re-sent items can still be on their way when the
+        download starts (a finished vehicle NACKs them with MAV_MISSION_ERROR); those are
+        ignored for a couple of round trips, and any other error must come twice in one step.
+        """
+        if msg.type in (mavlink.MAV_MISSION_ACCEPTED, mavlink.MAV_MISSION_INVALID_SEQUENCE):
+            return None
+        loop = asyncio.get_running_loop()
+        if loop.time() - self.last_item_sent_at < max(0.5, 2 * self.link.rto()):
+            self.stats.notes.append(f"stale {mission_result_name(msg.type)} ignored")
+            return None
+        strikes[0] += 1
+        return mission_result_name(msg.type) if strikes[0] >= 2 else ""
+
     async def _request_count(self, mission_type: int, policy: RetryPolicy) -> int:
         assert self.inbox is not None
         ts, tc = self._target()
@@ -425,12 +486,14 @@ class Vehicle:
         request = mavlink.MAVLink_mission_request_list_message(ts, tc, mission_type)
         loop = asyncio.get_running_loop()
         attempt = 0
+        strikes = [0]
         while attempt <= self.retries(policy):
             if attempt:
                 self.stats.retries += 1
             attempt += 1
             self.send(request)
-            until = loop.time() + policy.timeout_s
+            sent_at = loop.time()
+            until = sent_at + self.link.timeout(policy.timeout_s)
             while (left := until - loop.time()) > 0:
                 msg = await self.inbox.get(left)
                 if msg is None:
@@ -439,18 +502,20 @@ class Vehicle:
                 if getattr(msg, "mission_type", 0) != mission_type:
                     continue
                 if mtype == "MISSION_COUNT":
+                    if attempt == 1:
+                        self.link.rtt_sample(loop.time() - sent_at)
                     return int(msg.count)
-                if mtype == "MISSION_ACK" and msg.type not in (
-                    mavlink.MAV_MISSION_ACCEPTED,
-                    mavlink.MAV_MISSION_INVALID_SEQUENCE,
-                ):
-                    name = mission_result_name(msg.type)
-                    raise TransferFailed(
-                        "rejected",
-                        "read-back MISSION_REQUEST_LIST",
-                        f"{kind} read-back refused with {name}",
-                        name,
-                    )
+                if mtype == "MISSION_ACK":
+                    name = self._refusal(msg, strikes)
+                    if name:
+                        raise TransferFailed(
+                            "rejected",
+                            "read-back MISSION_REQUEST_LIST",
+                            f"{kind} read-back refused with {name}",
+                            name,
+                        )
+                    if name == "":
+                        break  # ask again at once
         raise TransferFailed(
             "timeout",
             "read-back MISSION_REQUEST_LIST",
@@ -471,12 +536,14 @@ class Vehicle:
             request = mavlink.MAVLink_mission_request_int_message(ts, tc, seq, mission_type)
             got = False
             attempt = 0
-            while attempt <= self.retries(policy):
+            strikes = [0]
+            while not got and attempt <= self.retries(policy):
                 if attempt:
                     self.stats.retries += 1
                 attempt += 1
                 self.send(request)
-                until = loop.time() + policy.item_timeout_s
+                sent_at = loop.time()
+                until = sent_at + self.link.timeout(policy.item_timeout_s)
                 while (left := until - loop.time()) > 0:
                     msg = await self.inbox.get(left)
                     if msg is None:
@@ -486,23 +553,23 @@ class Vehicle:
                         continue
                     if mtype in ("MISSION_ITEM_INT", "MISSION_ITEM"):
                         if msg.seq == seq:
+                            if attempt == 1:
+                                self.link.rtt_sample(loop.time() - sent_at)
                             received[seq] = message_to_item(msg)
                             got = True
                             break
                         continue  # out of sequence: dropped, as the spec says
-                    if mtype == "MISSION_ACK" and msg.type not in (
-                        mavlink.MAV_MISSION_ACCEPTED,
-                        mavlink.MAV_MISSION_INVALID_SEQUENCE,
-                    ):
-                        name = mission_result_name(msg.type)
-                        raise TransferFailed(
-                            "rejected",
-                            f"read-back item {seq}",
-                            f"{kind} read-back refused at item {seq} of {count} with {name}",
-                            name,
-                        )
-                if got:
-                    break
+                    if mtype == "MISSION_ACK":
+                        name = self._refusal(msg, strikes)
+                        if name:
+                            raise TransferFailed(
+                                "rejected",
+                                f"read-back item {seq}",
+                                f"{kind} read-back refused at item {seq} of {count} with {name}",
+                                name,
+                            )
+                        if name == "":
+                            break  # ask again at once
             if not got:
                 raise TransferFailed(
                     "timeout",
@@ -527,8 +594,31 @@ class NetworkLink(asyncio.DatagramProtocol):
         self.stray = 0  # messages from system ids this network does not hold
         self.datagrams_in = 0
         self.datagrams_out = 0
-        self.decode_s = 0.0
+        self.skipped = 0  # packets not decoded: telemetry nobody here reads
+        self._srtt: float | None = None
+        self._rttvar = 0.0
         self._heartbeat_task: asyncio.Task[None] | None = None
+
+    # ---- round trips -----------------------------------------------------------------------
+
+    def rtt_sample(self, rtt_s: float) -> None:
+        """One request -> answer time (never of a re-sent request: Karn's rule)."""
+        if self._srtt is None:
+            self._srtt, self._rttvar = rtt_s, rtt_s / 2
+        else:
+            self._rttvar = 0.75 * self._rttvar + 0.25 * abs(self._srtt - rtt_s)
+            self._srtt = 0.875 * self._srtt + 0.125 * rtt_s
+
+    def rto(self) -> float:
+        """Retransmission timeout from the measured round trips (RFC 6298), at most 10 s."""
+        if self._srtt is None:
+            return 0.0
+        return min(10.0, self._srtt + 4 * self._rttvar)
+
+    def timeout(self, spec_s: float) -> float:
+        """The spec's timeout, stretched when round trips on this network take longer: a
+        loaded fleet or link must not be flooded with re-sends it cannot answer in time."""
+        return max(spec_s, self.rto())
 
     async def open(self) -> None:
         loop = asyncio.get_running_loop()
@@ -572,7 +662,37 @@ class NetworkLink(asyncio.DatagramProtocol):
 
     def datagram_received(self, data: bytes, addr: tuple[Any, ...]) -> None:
         self.datagrams_in += 1
-        for msg in self.codec.decode(data):
+        # Decoding costs ~60 us a packet in pure Python; a fleet streams telemetry at several
+        # packets a second per vehicle. Read the header, decode only what the mission protocol
+        # and the heartbeat need, and count the rest's sequence numbers (the loss estimate).
+        view = memoryview(data)
+        n = len(data)
+        i = 0
+        while i < n:
+            magic = data[i]
+            if magic == 0xFD and i + 10 <= n:
+                size = 12 + data[i + 1] + (13 if data[i + 2] & 0x01 else 0)
+                seq, sysid, compid = data[i + 4], data[i + 5], data[i + 6]
+                msgid = data[i + 7] | (data[i + 8] << 8) | (data[i + 9] << 16)
+            elif magic == 0xFE and i + 6 <= n:
+                size = 8 + data[i + 1]
+                seq, sysid, compid, msgid = data[i + 2], data[i + 3], data[i + 4], data[i + 5]
+            else:
+                self._decode(bytes(view[i:]), addr)  # not framed as expected: let pymavlink try
+                return
+            v = self.vehicles.get(sysid)
+            if v is None:
+                self.stray += 1
+            elif msgid in _DECODED_IDS:
+                self._decode(bytes(view[i : i + size]), addr)
+            else:
+                self.skipped += 1
+                v.address = addr
+                v.count_sequence(compid, seq)
+            i += size
+
+    def _decode(self, packet: bytes, addr: tuple[Any, ...]) -> None:
+        for msg in self.codec.decode(packet):
             v = self.vehicles.get(msg.get_srcSystem())
             if v is None:
                 self.stray += 1
