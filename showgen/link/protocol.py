@@ -595,6 +595,8 @@ class NetworkLink(asyncio.DatagramProtocol):
         self.datagrams_in = 0
         self.datagrams_out = 0
         self.skipped = 0  # packets not decoded: telemetry nobody here reads
+        # what is decoded; a ground station that reads telemetry (showgen rehearse) adds ids
+        self.decoded_ids: frozenset[int] = _DECODED_IDS
         self._srtt: float | None = None
         self._rttvar = 0.0
         self._heartbeat_task: asyncio.Task[None] | None = None
@@ -683,7 +685,7 @@ class NetworkLink(asyncio.DatagramProtocol):
             v = self.vehicles.get(sysid)
             if v is None:
                 self.stray += 1
-            elif msgid in _DECODED_IDS:
+            elif msgid in self.decoded_ids:
                 self._decode(bytes(view[i : i + size]), addr)
             else:
                 self.skipped += 1
