@@ -409,7 +409,7 @@ def test_the_memo_is_rendered_from_the_dict(tmp_path: Path) -> None:
 
 def test_numbers_in_a_failing_memo_also_come_from_report_json(tmp_path: Path) -> None:
     t = tiny(tmp_path)
-    bad = Violation("separation", (3, 4), 35.0, 0.5, 1.5, "drones 4 and 5 at 0.50 m")
+    bad = Violation("separation", (4, 5), 35.0, 0.5, 1.5, "drones 4 and 5 at 0.50 m")
     t.wind = wind_dict([1.0] * 10, [0.2] * 10)
     s = t.summary(
         flown=dataclasses.replace(t.flown, violations=(bad,), min_separation_m=0.5),
@@ -435,13 +435,14 @@ def test_recommendation_holds_when_every_limit_holds(tmp_path: Path) -> None:
 @pytest.mark.parametrize("where", ["planned", "flown"])
 def test_recommendation_refuses_a_planted_violation(tmp_path: Path, where: str) -> None:
     t = tiny(tmp_path)
-    bad = Violation("separation", (3, 4), 35.0, 0.5, 1.5, "drones 4 and 5 at 0.50 m")
+    bad = Violation("separation", (4, 5), 35.0, 0.5, 1.5, "drones 4 and 5 at 0.50 m")
     result = dataclasses.replace(getattr(t, where), violations=(bad,), min_separation_m=0.5)
     s = t.summary(**{where: result})
     r = s["recommendation"]
     assert r["verdict"] == "do_not_hold"
     assert r["headline"].startswith("Do not hold the show:")
-    assert "separation limit broken" in r["blockers"][0] and "0.50 against 1.50" in r["blockers"][0]
+    assert r["blockers"][0].startswith("1 limit is broken as ")
+    assert "drones 4 and 5 come 0.50 m apart at t = 35.0 s (limit 1.50 m)" in r["blockers"][0]
     assert "Do not hold the show" in to_markdown(memo_blocks(s, FIGS))
 
 
@@ -639,3 +640,23 @@ def test_small_show_end_to_end(tmp_path: Path) -> None:
     assert numbers_not_from(s, html_text((out / "memo.html").read_text())) == []
     with Image.open(io.BytesIO((out / "safety_over_time.png").read_bytes())) as im:
         assert im.format == "PNG"
+
+
+def test_many_violations_are_counted_and_the_first_listed(tmp_path: Path) -> None:
+    t = tiny(tmp_path)
+    many = tuple(
+        Violation("speed_h", (i + 1,), 20.0 + i, 11.0 + i / 10, 10.0, f"drone {i + 1} too fast")
+        for i in range(12)
+    )
+    s = t.summary(flown=dataclasses.replace(t.flown, violations=many))
+    assert s["flown"]["violation_count"] == 12
+    r = s["recommendation"]
+    assert r["verdict"] == "do_not_hold"
+    assert r["blockers"] == [
+        "12 limits are broken as the missions fly it; the worst: drone 1 flies at 11.00 m/s "
+        "at t = 20.0 s (limit 10.00 m/s)"
+    ]
+    md = to_markdown(memo_blocks(s, FIGS))
+    assert "Limits broken as the missions fly it: 12, the first 10 listed" in md
+    assert "drone 10 flies at 11.90 m/s" in md and "drone 11 flies" not in md
+    assert numbers_not_from(s, md) == []

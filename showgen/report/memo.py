@@ -14,6 +14,7 @@ from dataclasses import dataclass, field
 from typing import Any
 
 from ._format import num
+from .summary import describe_violation
 
 VERDICT_WORDS = {
     "hold": "Hold the show",
@@ -286,22 +287,19 @@ def memo_blocks(s: Mapping[str, Any], figures: Sequence[FigureRef]) -> list[Bloc
             "the autopilots fly.",
         )
     )
-    viol = [("as planned", v) for v in s["violations"]] + [
-        ("as flown", v) for v in fl["violations"]
-    ]
-    if viol:
-        b.append(Block("p", "Limits broken:"))
-        b.append(
-            Block(
-                "ul",
-                items=tuple(
-                    f"{where}: {v['kind']} {num(v['value'], 2)} against {num(v['limit'], 2)} at "
-                    f"t = {num(v['t_s'], 1)} s, drones {', '.join(str(x) for x in v['drones'])}"
-                    for where, v in viol
-                ),
-            )
-        )
-    else:
+    broken = False
+    cap = s["violations_listed_max"]
+    for where, part in (("as planned", s), ("as the missions fly it", fl)):
+        if not part["violations"]:
+            continue
+        broken = True
+        shown = part["violations"][:cap]
+        head = f"Limits broken {where}: {part['violation_count']}"
+        if part["violation_count"] > len(shown):
+            head += f", the first {cap} listed (all in report.json)"
+        b.append(Block("p", head + ":"))
+        b.append(Block("ul", items=tuple(describe_violation(v) for v in shown)))
+    if not broken:
         b.append(Block("p", "No limit is broken, as planned or as flown."))
 
     b.append(Block("h2", "Weather"))

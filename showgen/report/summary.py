@@ -135,6 +135,7 @@ def _safety(check: ValidationResult) -> dict:
         "max_accel_ms2": _r(check.max_accel_ms2, 3),
         "max_altitude_m": _r(check.max_altitude_m, 2),
         "violations": [_violation(v) for v in check.violations],
+        "violation_count": len(check.violations),
     }
 
 
@@ -147,6 +148,44 @@ def _violation(v: Violation) -> dict:
         "limit": _r(v.limit, 3),
         "message": v.message,
     }
+
+
+VIOLATION_UNITS = {
+    "separation": "m",
+    "speed_h": "m/s",
+    "speed_v": "m/s",
+    "accel": "m/s²",
+    "altitude": "m",
+    "geofence": "m",
+}
+VIOLATIONS_LISTED_MAX = 10  # the memo lists this many of each check's violations
+
+
+def describe_violation(v: Mapping[str, Any]) -> str:
+    """One violation in words, quoting only its own fields."""
+    who = v["drones"]
+    ids = " and ".join(str(d) for d in who)
+    when = f"at t = {num(v['t_s'], 1)} s"
+    kind = v["kind"]
+    if kind == "separation" and len(who) == 2:
+        return (
+            f"drones {ids} come {num(v['value'], 2)} m apart {when} (limit {num(v['limit'], 2)} m)"
+        )
+    if kind == "geofence":
+        return f"drone {ids} is {num(v['value'], 2)} m outside the geofence {when}"
+    unit = VIOLATION_UNITS.get(kind)
+    if unit is None:  # a kind this report does not know: the validator's own words
+        return v["message"]
+    what = {
+        "speed_h": "flies at",
+        "speed_v": "climbs or sinks at",
+        "accel": "accelerates at",
+        "altitude": "is at",
+    }.get(kind, f"{kind}")
+    subject = f"drone{'s' if len(who) > 1 else ''} {ids}" if who else "the show"
+    return (
+        f"{subject} {what} {num(v['value'], 2)} {unit} {when} (limit {num(v['limit'], 2)} {unit})"
+    )
 
 
 def _margins(safety: Mapping[str, Any], limits: Mapping[str, Any]) -> dict:
@@ -420,11 +459,14 @@ def recommend(s: Mapping[str, Any]) -> dict:
     notes: list[str] = []
 
     for label, part in (("as planned", s), ("as the missions fly it", s["flown"])):
-        for v in part["violations"]:
+        viol = part["violations"]
+        if viol:
+            seps = [v for v in viol if v["kind"] == "separation" and v["value"] is not None]
+            worst = min(seps, key=lambda v: v["value"]) if seps else viol[0]
+            count = part["violation_count"]
             blockers.append(
-                f"{v['kind']} limit broken {label}: {num(v['value'], 2)} against "
-                f"{num(v['limit'], 2)} at t = {num(v['t_s'], 1)} s "
-                f"(drones {', '.join(str(d) for d in v['drones'])})"
+                f"{count} {'limit is' if count == 1 else 'limits are'} broken {label}; "
+                f"the worst: {describe_violation(worst)}"
             )
 
     bat = s["battery"]
@@ -604,6 +646,7 @@ def summarize(
         "flown": flown,
         "limits": limits,
         "mission_capacity_items": show.mission.capacity_items,
+        "violations_listed_max": VIOLATIONS_LISTED_MAX,
         "airspace": _airspace(show, choreo),
         "battery": _battery(show, duration),
         "wind": jsonable(dict(wind)),
