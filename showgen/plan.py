@@ -269,6 +269,7 @@ def keep_apart(
     budget = np.maximum(rho - distance_m, 0.0)
     both = ~frozen[i] & ~frozen[j]
     share = np.where(both, 0.5, 1.0) * budget
+    length0 = np.linalg.norm(delta, axis=1)
     delta = delta.copy()
     for _ in range(slide_passes):
         fix = np.zeros((n_drones, 3))
@@ -297,6 +298,11 @@ def keep_apart(
         for drone in np.unique(me_all):
             rows = dirs[me_all == drone]  # (m, 3)
             delta[drone] -= rows.T @ (np.linalg.pinv(rows @ rows.T) @ (rows @ delta[drone]))
+    # Never longer than asked (summed corrections could lengthen a step); shortening
+    # keeps every approach within its share.
+    length = np.linalg.norm(delta, axis=1)
+    scale = np.minimum(1.0, length0 / np.maximum(length, 1e-300))
+    delta *= scale[:, None]
     scale = np.ones(n_drones)
     for me, sign in ((i, 1.0), (j, -1.0)):
         approach = sign * np.einsum("pk,pk->p", delta[me], u)

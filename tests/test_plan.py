@@ -234,6 +234,7 @@ def test_keep_apart_on_a_random_crowd() -> None:
         # Nobody ends closer than 1.2 m unless it started closer, and then no closer.
         assert np.all(after[off] >= np.minimum(before[off], 1.2) - 1e-8)
         assert np.all(out[frozen] == 0.0)
+        assert np.all(np.linalg.norm(out, axis=1) <= np.linalg.norm(delta, axis=1) + 1e-12)
         moved[passes] = float(np.linalg.norm(out[free], axis=1).sum())
         if passes == 0:  # plain shortening: directions kept, some steps cut, some not
             scale = np.linalg.norm(out[free], axis=1) / np.linalg.norm(delta[free], axis=1)
@@ -272,6 +273,9 @@ def test_limiter_and_detours_keep_separation_where_the_papers_step_breaks_it() -
     assert fixed.details["detour_normal"] == [0.0, 1.0, 0.0]
     assert np.abs(fixed.paths[:, :, 1]).max() > 1.0
     assert min_separation_along(fixed.paths) >= 1.8 - paper_apf().converge_m
+    apf = paper_apf()
+    step = np.linalg.norm(np.diff(fixed.paths, axis=1), axis=2)
+    assert step.max() <= apf.step_m + apf.perturbation_m + apf.converge_m + 1e-12
 
 
 def test_plan_is_deterministic_with_its_seed() -> None:
