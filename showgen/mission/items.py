@@ -120,6 +120,7 @@ class _Builder:
     min_slack_s: float = math.inf
     skipped_delays: int = 0
     last_k: int = 0  # keyframe of the last position a nav item named
+    item_enu: dict[int, np.ndarray] = field(default_factory=dict)
     fly_vertices: dict[tuple[int, int], np.ndarray] = field(default_factory=dict)
     max_deviation_m: float = math.nan
 
@@ -135,7 +136,10 @@ class _Builder:
         x: int = 0,
         y: int = 0,
         z: float = 0.0,
+        enu: np.ndarray | None = None,
     ) -> MissionItem:
+        if enu is not None:  # the show-frame point x, y, z stand for (saves a pymap3d call)
+            self.item_enu[len(self.items)] = enu
         it = MissionItem(
             seq=len(self.items),
             frame=frame,
@@ -277,7 +281,7 @@ def _split_takeoff_landing(
         xy0 = p[r.k0, :2]
         k = r.k0
         while (
-            k < r.k1 and np.linalg.norm(p[k + 1, :2] - xy0) <= VERTICAL_M and p[k + 1, 2] >= p[k, 2]
+            k < r.k1 and math.hypot(*(p[k + 1, :2] - xy0)) <= VERTICAL_M and p[k + 1, 2] >= p[k, 2]
         ):
             k += 1
         if k > r.k0:
@@ -289,7 +293,7 @@ def _split_takeoff_landing(
             k = r.k1
             while (
                 k > r.k0
-                and np.linalg.norm(p[k - 1, :2] - p[r.k1, :2]) <= VERTICAL_M
+                and math.hypot(*(p[k - 1, :2] - p[r.k1, :2])) <= VERTICAL_M
                 and p[k - 1, 2] >= p[k, 2]
             ):
                 k -= 1
@@ -350,6 +354,7 @@ def _fly_legs(
             int(x[j]),
             int(y[j]),
             float(z[j]),
+            q[j + 1],
         )
         b.path_t.append(b.clock)
         b.path_p.append(q[j + 1])
@@ -394,6 +399,7 @@ def _takeoff(b: _Builder, t: np.ndarray, p: np.ndarray, run: _Run) -> None:
         int(x[0]),
         int(y[0]),
         float(z[0]),
+        b.qe[k],
     )
     b.path_t.append(b.clock)
     b.path_p.append(np.array([start[0], start[1], z_end]))
@@ -409,7 +415,7 @@ def _land(b: _Builder, t: np.ndarray, p: np.ndarray, run: _Run, rtl: bool) -> No
     spot = b.home_enu if rtl else b.qe[k]
     start = b.path_p[-1]
     above = np.array([spot[0], spot[1], start[2]])
-    across = float(np.linalg.norm(above - start))
+    across = math.hypot(*(above - start))
     if across > 1e-6:
         d = (above - start) / across
         h, zz = axis_parts(d)
@@ -433,6 +439,7 @@ def _land(b: _Builder, t: np.ndarray, p: np.ndarray, run: _Run, rtl: bool) -> No
             land_e7[0],
             land_e7[1],
             float(z[0]),
+            spot,
         )
     b.path_t.append(b.clock)
     b.path_p.append(spot.copy())
@@ -489,6 +496,7 @@ def _build_drone(
     tol: float,
     geo: _Geo,
     extra: dict[tuple[int, int], set[int]] | None = None,
+    cache: dict | None = None,
 ) -> _Builder:
     traj = choreo.trajectories
     t, p, colors = traj.t, traj.positions[i], traj.colors[i]
@@ -499,7 +507,15 @@ def _build_drone(
     b = _Builder(show, i, home_enu, home_amsl, geo.qx[i], geo.qy[i], geo.qz[i], geo.qe[i])
     lim = show.limits
     if not b.px4:
-        b.add(MAV_FRAME_GLOBAL, MAV_CMD_NAV_WAYPOINT, (0.0, 0.0, 0.0, 0.0), hx, hy, home_amsl)
+        b.add(
+            MAV_FRAME_GLOBAL,
+            MAV_CMD_NAV_WAYPOINT,
+            (0.0, 0.0, 0.0, 0.0),
+            hx,
+            hy,
+            home_amsl,
+            home_enu,
+        )
     b.set_speed(SPEED_TYPE_GROUNDSPEED, lim.max_speed_h_ms)
     if not b.px4:
         b.set_speed(SPEED_TYPE_CLIMB, lim.max_speed_v_ms)
@@ -512,16 +528,22 @@ def _build_drone(
     b.path_t.append(0.0)
     b.path_p.append(home_enu)
 
-    syncs = _sync_keyframes(choreo)
-    bounds = [*syncs, len(t) - 1]
-    landing_z = float(choreo.landing_positions[i][2])
-    sections = []
-    for m in range(len(syncs)):
-        ka, kb = bounds[m], bounds[m + 1]
-        runs = _runs(p, ka, kb)
-        sections.append(
-            (ka, _split_takeoff_landing(p, runs, m == 0, m == len(syncs) - 1, landing_z))
-        )
+    if cache is None:
+        cache = {}
+    if "sections" not in cache:  # the same for every refinement round
+        syncs = _sync_keyframes(choreo)
+        bounds = [*syncs, len(t) - 1]
+        landing_z = float(choreo.landing_positions[i][2])
+        cache["sections"] = [
+            (
+                bounds[m],
+                _split_takeoff_landing(
+                    p, _runs(p, bounds[m], bounds[m + 1]), m == 0, m == len(syncs) - 1, landing_z
+                ),
+            )
+            for m in range(len(syncs))
+        ]
+    sections = cache["sections"]
     b.clock = -math.inf
     for m, (ka, runs) in enumerate(sections):
         t_sync = float(t[ka])
@@ -565,7 +587,10 @@ def _build_drone(
                     )
                 _land(b, t, p, run, cmd == MAV_CMD_NAV_RETURN_TO_LAUNCH)
             else:
-                ks = _vertices(t, p, run, tol)
+                key = ("vertices", run.k0, run.k1)
+                if key not in cache:
+                    cache[key] = _vertices(t, p, run, tol)
+                ks = cache[key]
                 if extra and (run.k0, run.k1) in extra:
                     ks = np.union1d(ks, np.fromiter(extra[(run.k0, run.k1)], dtype=int))
                 b.fly_vertices[(run.k0, run.k1)] = ks
@@ -598,7 +623,7 @@ def _hold_here(b: _Builder, until: float) -> None:
     """A waypoint where the vehicle is (after takeoff), holding until ``until``."""
     k = b.last_k
     spot = b.qe[k]
-    step = float(np.linalg.norm(spot - b.path_p[-1]))
+    step = math.hypot(*(spot - b.path_p[-1]))
     if step > 1e-6:  # the wire's rounding moves the spot by micrometres: fly it, as it is
         h, z = axis_parts((spot - b.path_p[-1]) / step)
         v = track_limit(h, z, b.speeds.xy, b.speeds.up, b.speeds.down)
@@ -613,6 +638,7 @@ def _hold_here(b: _Builder, until: float) -> None:
         int(b.qx[k]),
         int(b.qy[k]),
         float(b.qz[k]),
+        spot,
     )
     b.clock += held
     b.path_t.append(b.clock)
@@ -654,7 +680,7 @@ def _deviation(show: Show, choreo: Choreography, i: int, b: _Builder) -> np.ndar
             int(geodesy.to_e7(lat)[0]) / 1e7, int(geodesy.to_e7(lon)[0]) / 1e7, b.home_amsl
         )
     traj = choreo.trajectories
-    flown = fly_mission(show, tuple(b.items), home).positions(traj.t)
+    flown = fly_mission(show, tuple(b.items), home, b.item_enu).positions(traj.t)
     return np.linalg.norm(flown - traj.positions[i], axis=1)
 
 
@@ -664,7 +690,8 @@ def _build_refined(show: Show, choreo: Choreography, i: int, tol: float, geo: _G
     differ from the planned timing curve, so a long move may need a few speed changes to stay
     on schedule. Keeps the best mission found within the capacity."""
     extra: dict[tuple[int, int], set[int]] = {}
-    b = _build_drone(show, choreo, i, tol, geo)
+    cache: dict = {}
+    b = _build_drone(show, choreo, i, tol, geo, None, cache)
     dev = _deviation(show, choreo, i, b)
     best, best_dev = b, dev
 
@@ -686,7 +713,7 @@ def _build_refined(show: Show, choreo: Choreography, i: int, tol: float, geo: _G
                     added = True
         if not added:
             break
-        nb = _build_drone(show, choreo, i, tol, geo, extra)
+        nb = _build_drone(show, choreo, i, tol, geo, extra, cache)
         if len(nb.items) > budget:
             break
         b, dev = nb, _deviation(show, choreo, i, nb)

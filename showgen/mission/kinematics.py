@@ -22,6 +22,7 @@ Everything here is along-track 1-D arithmetic on constant-acceleration pieces, i
 
 from __future__ import annotations
 
+import functools
 import math
 from dataclasses import dataclass
 
@@ -93,41 +94,43 @@ def leg_profile(
 
     Returns (pieces as (ds, v_start, v_end), time_s, exit speed). The speed² along the leg is
     min(forward ramp towards v², braking curve b_end² + 2·accel·(L − s)), piecewise linear in s.
+    (Called in the speed solver's inner loop: plain float arithmetic, no helpers.)
     """
     big_l = float(length)
     a2 = 2.0 * accel
     u2, v2 = u * u, v * v
     s_f = abs(v2 - u2) / a2 if a2 > 0 else 0.0
     slope_f = a2 if v2 > u2 else -a2
-
-    def f2(s: float) -> float:
-        return v2 if s >= s_f else u2 + slope_f * s
-
-    def b2(s: float) -> float:
-        return b_end_sq + a2 * (big_l - s)
-
-    pts = {0.0, big_l}
-    if 0.0 < s_f < big_l:
-        pts.add(s_f)
-    # f² and b² cross where they are equal: on the ramp part or on the flat part of f².
-    s_mid = min(s_f, big_l)
-    for s0, s1 in ((0.0, s_mid), (s_mid, big_l)):
-        if s1 <= s0:
-            continue
-        g0 = (u2 + slope_f * s0 if s0 < s_f else v2) - b2(s0)
-        g1 = (u2 + slope_f * s1 if s1 <= s_f else v2) - b2(s1)
-        if g0 * g1 < 0.0:
-            pts.add(s0 + (s1 - s0) * g0 / (g0 - g1))
-    ss = sorted(pts)
-    vv = [math.sqrt(max(min(f2(s), b2(s)), 0.0)) for s in ss]
+    top = b_end_sq + a2 * big_l  # b² at s = 0; b² falls with slope -a2
+    s_mid = s_f if s_f < big_l else big_l
+    pts = [0.0]
+    # f² − b² on the ramp [0, s_mid] and on the flat part [s_mid, L]: add a sign change
+    g0 = u2 - top
+    g1 = (u2 + slope_f * s_mid) - (top - a2 * s_mid)
+    if s_mid > 0.0 and g0 * g1 < 0.0:
+        pts.append(s_mid * g0 / (g0 - g1))
+    if 0.0 < s_mid < big_l:
+        pts.append(s_mid)
+        h0 = v2 - (top - a2 * s_mid)
+        h1 = v2 - b_end_sq
+        if h0 * h1 < 0.0:
+            pts.append(s_mid + (big_l - s_mid) * h0 / (h0 - h1))
+    pts.append(big_l)
+    vv = []
+    for s in pts:
+        f = v2 if s >= s_f else u2 + slope_f * s
+        b = top - a2 * s
+        m = f if f < b else b
+        vv.append(math.sqrt(m) if m > 0.0 else 0.0)
     pieces = []
     total = 0.0
-    for i in range(len(ss) - 1):
-        ds = ss[i + 1] - ss[i]
+    for k in range(len(pts) - 1):
+        ds = pts[k + 1] - pts[k]
         if ds <= 1e-12:
             continue
-        pieces.append((ds, vv[i], vv[i + 1]))
-        total += _piece_time(ds, vv[i], vv[i + 1])
+        va, vb = vv[k], vv[k + 1]
+        pieces.append((ds, va, vb))
+        total += 2.0 * ds / (va + vb) if va + vb > 0.0 else math.inf
     return pieces, total, vv[-1]
 
 
@@ -154,7 +157,7 @@ def junction_caps(
     for a, b in zip(dirs[:-1], dirs[1:], strict=True):
         h, z = axis_parts(b)
         cap = track_limit(h, z, xy, up, down)
-        jump = float(np.linalg.norm(b - a))  # 2·sin(θ/2) for unit directions
+        jump = math.hypot(*(b - a))  # 2·sin(θ/2) for unit directions
         if jump > 1e-9:
             cap = min(cap, corner_dv / jump)
         caps.append(cap * cap)
@@ -165,6 +168,7 @@ def leg_time(u: float, v: float, length: float, accel: float, b_end_sq: float) -
     return leg_profile(u, v, length, accel, b_end_sq)[1]
 
 
+@functools.lru_cache(maxsize=1 << 16)  # refinement rebuilds re-solve unchanged legs
 def solve_speed(
     u: float, target_s: float, length: float, accel: float, b_end_sq: float, v_max: float
 ) -> float:

@@ -73,11 +73,15 @@ def _delay_end(show: Show, item: MissionItem, now: float) -> float:
 
 
 def fly_mission(
-    show: Show, items: tuple[MissionItem, ...], home: GeoPoint | None = None
+    show: Show,
+    items: tuple[MissionItem, ...],
+    home: GeoPoint | None = None,
+    known_enu: dict[int, np.ndarray] | None = None,
 ) -> FlownPath:
     """Fly ``items`` with the autopilot model. ``home`` is needed for PX4 (no home item);
     on ArduPilot seq 0 is home. The mission starts before liftoff (ArduPilot waits on its
-    first NAV_DELAY) or, on PX4, at show time 0."""
+    first NAV_DELAY) or, on PX4, at show time 0. ``known_enu`` (seq -> show-frame point of a
+    global item, from the builder) spares the WGS84 conversion; without it, it is computed."""
     dialect = show.mission.dialect
     items = tuple(items)
     if dialect == "ardupilot":
@@ -97,8 +101,10 @@ def fly_mission(
         clock = 0.0  # the ground station starts PX4 missions at liftoff
     site = show.site
     glob = [it for it in body if it.frame in GLOBAL_FRAMES]
-    enu = {}
-    if glob:
+    enu: dict[int, np.ndarray] = {}
+    if known_enu is not None and all(it.seq in known_enu for it in glob):
+        enu = {id(it): known_enu[it.seq] for it in glob}
+    elif glob:
         q = geodesy.geodetic_to_enu(
             site,
             geodesy.from_e7(np.array([it.x for it in glob])),
@@ -119,7 +125,7 @@ def fly_mission(
 
     def leg_of(target: np.ndarray) -> tuple[np.ndarray, float, float] | None:
         seg = target - (run[-1][0] if run else pos)
-        n = float(np.linalg.norm(seg))
+        n = math.hypot(*seg)
         if n <= 1e-6:
             return None
         h, z = axis_parts(seg / n)
@@ -132,7 +138,7 @@ def fly_mission(
         if not math.isfinite(clock):
             raise ShowgenError("the mission moves before its first NAV_DELAY; liftoff is unknown")
         starts = [pos] + [r[0] for r in run[:-1]]
-        lengths = [float(np.linalg.norm(r[0] - s)) for r, s in zip(run, starts, strict=True)]
+        lengths = [math.hypot(*(r[0] - s)) for r, s in zip(run, starts, strict=True)]
         dirs = [(r[0] - s0) / n for r, s0, n in zip(run, starts, lengths, strict=True)]
         caps = junction_caps(
             dirs, lim.max_speed_h_ms, lim.max_speed_v_ms, lim.max_speed_v_ms, CORNER_S * acc_xy
