@@ -266,6 +266,13 @@ def _plan_move(name: str, start: np.ndarray, goal: np.ndarray, show: Show, objec
         if check.ok:
             move.details["auto"] = "straight lines validated"
             return move
+        if not any(v.kind == "separation" for v in check.violations):
+            # Paths around each other cannot fix a formation outside the fence or ceiling.
+            move.details["auto"] = (
+                f"straight lines fail without a separation breach ({describe(check)}); "
+                "no APF repair tried"
+            )
+            return move
         straight, straight_check = move, check
     apf, apf_check = _best_apf(name, start, goal, show)
     apf.details.update(capt)
