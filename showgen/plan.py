@@ -36,6 +36,7 @@ formation's plane, then in square to the plane. The forces are the paper's throu
 
 from __future__ import annotations
 
+import functools
 import math
 import time
 from dataclasses import dataclass, field
@@ -67,21 +68,27 @@ class ApfPaths:
     ``step_m`` long (plus ``perturbation_m`` when kicked, plus <= ``converge_m`` on arrival).
     ``paths[:, 0]`` is the start; a converged drone's last point is exactly its goal, a
     non-converged drone's is where it stopped (never moved onto the goal).
-    ``keep`` (M',) int: iterations a thinned path needs (``thinned``): every drone, linear
-    between kept iterations, stays within ``details["thinning_tolerance_m"]`` of its path at
-    every iteration (same instant, so separation changes by at most twice that).
+    ``keep`` (M',) int, computed on first use: the iterations a thinned path needs
+    (``thinned``): every drone, linear between kept iterations, stays within
+    ``thinning_tolerance_m`` of its path at every iteration (same instant, so separation
+    changes by at most twice that).
     ``converged`` (N,) bool; ``final_distance_m`` (N,) distance left to the goal;
     ``iterations`` the iterations that ran; ``schedule`` the step schedule in words;
     ``details`` JSON-ready facts for report.json.
     """
 
     paths: np.ndarray
-    keep: np.ndarray
     converged: np.ndarray
     final_distance_m: np.ndarray
     iterations: int
     schedule: str
+    thinning_tolerance_m: float
     details: dict = field(default_factory=dict)
+
+    @functools.cached_property
+    def keep(self) -> np.ndarray:
+        """(M',) int: the iterations the thinned path keeps (see the class docstring)."""
+        return thin_shared(self.paths, self.thinning_tolerance_m)
 
     @property
     def ok(self) -> bool:
@@ -527,21 +534,22 @@ def thin_shared(paths: np.ndarray, tolerance_m: float) -> np.ndarray:
         a, b = stack.pop()
         if b - a < 2:
             continue
-        pa, pb = paths[:, a], paths[:, b]
+        seg = paths[:, a : b + 1]
         # Only drones that move within [a, b] can deviate.
-        moving = np.any(paths[:, a : b + 1] != pa[:, None], axis=(1, 2))
+        moving = np.any(seg != seg[:, :1], axis=(1, 2))
         if not moving.any():
             continue
-        pa, pb, sub = pa[moving], pb[moving], paths[moving]
+        sub = seg[moving]
+        pa, pb = sub[:, 0], sub[:, -1]
         worst, worst_k = -1.0, -1
-        for k0 in range(a + 1, b, chunk):
-            k1 = min(k0 + chunk, b)
-            w = (np.arange(k0, k1) - a) / (b - a)
+        for k0 in range(1, b - a, chunk):
+            k1 = min(k0 + chunk, b - a)
+            w = np.arange(k0, k1) / (b - a)
             interp = pa[:, None] + w[None, :, None] * (pb - pa)[:, None]
             dev = np.linalg.norm(sub[:, k0:k1] - interp, axis=2).max(axis=0)
             kk = int(dev.argmax())
             if dev[kk] > worst:
-                worst, worst_k = float(dev[kk]), k0 + kk
+                worst, worst_k = float(dev[kk]), a + k0 + kk
         if worst > tolerance_m:
             keep[worst_k] = True
             stack.append((a, worst_k))
@@ -695,7 +703,6 @@ def plan_apf(start: np.ndarray, goal: np.ndarray, apf: Apf, *, min_separation_m:
     paths_full = np.stack(history, axis=1)  # (N, iterations + 1, 3)
     final = np.linalg.norm(goal - q, axis=1)
     tol = apf.path_tolerance_m if apf.path_tolerance_m is not None else 0.05 * min_separation_m
-    keep = thin_shared(paths_full, tol)
     seg = np.linalg.norm(np.diff(paths_full, axis=1), axis=2)
     length = seg.sum(axis=1)
     failed = np.flatnonzero(~converged)
@@ -728,7 +735,6 @@ def plan_apf(start: np.ndarray, goal: np.ndarray, apf: Apf, *, min_separation_m:
         "detours": detours,
         "detours_max_per_drone": int(detour_count.max(initial=0)),
         "detour_normal": [float(x) for x in normal],
-        "thinned_points": int(len(keep)),
         "thinning_tolerance_m": tol,
         "path_length_max_m": float(length.max(initial=0.0)),
         "detour_max_m": float((length - dist0).max(initial=0.0)),
@@ -749,7 +755,7 @@ def plan_apf(start: np.ndarray, goal: np.ndarray, apf: Apf, *, min_separation_m:
     }
     return ApfPaths(
         paths=paths_full,
-        keep=keep,
+        thinning_tolerance_m=tol,
         converged=converged.copy(),
         final_distance_m=final,
         iterations=iterations,
