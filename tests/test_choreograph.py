@@ -212,3 +212,17 @@ def test_apf_planner_builds_a_show_that_validates(tmp_path) -> None:
     moves = [t for t in ch.transitions if t.name not in ("takeoff", "landing")]
     assert all(t.planner == "apf" for t in moves)
     assert all(t.details["converged"] == 16 for t in moves)
+
+
+def test_auto_does_not_try_apf_on_a_formation_above_the_ceiling(tmp_path) -> None:
+    show = small_show(tmp_path, planner="auto")
+    disp = (
+        display("grid", vertical_grid(16)),
+        display("ring", vertical_grid(16, base=145.0)),  # top rows above 150 m
+    )
+    ch = choreograph(show, disp)
+    move = next(t for t in ch.transitions if t.to_name == "ring")
+    assert move.planner == "straight"
+    assert "no APF repair tried" in move.details["auto"]
+    res = validate(ch.trajectories, show.limits)
+    assert {v.kind for v in res.violations} == {"ceiling"}
