@@ -83,13 +83,16 @@ def _style_sky(ax: Any) -> None:
 
 
 def _equal_3d(ax: Any, pts: np.ndarray) -> None:
+    """Equal metres on every axis; a flat axis (a vertical display's depth) keeps a tenth of
+    the largest span, so it neither vanishes nor crowds its ticks."""
     lo, hi = pts.min(axis=0), pts.max(axis=0)
-    span = np.maximum(hi - lo, 1.0)
-    ax.set_xlim(lo[0], lo[0] + span[0])
-    ax.set_ylim(lo[1], lo[1] + span[1])
-    ax.set_zlim(lo[2], lo[2] + span[2])
-    # keep metres equal on all axes, but do not let a flat axis vanish
-    ax.set_box_aspect(tuple(np.maximum(span, 0.08 * span.max())))
+    span = hi - lo
+    span = np.maximum(span, max(0.1 * span.max(), 1.0))
+    mid = 0.5 * (lo + hi)
+    ax.set_xlim(mid[0] - span[0] / 2, mid[0] + span[0] / 2)
+    ax.set_ylim(mid[1] - span[1] / 2, mid[1] + span[1] / 2)
+    ax.set_zlim(mid[2] - span[2] / 2, mid[2] + span[2] / 2)
+    ax.set_box_aspect(tuple(span))
 
 
 def _style_3d(ax: Any) -> None:
@@ -269,9 +272,14 @@ def views_figure(d: DisplayFormation, heading_deg: float) -> bytes:
         ax.set_ylabel(yl)
         ax.set_aspect("equal", adjustable="datalim")
     axes[0].legend(loc="best", fontsize=8, facecolor="white", framealpha=0.9)
+    flat = (
+        "\n(a vertical plane: a line from above and from the side)"
+        if d.plane == "vertical"
+        else "\n(a horizontal plane: a line from the audience and from the side)"
+    )
     fig.suptitle(
         f"Display '{f.name}' as planned: {d.point_count} lit drones, "
-        f"spacing {d.spacing_m:.2f} m, closest pair {d.min_pairwise_distance_m:.2f} m"
+        f"spacing {d.spacing_m:.2f} m, closest pair {d.min_pairwise_distance_m:.2f} m" + flat
     )
     fig.tight_layout()
     return _png(fig)
@@ -464,6 +472,8 @@ def wind_figure(summary: Mapping[str, Any]) -> bytes | None:
             )
             ax.axvline(summary["min_separation_m"], color="black", ls=":", label="without wind")
             ax.legend(fontsize=8)
+        else:  # from zero: how large the drift is, not only how it spreads
+            ax.set_xlim(0, 1.15 * max(vals))
         ax.set_xlabel(xlabel)
         ax.set_ylabel("wind replays")
         ax.set_title(title)

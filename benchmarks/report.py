@@ -1,0 +1,130 @@
+"""How long the report takes on a show: summary, figures, animation, memo (one run).
+
+    python benchmarks/report.py [show.yaml] [--no-missions]
+
+Prints wall and CPU seconds per part. The stages before the report run first (not timed
+here); --no-missions skips the mission stage and uses the planned check as the flown one.
+"""
+
+from __future__ import annotations
+
+import argparse
+import os
+import shutil
+import sys
+import tempfile
+import time
+from pathlib import Path
+
+from showgen import report, sensitivity, validate
+from showgen.cli import Progress, plan_show
+from showgen.config import load_show
+from showgen.report import animation, figures
+from showgen.report.memo import FigureRef, memo_blocks, to_html, to_markdown
+
+
+def cpu() -> float:
+    t = os.times()
+    return t.user + t.system + t.children_user + t.children_system
+
+
+def main() -> int:
+    ap = argparse.ArgumentParser()
+    ap.add_argument("show", nargs="?", default="show.yaml")
+    ap.add_argument("--no-missions", action="store_true")
+    args = ap.parse_args()
+    show = load_show(args.show)
+    progress = Progress(total=5, quiet=False)
+    planned = plan_show(show, progress)
+    choreo = planned["choreography"]
+    if args.no_missions:
+        missions, flown = [], planned["validation"]
+    else:
+        from showgen import mission
+
+        with progress.stage("missions"):
+            missions = mission.build_missions(show, choreo)
+            traj = mission.reconstruct_trajectories(show, missions, choreo)
+            flown = validate.validate(traj, show.limits)
+    with progress.stage("wind sensitivity"):
+        wind = sensitivity.wind_sensitivity(show, choreo)
+    n, k = choreo.trajectories.positions.shape[:2]
+    print(
+        f"\n{show.name}: {n} drones, {k} keyframes, {len(planned['displays'])} displays, "
+        f"{len(choreo.transitions)} transitions; {os.cpu_count()} cores"
+    )
+    rows = []
+
+    def timed(name, fn):
+        w0, c0 = time.perf_counter(), cpu()
+        out = fn()
+        rows.append((name, time.perf_counter() - w0, cpu() - c0))
+        return out
+
+    summary = timed(
+        "summarize",
+        lambda: report.summarize(
+            show,
+            planned["displays"],
+            choreo,
+            planned["validation"],
+            flown,
+            missions,
+            wind,
+            progress.timings,
+        ),
+    )
+    figs = timed("figures", lambda: figures.all_figures(show, planned["displays"], choreo, summary))
+    tmp = Path(tempfile.mkdtemp(prefix="report-bench-"))
+    try:
+        which = shutil.which
+        animation.shutil.which = lambda name: None  # the GIF alone first
+        timed(
+            "animation gif",
+            lambda: animation.write_animation(
+                tmp,
+                choreo.trajectories,
+                planned["displays"],
+                show.site.heading_deg,
+                show.report.animation_fps,
+                show.report.animation_seconds,
+            ),
+        )
+        animation.shutil.which = which
+        if which("ffmpeg"):
+            timed(
+                "animation gif+mp4",
+                lambda: animation.write_animation(
+                    tmp,
+                    choreo.trajectories,
+                    planned["displays"],
+                    show.site.heading_deg,
+                    show.report.animation_fps,
+                    show.report.animation_seconds,
+                ),
+            )
+        refs = [FigureRef(f.name, f.title, f.caption) for f in figs]
+        files = {f.name: f.png for f in figs}
+        timed(
+            "memo md+html",
+            lambda: (
+                to_markdown(memo_blocks(summary, refs)),
+                to_html(memo_blocks(summary, refs), files, "memo"),
+            ),
+        )
+        timed(
+            "write_report (all)",
+            lambda: report.write_report(tmp / "all", show, planned["displays"], choreo, summary),
+        )
+    finally:
+        shutil.rmtree(tmp, ignore_errors=True)
+    print(f"{'part':22s} {'wall s':>8s} {'cpu s':>8s}")
+    for name, w, c in rows:
+        print(f"{name:22s} {w:8.2f} {c:8.2f}")
+    load = os.getloadavg()[0]
+    print(f"load average during the run: {load:.1f} (wall grows with other work on the machine)")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
