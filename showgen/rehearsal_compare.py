@@ -2,6 +2,14 @@
 
 Input is telemetry as it arrived (per drone: show-time stamps and show-frame positions)
 and the planned trajectories; output is a JSON-ready dict.
+
+- deviation: at each telemetry sample, the distance to the planned position at the same
+  show time (the plan linear between its keyframes);
+- separation: the flown tracks resampled on a common grid (linear between samples, never
+  across a telemetry gap longer than ``gap_s``: a silent drone is not invented), closest
+  pair per grid time by KD-tree, airborne drones only;
+- arrivals: per transition, when each drone first came within ``arrival_tolerance_m`` of its
+  planned goal (between the transition's start and the end of the hold that follows).
 """
 
 from __future__ import annotations
@@ -12,6 +20,8 @@ import numpy as np
 from scipy.spatial import cKDTree
 
 from .model import Trajectories
+
+AIRBORNE_M = 0.5  # below this height a drone is on the ground: the launch grid is what it is
 
 
 @dataclass(frozen=True)
@@ -31,7 +41,14 @@ def planned_at(plan: Trajectories, drone: int, t_s: np.ndarray) -> np.ndarray:
     return np.stack([np.interp(t, plan.t, p[:, k]) for k in range(3)], axis=1)
 
 
-def _resample(track: FlownTrack, grid: np.ndarray) -> np.ndarray:
+def deviation(plan: Trajectories, track: FlownTrack) -> np.ndarray:
+    """(M,) metres between each telemetry sample and the plan at the same show time."""
+    if len(track.t_s) == 0:
+        return np.zeros(0)
+    return np.linalg.norm(track.positions - planned_at(plan, track.drone_id - 1, track.t_s), axis=1)
+
+
+def resample(track: FlownTrack, grid: np.ndarray, gap_s: float = 2.0) -> np.ndarray:
     """Track positions on ``grid`` (NaN outside the telemetry's time span or across gaps)."""
     out = np.full((len(grid), 3), np.nan)
     if len(track.t_s) < 2:
@@ -41,13 +58,43 @@ def _resample(track: FlownTrack, grid: np.ndarray) -> np.ndarray:
     inside = (grid >= t[0]) & (grid <= t[-1])
     for k in range(3):
         out[inside, k] = np.interp(grid[inside], t, p[:, k])
-    # a telemetry gap longer than 2 s is not bridged: a dead drone must not be invented
+    # a telemetry gap longer than gap_s is not bridged: a dead drone must not be invented
     idx = np.searchsorted(t, grid[inside], side="right")
     idx = np.clip(idx, 1, len(t) - 1)
-    gap = (t[idx] - t[idx - 1]) > 2.0
+    gap = (t[idx] - t[idx - 1]) > gap_s
     rows = np.flatnonzero(inside)[gap]
     out[rows] = np.nan
     return out
+
+
+def flown_on_grid(
+    plan: Trajectories, tracks: list[FlownTrack], grid_step_s: float = 0.5, gap_s: float = 2.0
+) -> tuple[np.ndarray, np.ndarray]:
+    """(grid (K,), flown (N, K, 3)) over the plan's time span; NaN where nothing is known."""
+    n = plan.positions.shape[0]
+    grid = np.arange(plan.t[0], plan.t[-1] + 1e-9, grid_step_s)
+    flown = np.full((n, len(grid), 3), np.nan)
+    for tr in tracks:
+        flown[tr.drone_id - 1] = resample(tr, grid, gap_s)
+    return grid, flown
+
+
+def nearest_series(flown: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Per grid time: the closest airborne pair's distance (NaN if fewer than two are
+    airborne and tracked) and the pair (0-based indices, -1 when none)."""
+    k_count = flown.shape[1]
+    dist = np.full(k_count, np.nan)
+    a = np.full(k_count, -1)
+    b = np.full(k_count, -1)
+    for k in range(k_count):
+        p = flown[:, k]
+        idx = np.flatnonzero(np.isfinite(p[:, 0]) & (p[:, 2] > AIRBORNE_M))
+        if len(idx) < 2:
+            continue
+        d, j = cKDTree(p[idx]).query(p[idx], k=2)
+        m = int(np.argmin(d[:, 1]))
+        dist[k], a[k], b[k] = float(d[m, 1]), int(idx[m]), int(idx[j[m, 1]])
+    return dist, a, b
 
 
 def compare(
@@ -56,6 +103,7 @@ def compare(
     *,
     arrival_tolerance_m: float,
     grid_step_s: float = 0.5,
+    gap_s: float = 2.0,
 ) -> dict:
     """Per-drone deviation, flown minimum separation, per-display arrival error, unfinished drones."""
     n = plan.positions.shape[0]
@@ -63,10 +111,18 @@ def compare(
     for tr in tracks:
         if len(tr.t_s) == 0:
             per_drone.append(
-                {"drone": tr.drone_id, "samples": 0, "max_dev_m": None, "rms_dev_m": None}
+                {
+                    "drone": tr.drone_id,
+                    "samples": 0,
+                    "max_dev_m": None,
+                    "rms_dev_m": None,
+                    "max_dev_at_s": None,
+                    "last_heard_s": None,
+                    "finished": tr.finished,
+                }
             )
             continue
-        dev = np.linalg.norm(tr.positions - planned_at(plan, tr.drone_id - 1, tr.t_s), axis=1)
+        dev = deviation(plan, tr)
         per_drone.append(
             {
                 "drone": tr.drone_id,
@@ -74,27 +130,21 @@ def compare(
                 "max_dev_m": float(dev.max()),
                 "rms_dev_m": float(np.sqrt(np.mean(dev * dev))),
                 "max_dev_at_s": float(tr.t_s[int(np.argmax(dev))]),
+                "last_heard_s": float(tr.t_s.max()),
+                "finished": tr.finished,
             }
         )
 
-    grid = np.arange(plan.t[0], plan.t[-1] + 1e-9, grid_step_s)
-    flown = np.full((n, len(grid), 3), np.nan)
-    for tr in tracks:
-        flown[tr.drone_id - 1] = _resample(tr, grid)
-
-    # flown minimum separation over the whole show, airborne drones only (on the ground the
-    # launch grid spacing is what it is)
-    best = (np.inf, -1, -1, 0.0)
-    for k in range(len(grid)):
-        p = flown[:, k]
-        ok = np.isfinite(p[:, 0]) & (p[:, 2] > 0.5)
-        idx = np.flatnonzero(ok)
-        if len(idx) < 2:
-            continue
-        d, j = cKDTree(p[idx]).query(p[idx], k=2)
-        m = int(np.argmin(d[:, 1]))
-        if d[m, 1] < best[0]:
-            best = (float(d[m, 1]), int(idx[m]), int(idx[j[m, 1]]), float(grid[k]))
+    grid, flown = flown_on_grid(plan, tracks, grid_step_s, gap_s)
+    # flown minimum separation over the whole show, airborne drones only
+    dist, pa, pb = nearest_series(flown)
+    if np.isfinite(dist).any():
+        k = int(np.nanargmin(dist))
+        best = (float(dist[k]), int(pa[k]), int(pb[k]), float(grid[k]))
+    else:
+        best = (float("inf"), -1, -1, 0.0)
+    # how many drones the separation figure covers at its worst and overall
+    tracked = np.isfinite(flown[:, :, 0])
 
     arrivals = []
     for seg_i, seg in enumerate(plan.segments):
@@ -109,14 +159,18 @@ def compare(
         gk = np.flatnonzero(window)
         arrived_at = np.full(n, np.nan)
         final_err = np.full(n, np.nan)
+        seen = np.zeros(n, dtype=bool)  # tracked through the end of the window
         for i in range(n):
             err = np.linalg.norm(flown[i, gk] - goal[i], axis=1)
             if not np.isfinite(err).any():
                 continue
+            seen[i] = bool(np.isfinite(err[-max(1, len(err) // 10) :]).any())
             within = np.flatnonzero(err <= arrival_tolerance_m)
             if len(within):
                 arrived_at[i] = grid[gk[within[0]]]
-            final_err[i] = float(np.nanmin(err[-max(1, len(err) // 10) :]))
+            tail = err[-max(1, len(err) // 10) :]
+            if np.isfinite(tail).any():
+                final_err[i] = float(np.nanmin(tail))
         late = np.isnan(arrived_at)
         arrivals.append(
             {
@@ -127,6 +181,8 @@ def compare(
                 if late.all()
                 else float(np.nanmax(arrived_at) - seg.t_end_s),
                 "drones_not_arrived": [int(i + 1) for i in np.flatnonzero(late)],
+                # of those, the ones whose telemetry covered the window: a real miss, not silence
+                "drones_not_arrived_tracked": [int(i + 1) for i in np.flatnonzero(late & seen)],
                 "max_error_m": None
                 if not np.isfinite(final_err).any()
                 else float(np.nanmax(final_err)),
@@ -143,6 +199,7 @@ def compare(
         "min_separation_at": None
         if not np.isfinite(best[0])
         else {"drones": [best[1] + 1, best[2] + 1], "t_s": best[3]},
+        "separation_tracked_min_drones": int(tracked.sum(axis=0).min()) if tracked.size else 0,
         "arrivals": arrivals,
         "unfinished": [tr.drone_id for tr in tracks if not tr.finished],
         "telemetry_samples": int(sum(len(tr.t_s) for tr in tracks)),

@@ -33,7 +33,14 @@ def _parser() -> argparse.ArgumentParser:
     p.add_argument("--seed", type=int, default=0, help="seed of the loss draws and wind")
     p.add_argument("--signing-key", type=Path, help="file with 64 hex digits: sign and require")
     p.add_argument("--duration", type=float, help="stop after this many wall seconds")
-    p.add_argument("--telemetry-hz", type=float, default=4.0, help="GLOBAL_POSITION_INT rate")
+    p.add_argument("--telemetry-hz", type=float, default=2.0, help="GLOBAL_POSITION_INT rate")
+    p.add_argument(
+        "--streams",
+        choices=("default", "heartbeat"),
+        default="default",
+        help="default: position, time, status, battery, mission; heartbeat: heartbeats only "
+        "(a ground station can still ask for more)",
+    )
     p.add_argument("--drones-per-network", type=int, default=250, help="with --count")
     p.add_argument(
         "--origin",
@@ -49,7 +56,42 @@ def _parser() -> argparse.ArgumentParser:
         "this many simulated seconds before the show's start_utc",
     )
     p.add_argument("--wind", type=float, default=0.0, help="max gust acceleration, m/s^2")
+    # rehearsal faults and clock control (showgen rehearse)
+    p.add_argument(
+        "--kill",
+        default="",
+        help="drone ids (from the manifest, e.g. 3,17) that stop answering at --kill-at-s",
+    )
+    p.add_argument(
+        "--kill-at-s",
+        type=float,
+        default=0.0,
+        help="with --kill: simulated seconds after the show's start_utc",
+    )
+    p.add_argument(
+        "--jump-on-sigusr1",
+        type=float,
+        default=None,
+        metavar="S",
+        help="on SIGUSR1 the clock jumps forward to S simulated seconds after start_utc "
+        "(e.g. -30): skip the wait after an upload; meant for an idle (disarmed) fleet",
+    )
     return p
+
+
+def _kill_list(text: str, fleet: Fleet) -> list[tuple[int, object]]:
+    """The vehicles --kill names, as (drone id, vehicle)."""
+    out = []
+    for part in text.split(","):
+        part = part.strip()
+        if not part:
+            continue
+        try:
+            drone_id = int(part)
+            out.append((drone_id, fleet.by_drone(drone_id)))
+        except (ValueError, KeyError):
+            raise SitlError(f"--kill {text!r}: {part!r} is not a drone id of the fleet") from None
+    return out
 
 
 def _build(args: argparse.Namespace) -> Fleet:
@@ -73,6 +115,7 @@ def _build(args: argparse.Namespace) -> Fleet:
         seed=args.seed,
         signing_key=key,
         telemetry_hz=args.telemetry_hz,
+        streams=args.streams,
         params=params,
     )
     if args.manifest is not None:
@@ -94,6 +137,9 @@ def main(argv: list[str] | None = None) -> int:
 
     signal.signal(signal.SIGINT, on_signal)
     signal.signal(signal.SIGTERM, on_signal)
+    jump = threading.Event()
+    if args.jump_on_sigusr1 is not None:
+        signal.signal(signal.SIGUSR1, lambda _s, _f: jump.set())
     try:
         fleet = _build(args)
         t0 = time.monotonic()
@@ -102,6 +148,7 @@ def main(argv: list[str] | None = None) -> int:
         print(f"sitl: {exc}", file=sys.stderr)
         return 2
     try:
+        doomed = _kill_list(args.kill, fleet)
         if args.fleet_out is not None:
             fleet.write_fleet_yaml(args.fleet_out)
         nets = fleet.networks()
@@ -116,7 +163,23 @@ def main(argv: list[str] | None = None) -> int:
             left = None if deadline is None else deadline - time.monotonic()
             if left is not None and left <= 0:
                 break
-            stop.wait(0.5 if left is None else min(0.5, left))
+            if jump.is_set():
+                jump.clear()
+                to_s = float(args.jump_on_sigusr1)
+                if to_s > fleet.clock.now_s():
+                    fleet.clock.jump_to(to_s)
+                print(f"sitl: clock at {fleet.clock.now_s():.1f} s after start_utc", flush=True)
+            if doomed and fleet.clock.now_s() >= args.kill_at_s:
+                for drone_id, vehicle in doomed:
+                    vehicle.set_dead(True)  # type: ignore[attr-defined]
+                    print(f"sitl: drone {drone_id} stopped answering", flush=True)
+                doomed = []
+            # kills and jumps are polled: 20 ms of wall time is a fraction of a simulated second
+            tick = 0.02 if (doomed or args.jump_on_sigusr1 is not None) else 0.5
+            stop.wait(tick if left is None else min(tick, left))
+    except SitlError as exc:
+        print(f"sitl: {exc}", file=sys.stderr)
+        return 2
     finally:
         fleet.stop()
     print("sitl: stopped", flush=True)

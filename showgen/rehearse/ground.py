@@ -1,0 +1,227 @@
+"""The rehearsal's ground station: command every vehicle, and record what it streams.
+
+Built on ``showgen.link``'s protocol layer (one ``NetworkLink`` socket per network, messages
+routed by system id); this module adds what a show needs after the upload: COMMAND_LONG
+with COMMAND_ACK and retries (mode, arm, MISSION_START), and the telemetry recorder
+(GLOBAL_POSITION_INT, SYSTEM_TIME, HEARTBEAT, MISSION_CURRENT, MISSION_ITEM_REACHED).
+Everything recorded is what crossed the UDP socket; nothing is read from the vehicles' side.
+"""
+
+from __future__ import annotations
+
+import asyncio
+from collections.abc import Callable
+from dataclasses import dataclass, field
+from typing import Any
+
+import numpy as np
+
+from ..link.fleet import FleetConfig
+from ..link.protocol import NetworkLink
+from ..link.protocol import Vehicle as LinkVehicle
+from ..link.wire import Codec, mavlink
+
+COPTER_MODE_GUIDED = 4
+COPTER_MODE_AUTO = 3
+# what the rehearsal reads on top of the link's heartbeat and mission protocol
+TELEMETRY_IDS = frozenset(
+    {
+        mavlink.MAVLINK_MSG_ID_GLOBAL_POSITION_INT,
+        mavlink.MAVLINK_MSG_ID_SYSTEM_TIME,
+        mavlink.MAVLINK_MSG_ID_COMMAND_ACK,
+        mavlink.MAVLINK_MSG_ID_MISSION_CURRENT,
+        mavlink.MAVLINK_MSG_ID_MISSION_ITEM_REACHED,
+        mavlink.MAVLINK_MSG_ID_STATUSTEXT,
+    }
+)
+
+
+@dataclass
+class Telemetry:
+    """One vehicle's stream as received: raw wire values, converted later in one go."""
+
+    boot_ms: list[int] = field(default_factory=list)  # GLOBAL_POSITION_INT.time_boot_ms
+    lat_e7: list[int] = field(default_factory=list)
+    lon_e7: list[int] = field(default_factory=list)
+    alt_mm: list[int] = field(default_factory=list)  # AMSL
+    rel_alt_mm: list[int] = field(default_factory=list)
+    # SYSTEM_TIME pairs (time_unix_usec, time_boot_ms): they put the samples on the show clock
+    sync: list[tuple[int, int]] = field(default_factory=list)
+    armed_seen: bool = False  # a heartbeat said armed at some point
+    mission_seq: int = -1  # MISSION_CURRENT.seq
+    mission_total: int = -1  # MISSION_CURRENT.total (the last seq)
+    reached: set[int] = field(default_factory=set)  # MISSION_ITEM_REACHED seqs
+    last_heard_wall_s: float = 0.0
+    texts: list[str] = field(default_factory=list)  # STATUSTEXT, most recent few
+
+
+class FlightVehicle(LinkVehicle):
+    """A link vehicle that also records telemetry and resolves COMMAND_ACKs."""
+
+    def __init__(self, link: NetworkLink, sysid: int, drone_id: int) -> None:
+        super().__init__(link, sysid)
+        self.drone_id = drone_id
+        self.tel = Telemetry()
+        self.pending: dict[int, asyncio.Future[int]] = {}  # command -> future of its result
+        self._loop = asyncio.get_running_loop()
+
+    def on_message(self, msg: Any, mtype: str) -> None:
+        super().on_message(msg, mtype)
+        tel = self.tel
+        tel.last_heard_wall_s = self._loop.time()
+        if mtype == "GLOBAL_POSITION_INT":
+            tel.boot_ms.append(msg.time_boot_ms)
+            tel.lat_e7.append(msg.lat)
+            tel.lon_e7.append(msg.lon)
+            tel.alt_mm.append(msg.alt)
+            tel.rel_alt_mm.append(msg.relative_alt)
+        elif mtype == "SYSTEM_TIME":
+            if msg.time_unix_usec > 0:
+                tel.sync.append((msg.time_unix_usec, msg.time_boot_ms))
+        elif mtype == "HEARTBEAT":
+            if self.heartbeat is msg and self.armed:
+                tel.armed_seen = True
+        elif mtype == "COMMAND_ACK":
+            fut = self.pending.get(msg.command)
+            if fut is not None and not fut.done():
+                fut.set_result(int(msg.result))
+        elif mtype == "MISSION_CURRENT":
+            tel.mission_seq = int(msg.seq)
+            tel.mission_total = int(getattr(msg, "total", -1))
+        elif mtype == "MISSION_ITEM_REACHED":
+            tel.reached.add(int(msg.seq))
+        elif mtype == "STATUSTEXT":
+            tel.texts = (tel.texts + [str(msg.text)])[-5:]
+
+    @property
+    def custom_mode(self) -> int | None:
+        return None if self.heartbeat is None else int(self.heartbeat.custom_mode)
+
+    @property
+    def mission_done(self) -> bool:
+        """The last item was reached (or MISSION_CURRENT sits on it) and the motors are off."""
+        tel = self.tel
+        last = tel.mission_total
+        at_end = last > 0 and (last in tel.reached or tel.mission_seq >= last)
+        return tel.armed_seen and not self.armed and at_end
+
+    async def command(
+        self,
+        command: int,
+        params: tuple[float, ...] = (),
+        *,
+        done: Callable[[], bool] | None = None,
+        timeout_s: float = 0.4,
+        retries: int = 10,
+    ) -> tuple[bool, str]:
+        """COMMAND_LONG until ACCEPTED (or until ``done()`` says the state already shows it:
+        a lost ACK must not make us send MISSION_START twice). (ok, what happened)."""
+        p = tuple(float(v) for v in params) + (0.0,) * (7 - len(params))
+        last = "no COMMAND_ACK"
+        for attempt in range(retries + 1):
+            if done is not None and done():
+                return True, "state confirms it"
+            fut: asyncio.Future[int] = self._loop.create_future()
+            self.pending[command] = fut
+            ts = self.sysid
+            tc = self.compid if self.compid is not None else mavlink.MAV_COMP_ID_AUTOPILOT1
+            # confirmation counts the re-sends, as the command protocol asks
+            self.send(mavlink.MAVLink_command_long_message(ts, tc, command, attempt, *p))
+            try:
+                result = await asyncio.wait_for(asyncio.shield(fut), timeout_s)
+            except TimeoutError:
+                continue
+            finally:
+                self.pending.pop(command, None)
+            if result == mavlink.MAV_RESULT_ACCEPTED:
+                return True, "accepted"
+            name = mavlink.enums["MAV_RESULT"].get(result)
+            last = f"{name.name if name else result}"
+            if result in (mavlink.MAV_RESULT_UNSUPPORTED, mavlink.MAV_RESULT_DENIED):
+                break
+            await asyncio.sleep(timeout_s)
+        if done is not None and done():
+            return True, "state confirms it"
+        text = f"; vehicle says {self.tel.texts[-1]!r}" if self.tel.texts else ""
+        return False, f"{last} after {attempt + 1} tries{text}"
+
+
+class Ground:
+    """One socket per network of the fleet, every drone a FlightVehicle (needs a loop)."""
+
+    def __init__(self, fleet: FleetConfig, drones: dict[tuple[int, int], int]) -> None:
+        """``drones``: (network, sysid) -> drone id, the drones of the show."""
+        self.fleet = fleet
+        self.drones = drones
+        self.links: dict[int, NetworkLink] = {}
+        self.vehicles: dict[int, FlightVehicle] = {}  # drone id -> vehicle
+
+    async def open(self) -> None:
+        by_net: dict[int, list[int]] = {}
+        for (net, sysid), _drone in self.drones.items():
+            by_net.setdefault(net, []).append(sysid)
+        for net, sysids in sorted(by_net.items()):
+            conf = self.fleet.network(net)
+            assert conf is not None, f"network {net} is not in {self.fleet.path}"
+            link = NetworkLink(net, conf.connection, Codec(), tuple(sorted(sysids)))
+            link.vehicles = {s: FlightVehicle(link, s, self.drones[(net, s)]) for s in sysids}
+            link.decoded_ids = link.decoded_ids | TELEMETRY_IDS
+            await link.open()
+            self.links[net] = link
+            for v in link.vehicles.values():
+                assert isinstance(v, FlightVehicle)
+                self.vehicles[v.drone_id] = v
+
+    def close(self) -> None:
+        for link in self.links.values():
+            link.close()
+        self.links.clear()
+
+    def datagrams_in(self) -> int:
+        return sum(link.datagrams_in for link in self.links.values())
+
+    def latest_show_time_s(self, start_epoch_s: float) -> float | None:
+        """The latest simulated show time any vehicle's SYSTEM_TIME reported."""
+        best = None
+        for v in self.vehicles.values():
+            if v.tel.sync:
+                t = v.tel.sync[-1][0] / 1e6 - start_epoch_s
+                best = t if best is None else max(best, t)
+        return best
+
+
+async def start_show(v: FlightVehicle) -> tuple[bool, str]:
+    """GUIDED, arm, MISSION_START (ArduCopter does not arm in AUTO; MISSION_START switches
+    to AUTO and runs the mission, which waits on its NAV_DELAY for the show's start)."""
+    ok, why = await v.command(
+        mavlink.MAV_CMD_DO_SET_MODE,
+        (mavlink.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED, COPTER_MODE_GUIDED),
+        done=lambda: v.custom_mode == COPTER_MODE_GUIDED,
+    )
+    if not ok:
+        return False, f"mode GUIDED refused: {why}"
+    ok, why = await v.command(mavlink.MAV_CMD_COMPONENT_ARM_DISARM, (1,), done=lambda: v.armed)
+    if not ok:
+        return False, f"arming refused: {why}"
+    ok, why = await v.command(
+        mavlink.MAV_CMD_MISSION_START,
+        (0, 0),
+        done=lambda: v.armed and v.custom_mode == COPTER_MODE_AUTO,
+    )
+    if not ok:
+        return False, f"MISSION_START refused: {why}"
+    return True, ""
+
+
+def show_times(tel: Telemetry, start_epoch_s: float) -> np.ndarray:
+    """Show-clock seconds of each GLOBAL_POSITION_INT, from the vehicle's own SYSTEM_TIME:
+    show time = unix time of boot + time_boot_ms - start_utc (the latest sync before each
+    sample; the first sync for samples before it)."""
+    boot = np.asarray(tel.boot_ms, dtype=np.float64) / 1e3
+    if not tel.sync:
+        return np.full(len(boot), np.nan)
+    sync = np.asarray(tel.sync, dtype=np.float64)
+    epoch_of_boot = sync[:, 0] / 1e6 - sync[:, 1] / 1e3
+    sync_boot = sync[:, 1] / 1e3
+    k = np.clip(np.searchsorted(sync_boot, boot, side="right") - 1, 0, len(sync) - 1)
+    return epoch_of_boot[k] + boot - start_epoch_s

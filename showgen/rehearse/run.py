@@ -1,0 +1,626 @@
+"""``showgen rehearse``: fly a built show on the fake fleet over loopback, compare with the plan.
+
+Steps: (build the show) -> start ``python -m sitl`` on 127.0.0.1 as a child process ->
+upload with the real uploader (verified read-back) -> jump the fleet's clock to shortly
+before liftoff -> GUIDED, arm, MISSION_START every drone -> record the telemetry that
+crosses the sockets until every drone has landed and disarmed (or a bounded timeout) ->
+compare flown with planned -> rehearsal.json and rehearsal.png, atomically.
+"""
+
+from __future__ import annotations
+
+import argparse
+import asyncio
+import datetime as dt
+import json
+import math
+import socket
+import sys
+import tempfile
+import time
+from dataclasses import dataclass, field
+from pathlib import Path
+from types import SimpleNamespace
+from typing import Any
+
+import numpy as np
+import pymap3d
+
+from ..errors import ShowgenError
+from ..model import Segment, Trajectories
+from ..rehearsal_compare import FlownTrack, compare
+from .fleet_process import FleetOptions, FleetProcess
+from .ground import Ground, show_times, start_show
+
+REHEARSAL_VERSION = 1
+EXIT_OK = 0
+EXIT_FAILED = 1  # the rehearsal ran and the flown show broke a limit (cli.EXIT_FAILED)
+TELEMETRY_INTERVAL_S = 0.5  # simulated seconds between two positions of one drone
+# Positions the two processes (fleet and ground) sustain per wall second on this machine,
+# shared by the whole fleet: the default speed is what keeps each drone at one position per
+# TELEMETRY_INTERVAL_S of show time (benchmarks/rehearse.py measures it).
+POSITIONS_PER_WALL_S = 4000.0
+MAX_DEFAULT_SPEED = 20.0
+
+
+@dataclass(frozen=True)
+class RehearsalOptions:
+    speed: float | None = None  # None: as fast as telemetry keeps up (default_speed)
+    loss: float = 0.0
+    kill: int = 0
+    wind: bool = False
+    seed: int = 0
+    out: Path | None = None
+    quiet: bool = False
+    telemetry_interval_s: float = TELEMETRY_INTERVAL_S
+
+
+@dataclass
+class Plan:
+    """What the flight is compared with, and the limits it is judged by."""
+
+    folder: Path
+    trajectories: Trajectories
+    source: str  # "choreography" | "missions (reconstructed)"
+    max_deviation_m: float
+    arrival_tolerance_m: float
+    min_separation_m: float
+    wind_ms2: float
+    notes: list[str] = field(default_factory=list)
+
+
+def default_speed(drones: int, interval_s: float = TELEMETRY_INTERVAL_S) -> float:
+    """The fastest clock at which every drone still reports a position every ``interval_s``
+    simulated seconds, within the machine's measured position throughput (1x..20x)."""
+    return float(min(MAX_DEFAULT_SPEED, max(1.0, POSITIONS_PER_WALL_S * interval_s / drones)))
+
+
+# ------------------------------------------------------------------ the plan
+
+
+def _plan_from_show(path: Path, quiet: bool) -> Plan:
+    """Build the show as ``showgen build`` does (no report), and take the choreography."""
+    from .. import cli
+    from ..config import load_show
+
+    show = load_show(path)
+    # The planned trajectories: the choreography. cmd_build does not hand it back, so the pure
+    # stages run once more here (deterministic: same seeds, same result). TODO(lead): a
+    # cli.build_show(show) -> (folder, choreography) would save this second planning.
+    planned = cli.plan_show(show, cli.Progress(total=3, quiet=True))
+    build_args = argparse.Namespace(show=str(path), force=False, no_report=True, quiet=quiet)
+    cli.cmd_build(build_args)
+    reh = show.rehearsal
+    return Plan(
+        folder=show.output,
+        trajectories=planned["choreography"].trajectories,
+        source="choreography",
+        max_deviation_m=reh.max_deviation_m,
+        arrival_tolerance_m=reh.arrival_tolerance_m,
+        min_separation_m=(
+            reh.min_separation_m
+            if reh.min_separation_m is not None
+            else show.limits.min_separation_m
+        ),
+        wind_ms2=show.wind.max_force_ms2,
+    )
+
+
+def _plan_from_folder(folder: Path) -> Plan:
+    """The plan rebuilt from the mission files (the autopilot model flying each mission),
+    its time line from report.json; limits from report.json, rehearsal tolerances default."""
+    from ..config import RehearsalSettings
+    from ..mission import fly_mission, read_manifest, read_waypoints, verify_files
+
+    manifest = read_manifest(folder)
+    verify_files(folder, manifest)
+    report_path = folder / "report.json"
+    try:
+        report = json.loads(report_path.read_text())
+    except FileNotFoundError:
+        raise ShowgenError(
+            f"{report_path} not found: the mission set lacks the build report that holds its "
+            "time line; rebuild it with `showgen build show.yaml`, or rehearse the show.yaml"
+        ) from None
+    except json.JSONDecodeError as exc:
+        raise ShowgenError(
+            f"{report_path}: not valid JSON ({exc}); rebuild the mission set"
+        ) from None
+    if report.get("version") != 1:
+        raise ShowgenError(
+            f"{report_path}: version {report.get('version')!r}, this showgen reads 1; rebuild"
+        )
+    limits = report.get("limits", {})
+    site = report.get("site", {})
+    mission_settings = report.get("mission", {})
+    notes = []
+    acc = mission_settings.get("wp_accel_ms2")
+    acc_z = mission_settings.get("wp_accel_z_ms2")
+    if acc is None or acc_z is None:
+        acc = 2.5 if acc is None else acc
+        acc_z = 1.0 if acc_z is None else acc_z
+        notes.append(
+            "report.json holds no mission accelerations: the plan assumes ArduPilot's "
+            f"defaults (WPNAV_ACCEL {acc} m/s², WPNAV_ACCEL_Z {acc_z} m/s²)"
+        )
+    defaults = RehearsalSettings(
+        max_deviation_m=2.0, arrival_tolerance_m=1.0, min_separation_m=None
+    )
+    reh = report.get("rehearsal") or {}
+    if not reh:
+        notes.append(
+            "the mission set does not record show.yaml's rehearsal tolerances: defaults used "
+            f"(max deviation {defaults.max_deviation_m} m, arrival {defaults.arrival_tolerance_m} m)"
+        )
+    try:
+        shim: Any = SimpleNamespace(
+            site=SimpleNamespace(
+                lat_deg=float(site.get("lat_deg", manifest.origin.lat_deg)),
+                lon_deg=float(site.get("lon_deg", manifest.origin.lon_deg)),
+                alt_amsl_m=float(site.get("alt_amsl_m", manifest.origin.alt_amsl_m)),
+                heading_deg=float(site.get("heading_deg", 0.0)),
+            ),
+            timing=SimpleNamespace(start_utc=manifest.start_utc),
+            mission=SimpleNamespace(
+                dialect=manifest.dialect, wp_accel_ms2=float(acc), wp_accel_z_ms2=float(acc_z)
+            ),
+            limits=SimpleNamespace(
+                max_speed_h_ms=float(limits["max_speed_h_ms"]),
+                max_speed_v_ms=float(limits["max_speed_v_ms"]),
+                min_separation_m=float(limits["min_separation_m"]),
+            ),
+        )
+        segments = tuple(
+            (str(s["name"]), str(s["kind"]), float(s["t_start_s"]), float(s["t_end_s"]))
+            for s in report["segments"]
+        )
+    except (KeyError, TypeError, ValueError) as exc:
+        raise ShowgenError(
+            f"{report_path}: lacks {exc} (limits, segments); rebuild the mission set"
+        ) from None
+    step = float(report.get("choreography", {}).get("sample_s", 0.5))
+    t_end = max(s[3] for s in segments)
+    t = np.arange(0.0, t_end + step / 2, step)
+    if t[-1] < t_end:
+        t = np.append(t, t_end)
+    positions = np.empty((len(manifest.drones), len(t), 3))
+    for i, d in enumerate(manifest.drones):
+        if d.id != i + 1:
+            raise ShowgenError(f"{folder}: manifest drones are not numbered 1..N; rebuild")
+        items = read_waypoints(folder / d.files["waypoints"])
+        positions[i] = fly_mission(shim, items).positions(t)
+    segs = tuple(
+        Segment(
+            name,
+            kind,
+            t0,
+            t1,
+            int(np.argmin(np.abs(t - t0))),
+            int(np.argmin(np.abs(t - t1))),
+        )
+        for name, kind, t0, t1 in segments
+    )
+    traj = Trajectories(
+        t=t,
+        positions=positions,
+        colors=np.zeros((len(manifest.drones), len(t), 3), dtype=np.uint8),
+        segments=segs,
+    )
+    min_sep = reh.get("min_separation_m") or shim.limits.min_separation_m
+    return Plan(
+        folder=folder,
+        trajectories=traj,
+        source="missions (reconstructed with the autopilot model)",
+        max_deviation_m=float(reh.get("max_deviation_m", defaults.max_deviation_m)),
+        arrival_tolerance_m=float(reh.get("arrival_tolerance_m", defaults.arrival_tolerance_m)),
+        min_separation_m=float(min_sep),
+        wind_ms2=float((report.get("wind") or {}).get("max_force_ms2", 0.5))
+        if isinstance(report.get("wind"), dict)
+        else 0.5,
+        notes=notes,
+    )
+
+
+def load_plan(target: str | Path, quiet: bool = False) -> Plan:
+    path = Path(target)
+    if path.is_dir():
+        return _plan_from_folder(path)
+    if path.suffix in (".yaml", ".yml") or path.is_file():
+        return _plan_from_show(path, quiet)
+    raise ShowgenError(
+        f"{path}: no such show.yaml or mission folder; give a show.yaml or missions/<show>"
+    )
+
+
+# ------------------------------------------------------------------ ports
+
+
+def free_base_port(networks: int, preferred: int = 14550) -> int:
+    """A base port whose ``networks`` consecutive UDP ports on 127.0.0.1 are all free."""
+    rng = np.random.default_rng()
+    candidates = [preferred] + [int(p) for p in rng.integers(20000, 60000 - networks, 50)]
+    for base in candidates:
+        socks = []
+        try:
+            for k in range(networks):
+                s = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+                socks.append(s)
+                s.bind(("127.0.0.1", base + k))
+            return base
+        except OSError:
+            continue
+        finally:
+            for s in socks:
+                s.close()
+    raise ShowgenError(f"no {networks} free consecutive UDP ports on 127.0.0.1")
+
+
+# ------------------------------------------------------------------ the flight
+
+
+def _say(quiet: bool, text: str) -> None:
+    if not quiet:
+        print(f"rehearse: {text}", file=sys.stderr, flush=True)
+
+
+async def _fly(
+    plan: Plan,
+    fleet_proc: FleetProcess,
+    manifest: Any,
+    opts: RehearsalOptions,
+    speed: float,
+    timings: dict[str, float],
+    log: dict[str, Any],
+) -> Ground:
+    from ..link import prepare_upload, upload_jobs_async
+
+    loop = asyncio.get_running_loop()
+    start_epoch = manifest.start_utc.timestamp()
+    t0 = time.monotonic()
+    up = prepare_upload(plan.folder, fleet_proc.fleet_yaml)
+    results = await upload_jobs_async(list(up.jobs), up.fleet, heartbeat_timeout_s=30.0)
+    timings["upload_s"] = time.monotonic() - t0
+    verified = [r for r in results if r.verified]
+    failed = [r for r in results if not r.verified]
+    log["upload"] = {
+        "verified": len(verified),
+        "failed": [{"drone": r.drone_id, "reason": r.reason} for r in failed],
+        "retries": int(sum(r.retries for r in results)),
+        "wall_s": round(timings["upload_s"], 2),
+    }
+    _say(
+        opts.quiet,
+        f"uploaded {len(verified)}/{len(results)} missions, verified by read-back, "
+        f"in {timings['upload_s']:.1f} s",
+    )
+
+    drones = {(d.network, d.sysid): d.id for d in manifest.drones}
+    ground = Ground(up.fleet, drones)
+    # the uploader's sockets close on the loop's next turns; then the ports are ours
+    for attempt in range(50):
+        await asyncio.sleep(0.02)
+        try:
+            await ground.open()
+            break
+        except ShowgenError:
+            ground.close()
+            if attempt == 49:
+                raise
+    try:
+        # skip the wait: the fleet's clock jumps to shortly before liftoff (idle fleet)
+        fleet_proc.jump()
+        t1 = time.monotonic()
+        ok_ids = {r.drone_id for r in verified}
+        gate = asyncio.Semaphore(64)
+
+        async def one(drone_id: int) -> tuple[int, bool, str]:
+            v = ground.vehicles[drone_id]
+            async with gate:
+                ok, why = await start_show(v)
+            return drone_id, ok, why
+
+        started = await asyncio.gather(*(one(d) for d in sorted(ok_ids)))
+        timings["start_s"] = time.monotonic() - t1
+        not_started = [{"drone": d, "reason": why} for d, ok, why in started if not ok]
+        not_started += [{"drone": r.drone_id, "reason": "upload failed"} for r in failed]
+        log["not_started"] = sorted(not_started, key=lambda e: e["drone"])
+        now_show = ground.latest_show_time_s(start_epoch)
+        log["armed_at_show_s"] = None if now_show is None else round(now_show, 2)
+        if now_show is not None and now_show > 0:
+            log.setdefault("notes", []).append(
+                f"the last drone was started {now_show:.1f} s after liftoff: raise the lead"
+            )
+        _say(
+            opts.quiet,
+            f"{len(ok_ids) - sum(1 for e in not_started if e['reason'] != 'upload failed')} "
+            f"drones armed in AUTO in {timings['start_s']:.1f} s; flying at {speed:g}x",
+        )
+
+        # fly: until every started drone has landed and disarmed, or a bounded timeout
+        t_end = float(plan.trajectories.t[-1])
+        grace = max(20.0, 0.15 * t_end)
+        flying = [ground.vehicles[d] for d, ok, _ in started if ok]
+        t2 = time.monotonic()
+        wall_budget = (t_end + grace + 60.0) / speed + 30.0
+        while True:
+            await asyncio.sleep(0.1)
+            now_wall = loop.time()
+            show_t = ground.latest_show_time_s(start_epoch)
+            if all(v.mission_done for v in flying):
+                break
+            if show_t is not None and show_t > t_end:
+                silent = [v for v in flying if not v.mission_done]
+                if all(now_wall - v.tel.last_heard_wall_s > 3.0 for v in silent):
+                    break  # the rest stopped answering: nothing more will come
+            if show_t is not None and show_t > t_end + grace:
+                break
+            if time.monotonic() - t2 > wall_budget:
+                log.setdefault("notes", []).append("stopped at the wall-clock bound")
+                break
+            if not fleet_proc.alive():
+                raise ShowgenError(f"the fake fleet died mid-show: {fleet_proc.log_tail()}")
+        timings["flight_s"] = time.monotonic() - t2
+        last = ground.latest_show_time_s(start_epoch)
+        log["last_show_time_s"] = None if last is None else round(last, 2)
+    except BaseException:
+        ground.close()
+        raise
+    ground.close()
+    return ground
+
+
+def _tracks(ground: Ground, manifest: Any, plan: Plan, t_min: float) -> list[FlownTrack]:
+    start_epoch = manifest.start_utc.timestamp()
+    o = manifest.origin
+    tracks = []
+    for d in manifest.drones:
+        v = ground.vehicles[d.id]
+        tel = v.tel
+        t = show_times(tel, start_epoch)
+        if len(t):
+            lat = np.asarray(tel.lat_e7, dtype=np.float64) / 1e7
+            lon = np.asarray(tel.lon_e7, dtype=np.float64) / 1e7
+            alt = np.asarray(tel.alt_mm, dtype=np.float64) / 1e3
+            e, n, u = pymap3d.geodetic2enu(lat, lon, alt, o.lat_deg, o.lon_deg, o.alt_amsl_m)
+            p = np.stack([e, n, u], axis=1)
+            keep = np.isfinite(t) & (t >= t_min)
+            t, p = t[keep], p[keep]
+            t, idx = np.unique(t, return_index=True)  # a duplicate is one sample
+            p = p[idx]
+        else:
+            p = np.zeros((0, 3))
+        tracks.append(FlownTrack(d.id, t, p, v.mission_done))
+    return tracks
+
+
+def rehearse(target: str | Path, opts: RehearsalOptions) -> tuple[dict[str, Any], int]:
+    """Rehearse ``target`` (show.yaml or missions/<show>); (rehearsal.json dict, exit code).
+    Writes rehearsal.json and rehearsal.png into the missions folder or ``opts.out``."""
+    from ..mission import read_manifest
+
+    if not 0.0 <= opts.loss < 1.0:
+        raise ShowgenError(f"--loss {opts.loss}: give a fraction in [0, 1), e.g. --loss 0.2")
+    if opts.speed is not None and not 0.0 < opts.speed <= 200.0:
+        raise ShowgenError(f"--speed {opts.speed}: give a multiple of real time in (0, 200]")
+    timings: dict[str, float] = {}
+    t_all = time.monotonic()
+    plan = load_plan(target, opts.quiet)
+    timings["plan_s"] = time.monotonic() - t_all
+    manifest = read_manifest(plan.folder)
+    if manifest.dialect != "ardupilot":
+        raise ShowgenError(
+            f"{plan.folder}: {manifest.dialect} missions; the fake fleet is ArduCopter, so "
+            "rehearse an ardupilot build (mission.dialect: ardupilot)"
+        )
+    n = len(manifest.drones)
+    if not 0 <= opts.kill < n:
+        raise ShowgenError(f"--kill {opts.kill}: give 0..{n - 1} drones (the show has {n})")
+    speed = opts.speed if opts.speed is not None else default_speed(n, opts.telemetry_interval_s)
+    traj = plan.trajectories
+    duration = float(traj.t[-1])
+    rng = np.random.default_rng(opts.seed)
+    kill = tuple(sorted(int(i) + 1 for i in rng.choice(n, opts.kill, replace=False)))
+    # mid-show: the middle of the show's time line, on a whole second
+    kill_at = float(round(duration / 2.0))
+    # how long before liftoff the clock jumps to: time to arm and start every drone
+    go_wall_s = 3.0 + n / 150.0 + (6.0 if opts.loss > 0 else 0.0)
+    jump_to = -max(5.0, go_wall_s * speed)
+    nets = len({d.network for d in manifest.drones})
+    options = FleetOptions(
+        speed=speed,
+        loss=opts.loss,
+        seed=opts.seed,
+        wind_ms2=plan.wind_ms2 if opts.wind else 0.0,
+        telemetry_hz=speed / opts.telemetry_interval_s,
+        lead_s=max(600.0, -jump_to + 60.0 * speed),
+        jump_to_s=jump_to,
+        kill=kill,
+        kill_at_s=kill_at,
+        base_port=free_base_port(nets),
+    )
+    log: dict[str, Any] = {"notes": list(plan.notes)}
+    with tempfile.TemporaryDirectory(prefix="showgen-rehearse-") as tmp:
+        fleet_proc = FleetProcess(plan.folder / "manifest.json", Path(tmp), options)
+        try:
+            t0 = time.monotonic()
+            fleet_proc.start()
+            timings["fleet_start_s"] = time.monotonic() - t0
+            _say(opts.quiet, f"fake fleet of {n} up on 127.0.0.1:{options.base_port}+k")
+            ground = asyncio.run(_fly(plan, fleet_proc, manifest, opts, speed, timings, log))
+        finally:
+            fleet_proc.close()
+    t3 = time.monotonic()
+    tracks = _tracks(ground, manifest, plan, t_min=float(traj.t[0]) - 2.0)
+    result = compare(
+        traj,
+        tracks,
+        arrival_tolerance_m=plan.arrival_tolerance_m,
+        grid_step_s=opts.telemetry_interval_s,
+        gap_s=max(2.0, 6.0 * opts.telemetry_interval_s),
+    )
+    timings["compare_s"] = time.monotonic() - t3
+    verdict, breaches = judge(result, plan, log)
+    expected = duration / opts.telemetry_interval_s
+    got = [len(tr.t_s[(tr.t_s >= 0) & (tr.t_s <= duration)]) for tr in tracks]
+    alive = [g for tr, g in zip(tracks, got, strict=True) if tr.drone_id not in kill]
+    report: dict[str, Any] = {
+        "version": REHEARSAL_VERSION,
+        "show": manifest.show,
+        "created_utc": dt.datetime.now(dt.UTC).strftime("%Y-%m-%dT%H:%M:%SZ"),
+        "verdict": verdict,
+        "breaches": breaches,
+        "plan": {"source": plan.source, "duration_s": duration, "drones": n},
+        "limits": {
+            "max_deviation_m": plan.max_deviation_m,
+            "arrival_tolerance_m": plan.arrival_tolerance_m,
+            "min_separation_m": plan.min_separation_m,
+        },
+        "faults": {
+            "loss": opts.loss,
+            "killed": [{"drone": d, "at_s": kill_at} for d in kill],
+            "wind_max_accel_ms2": options.wind_ms2,
+            "seed": opts.seed,
+        },
+        "clock": {
+            "speed": speed,
+            "speed_default": opts.speed is None,
+            "telemetry_hz_wall": options.telemetry_hz,
+            "telemetry_interval_s": opts.telemetry_interval_s,
+            "positions_expected_per_drone": round(expected, 1),
+            "positions_received_per_drone_median": float(np.median(alive)) if alive else 0.0,
+            "positions_received_fraction": round(float(np.median(alive)) / expected, 3)
+            if alive and expected > 0
+            else 0.0,
+        },
+        **log,
+        **result,
+        "timings_s": {k: round(v, 2) for k, v in timings.items()},
+    }
+    out = Path(opts.out) if opts.out is not None else plan.folder
+    report["timings_s"]["total_s"] = round(time.monotonic() - t_all, 2)
+    _write(out, report, traj, tracks)
+    report["written_to"] = str(out)
+    return report, (EXIT_OK if verdict == "pass" else EXIT_FAILED)
+
+
+def judge(result: dict[str, Any], plan: Plan, log: dict[str, Any]) -> tuple[str, list[str]]:
+    """'pass' or 'fail', and each broken limit in words."""
+    breaches = []
+    dev = result.get("max_deviation_m")
+    if dev is not None and dev > plan.max_deviation_m:
+        worst = max(
+            (d for d in result["drones"] if d["max_dev_m"] is not None),
+            key=lambda d: d["max_dev_m"],
+        )
+        breaches.append(
+            f"deviation {dev:.2f} m > {plan.max_deviation_m:g} m "
+            f"(drone {worst['drone']} at t = {worst['max_dev_at_s']:.1f} s)"
+        )
+    sep = result.get("min_separation_m")
+    if sep is not None and sep < plan.min_separation_m:
+        at = result["min_separation_at"]
+        breaches.append(
+            f"separation {sep:.2f} m < {plan.min_separation_m:g} m "
+            f"(drones {at['drones'][0]} and {at['drones'][1]} at t = {at['t_s']:.1f} s)"
+        )
+    for a in result.get("arrivals", []):
+        late = a.get("drones_not_arrived_tracked", [])
+        if late:
+            breaches.append(
+                f"{a['segment']}: {len(late)} drone(s) never within "
+                f"{plan.arrival_tolerance_m:g} m of their slot (e.g. {late[:5]})"
+            )
+    if result.get("unfinished"):
+        u = result["unfinished"]
+        breaches.append(f"{len(u)} drone(s) did not land and disarm: {u[:10]}")
+    if log.get("not_started"):
+        breaches.append(f"{len(log['not_started'])} drone(s) never started")
+    if result.get("telemetry_samples", 0) == 0:
+        breaches.append("no telemetry arrived")
+    return ("pass" if not breaches else "fail"), breaches
+
+
+def _write(out: Path, report: dict[str, Any], traj: Trajectories, tracks: list[FlownTrack]) -> None:
+    from ..fsio import atomic_write_bytes, atomic_write_json
+    from .figure import rehearsal_figure
+
+    png = rehearsal_figure(traj, tracks, report)
+    report["figure"] = "rehearsal.png"
+    atomic_write_bytes(out / "rehearsal.png", png)
+    atomic_write_json(out / "rehearsal.json", _jsonable(report))
+
+
+def _jsonable(obj: Any) -> Any:
+    if isinstance(obj, dict):
+        return {str(k): _jsonable(v) for k, v in obj.items()}
+    if isinstance(obj, list | tuple):
+        return [_jsonable(v) for v in obj]
+    if isinstance(obj, np.generic):
+        obj = obj.item()
+    if isinstance(obj, float) and not math.isfinite(obj):
+        return None
+    return obj
+
+
+def summary_text(report: dict[str, Any], out: Path | None = None) -> str:
+    """A few lines for the operator."""
+    f = report
+    c = f["clock"]
+    lines = [
+        f"{f['show']}: {f['plan']['drones']} drones, {f['plan']['duration_s']:.0f} s show flown on "
+        f"the fake fleet at {c['speed']:g}x (loss {f['faults']['loss']:g}, "
+        f"{len(f['faults']['killed'])} killed, wind {f['faults']['wind_max_accel_ms2']:g} m/s²)",
+    ]
+
+    def m(v: float | None, unit: str = " m") -> str:
+        return "n/a" if v is None else f"{v:.2f}{unit}"
+
+    sep_at = f.get("min_separation_at")
+    where = (
+        f" (drones {sep_at['drones'][0]} and {sep_at['drones'][1]} at t = {sep_at['t_s']:.1f} s)"
+        if sep_at
+        else ""
+    )
+    lines.append(
+        f"  deviation from the plan: max {m(f['max_deviation_m'])}, RMS {m(f['rms_deviation_m'])}"
+        f" (limit {f['limits']['max_deviation_m']:g} m)"
+    )
+    lines.append(
+        f"  flown min separation {m(f['min_separation_m'])}{where} "
+        f"(limit {f['limits']['min_separation_m']:g} m)"
+    )
+    for a in f["arrivals"]:
+        delay = a["arrival_delay_s"]
+        lines.append(
+            f"  {a['segment']}: last drone within {f['limits']['arrival_tolerance_m']:g} m "
+            + ("never" if delay is None else f"{delay:+.1f} s vs plan")
+            + f", worst final error {m(a['max_error_m'])}"
+        )
+    lines.append(
+        f"  finished {f['plan']['drones'] - len(f['unfinished'])}/{f['plan']['drones']}"
+        + (f"; unfinished {f['unfinished'][:10]}" if f["unfinished"] else "")
+        + f"; telemetry {c['positions_received_fraction'] * 100:.0f}% of positions"
+    )
+    lines.append(
+        f"  verdict: {f['verdict'].upper()}"
+        + ("" if not f["breaches"] else " — " + "; ".join(f["breaches"]))
+    )
+    if out is not None:
+        lines.append(f"  wrote {out / 'rehearsal.json'} and {out / 'rehearsal.png'}")
+    return "\n".join(lines)
+
+
+def run_rehearse_cli(args: argparse.Namespace) -> int:
+    """``showgen rehearse SHOW [--speed N] [--loss F] [--kill K] [--wind] [--seed S] [--out D]``."""
+    opts = RehearsalOptions(
+        speed=args.speed,
+        loss=float(args.loss),
+        kill=int(args.kill),
+        wind=bool(args.wind),
+        seed=int(args.seed),
+        out=None if args.out is None else Path(args.out),
+        quiet=bool(getattr(args, "quiet", False)),
+    )
+    report, code = rehearse(args.show, opts)
+    print(summary_text(report, Path(report["written_to"])))
+    return code
