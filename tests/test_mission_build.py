@@ -364,7 +364,7 @@ def test_a_missed_nav_delay_waits_a_day(built):
 def test_short_slack_leaves_the_delay_out(hand):
     tight = make_choreography(hold_s=0.0)
     # a move that arrives on the dot: no slack for an absolute NAV_DELAY at the next start
-    show = make_show()
+    show = make_show(simplify_tolerance_m=0.15)
     m = build_missions(show, tight)[0]
     delays = _navs(m.items, mi.MAV_CMD_NAV_DELAY)
     assert len(delays) < 1 + sum(
@@ -463,3 +463,12 @@ def test_small_show_end_to_end(tmp_path):
     man = read_manifest(tmp_path / "small-show")
     verify_files(tmp_path / "small-show", man)
     assert [d.items for d in man.drones] == [len(m.items) for m in missions]
+
+
+def test_derived_tolerance_is_below_the_separation_margin(hand):
+    show = make_show()
+    margin = mi.planned_min_separation(hand) - show.limits.min_separation_m
+    tol = mi.simplify_tolerance(show, hand)
+    assert 0 < tol <= 0.1 * show.limits.min_separation_m
+    assert 2 * tol < margin or tol == mi.MIN_TOLERANCE_M
+    assert mi.simplify_tolerance(make_show(simplify_tolerance_m=0.3), hand) == 0.3

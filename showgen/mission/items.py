@@ -41,6 +41,7 @@ import math
 from dataclasses import dataclass, field
 
 import numpy as np
+from scipy.spatial import cKDTree
 
 from ..config import Show
 from ..errors import ShowgenError
@@ -445,12 +446,34 @@ def _land(b: _Builder, t: np.ndarray, p: np.ndarray, run: _Run, rtl: bool) -> No
     b.path_p.append(spot.copy())
 
 
-def _tolerance(show: Show) -> float:
-    """RDP tolerance (m): the setting, or a tenth of the minimum separation (the margin two
-    drones lose when both deviate is twice this, well below the separation margin)."""
+#: Bounds of the derived simplification tolerance (m).
+MIN_TOLERANCE_M = 0.02
+#: Share of the separation margin the derived tolerance takes: two drones that both stray
+#: by the tolerance lose twice it, which stays below the margin.
+MARGIN_SHARE = 0.4
+
+
+def planned_min_separation(choreo: Choreography) -> float:
+    """Smallest distance (m) between two drones over the keyframes of the plan."""
+    pos = choreo.trajectories.positions
+    if pos.shape[0] < 2:
+        return math.inf
+    best = math.inf
+    for k in range(pos.shape[1]):
+        d, _ = cKDTree(pos[:, k]).query(pos[:, k], k=2)
+        best = min(best, float(d[:, 1].min()))
+    return best
+
+
+def simplify_tolerance(show: Show, choreo: Choreography) -> float:
+    """How far (m) a mission's flight may stray from the plan: ``mission.simplify_tolerance_m``,
+    or 0.4 × the separation margin of the plan (its smallest keyframe distance minus
+    ``limits.min_separation_m``), at most a tenth of the minimum separation, at least 2 cm."""
     if show.mission.simplify_tolerance_m is not None:
         return float(show.mission.simplify_tolerance_m)
-    return 0.1 * show.limits.min_separation_m
+    cap = 0.1 * show.limits.min_separation_m
+    margin = planned_min_separation(choreo) - show.limits.min_separation_m
+    return float(min(cap, max(MIN_TOLERANCE_M, MARGIN_SHARE * margin)))
 
 
 @dataclass(frozen=True)
@@ -729,7 +752,7 @@ def _build_refined(show: Show, choreo: Choreography, i: int, tol: float, geo: _G
 def build_missions(show: Show, choreo: Choreography) -> tuple[DroneMission, ...]:
     """One timed mission per drone, in drone order (drone id = index + 1)."""
     _check_inputs(show, choreo)
-    tol = _tolerance(show)
+    tol = simplify_tolerance(show, choreo)
     geo = _quantize(show, choreo)
     out = []
     n = choreo.trajectories.positions.shape[0]
