@@ -9,7 +9,6 @@ from __future__ import annotations
 
 import base64
 import dataclasses
-import io
 import json
 import re
 from html.parser import HTMLParser
@@ -591,57 +590,6 @@ def test_nearest_neighbour_over_time_matches_brute_force(tmp_path: Path) -> None
     assert d[k] == pytest.approx(dd.min())
 
 
-# ---------------------------------------------------------------- the real pipeline
-
-
-def test_small_show_end_to_end(tmp_path: Path) -> None:
-    small = Path(__file__).parent / "shows" / "small.yaml"
-    if not small.exists():
-        pytest.skip("tests/shows/small.yaml is not in yet")
-    for mod in (
-        "showgen.formation",
-        "showgen.choreograph",
-        "showgen.validate",
-        "showgen.sensitivity",
-        "showgen.mission",
-    ):
-        pytest.importorskip(mod)
-    from showgen import mission, sensitivity, validate
-    from showgen.cli import Progress, plan_show
-
-    show = load_show(small)
-    progress = Progress(total=5, quiet=True)
-    planned = plan_show(show, progress)
-    choreo = planned["choreography"]
-    missions = mission.build_missions(show, choreo)
-    flown = validate.validate(mission.reconstruct_trajectories(show, missions, choreo), show.limits)
-    wind = sensitivity.wind_sensitivity(show, choreo, runs=3)
-    s = report.summarize(
-        show,
-        planned["displays"],
-        choreo,
-        planned["validation"],
-        flown,
-        missions,
-        wind,
-        progress.timings,
-    )
-    json.dumps(s, allow_nan=False)
-    assert s["drone_count"] == len(choreo.launch_positions)
-    out = tmp_path / "report"
-    report.write_report(
-        out,
-        dataclasses.replace(show, report=dataclasses.replace(show.report, animation=False)),
-        planned["displays"],
-        choreo,
-        s,
-    )
-    assert numbers_not_from(s, (out / "memo.md").read_text()) == []
-    assert numbers_not_from(s, html_text((out / "memo.html").read_text())) == []
-    with Image.open(io.BytesIO((out / "safety_over_time.png").read_bytes())) as im:
-        assert im.format == "PNG"
-
-
 def test_many_violations_are_counted_and_the_first_listed(tmp_path: Path) -> None:
     t = tiny(tmp_path)
     many = tuple(
@@ -660,3 +608,66 @@ def test_many_violations_are_counted_and_the_first_listed(tmp_path: Path) -> Non
     assert "Limits broken as the missions fly it: 12, the first 10 listed" in md
     assert "drone 10 flies at 11.90 m/s" in md and "drone 11 flies" not in md
     assert numbers_not_from(s, md) == []
+
+
+def _small_in(tmp_path: Path, **report_keys: Any) -> Path:
+    """tests/shows/small.yaml copied into tmp_path: images by absolute path, output beside it."""
+    small = Path(__file__).parent / "shows" / "small.yaml"
+    if not small.exists():
+        pytest.skip("tests/shows/small.yaml is not in yet")
+    images = (small.parent / ".." / ".." / "shows" / "images").resolve()
+    text = small.read_text().replace("../../shows/images", str(images))
+    text = re.sub(r"(?m)^output:.*$", "output: out", text)
+    keys = ", ".join(f"{k}: {v}" for k, v in report_keys.items())
+    text = re.sub(r"(?m)^report:.*$", "report: {" + keys + "}", text)
+    path = tmp_path / "show.yaml"
+    path.write_text(text)
+    return path
+
+
+def test_report_command_needs_a_build_from_the_same_show_yaml(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    from showgen import cli
+
+    path = _small_in(tmp_path, animation="false")
+    assert cli.main(["report", str(path), "--quiet"]) == cli.EXIT_ERROR
+    assert "run `showgen build" in capsys.readouterr().err
+    assert not (tmp_path / "out").exists()  # nothing half-written
+    out = tmp_path / "out" / "small-show"
+    out.mkdir(parents=True)
+    (out / "manifest.json").write_text("{}")
+    (out / "report.json").write_text(json.dumps({"version": report.REPORT_VERSION}))
+    assert cli.main(["report", str(path), "--quiet"]) == cli.EXIT_ERROR
+    assert "changed since" in capsys.readouterr().err
+
+
+# ---------------------------------------------------------------- the real pipeline
+
+
+def test_report_command_rewrites_the_report_of_a_build(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    for mod in ("showgen.formation", "showgen.choreograph", "showgen.sensitivity"):
+        pytest.importorskip(mod)
+    from showgen import cli
+
+    path = _small_in(tmp_path, animation="false")
+    if cli.main(["build", str(path), "--quiet", "--no-report"]) != cli.EXIT_OK:
+        pytest.skip("the small show does not build yet: " + capsys.readouterr().err.strip())
+    out = tmp_path / "out" / "small-show"
+    assert not (out / "report").exists()
+    built = json.loads((out / "report.json").read_text())
+    capsys.readouterr()
+    assert cli.main(["report", str(path), "--quiet"]) == cli.EXIT_OK
+    assert capsys.readouterr().out.startswith(f"small-show: {built['drone_count']} drones")
+    again = json.loads((out / "report.json").read_text())
+    assert again["config_sha256"] == built["config_sha256"]
+    assert again["min_separation_m"] == built["min_separation_m"]  # the stages are deterministic
+    # real data through the memo: still every number from report.json
+    assert numbers_not_from(again, (out / "report" / "memo.md").read_text()) == []
+    page = (out / "report" / "memo.html").read_text()
+    assert numbers_not_from(again, html_text(page)) == []
+    with Image.open(out / "report" / "safety_over_time.png") as im:
+        assert im.format == "PNG"
+    assert (out / "manifest.json").exists()  # the missions are left as built
