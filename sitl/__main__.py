@@ -8,6 +8,7 @@
 from __future__ import annotations
 
 import argparse
+import gc
 import signal
 import sys
 import threading
@@ -144,6 +145,9 @@ def main(argv: list[str] | None = None) -> int:
         fleet = _build(args)
         t0 = time.monotonic()
         fleet.start()
+        # the vehicles live as long as the process: keep the cyclic GC from walking them
+        # (a full collection over 1,000 vehicles stalls every timer by ~0.2 s)
+        gc.freeze()
     except SitlError as exc:
         print(f"sitl: {exc}", file=sys.stderr)
         return 2

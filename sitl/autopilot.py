@@ -34,6 +34,7 @@ from typing import Any
 import numpy as np
 import pymap3d
 
+from .geodesy import LocalGeodetic, local_models
 from .kinematics import Hold, Leg, Limits, Motion, Wind
 from .mavlink import mavlink
 from .mission_server import Item
@@ -155,8 +156,10 @@ class Autopilot:
         mission: Callable[[], Sequence[Item]],
         utc_of: Callable[[float], float],
         t_s: float = 0.0,
+        geo: LocalGeodetic | None = None,
     ) -> None:
         self.home = home  # lat_deg, lon_deg, alt_amsl_m
+        self.geo = geo if geo is not None else local_models(np.array([home]))[0]
         self.params = params
         self.limits = params.limits
         self._mission = mission
@@ -209,7 +212,7 @@ class Autopilot:
         pos, vel = self._raw_state(t)
         if self.wind is not None and not self.landed:
             pos = pos + self.wind.offset(t) * min(1.0, max(0.0, pos[2]) / 2.0)
-        lat, lon, alt = pymap3d.enu2geodetic(pos[0], pos[1], pos[2], *self.home)
+        lat, lon, _ = self.geo.to_geodetic(float(pos[0]), float(pos[1]), float(pos[2]))
         speed_h = math.hypot(vel[0], vel[1])
         heading = math.degrees(math.atan2(vel[0], vel[1])) % 360.0 if speed_h > 0.2 else 0.0
         remaining, voltage, current = self.battery(t)

@@ -21,12 +21,14 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
+import numpy as np
 import pymap3d
 import yaml
 
 from .autopilot import VehicleParams
 from .clock import SimClock, parse_utc
 from .faults import Faults
+from .geodesy import local_models
 from .mission_server import MissionSettings
 from .vehicle import Vehicle, check_loopback
 
@@ -61,19 +63,17 @@ def grid_specs(
     if not 1 <= drones_per_network <= 250:
         raise SitlError(f"drones per network must be 1..250 (got {drones_per_network})")
     cols = math.ceil(math.sqrt(count))
-    specs = []
-    for i in range(count):
-        row, col = divmod(i, cols)
-        lat, lon, alt = pymap3d.enu2geodetic(col * spacing_m, row * spacing_m, 0.0, *origin)
-        specs.append(
-            VehicleSpec(
-                sysid=i % drones_per_network + 1,
-                network=i // drones_per_network,
-                home=(float(lat), float(lon), float(alt)),
-                drone_id=i + 1,
-            )
+    row, col = np.divmod(np.arange(count), cols)
+    lat, lon, alt = pymap3d.enu2geodetic(col * spacing_m, row * spacing_m, np.zeros(count), *origin)
+    return [
+        VehicleSpec(
+            sysid=i % drones_per_network + 1,
+            network=i // drones_per_network,
+            home=(float(lat[i]), float(lon[i]), float(alt[i])),
+            drone_id=i + 1,
         )
-    return specs
+        for i in range(count)
+    ]
 
 
 def read_manifest(path: str | Path) -> dict[str, Any]:
@@ -164,7 +164,8 @@ class Fleet:
         seed: int = 0,
         signing_key: bytes | None = None,
         mission_settings: MissionSettings | None = None,
-        telemetry_hz: float = 4.0,
+        telemetry_hz: float = 2.0,
+        streams: str = "default",
         host: str = "127.0.0.1",
         faults_for: Callable[[VehicleSpec], Faults] | None = None,
     ) -> None:
@@ -178,6 +179,7 @@ class Fleet:
         self.host = check_loopback(host)
         self.clock = clock or SimClock()
         self.vehicles: list[Vehicle] = []
+        geos = local_models(np.array([s.home for s in self.specs]))
         for i, spec in enumerate(self.specs):
             faults = (
                 faults_for(spec)
@@ -197,7 +199,9 @@ class Fleet:
                     signing_key=signing_key,
                     mission_settings=mission_settings,
                     telemetry_hz=telemetry_hz,
+                    streams=streams,
                     drone_id=spec.drone_id,
+                    geo=geos[i],
                 )
             )
         self._by_key = {(v.network, v.sysid): v for v in self.vehicles}
@@ -305,9 +309,12 @@ class Fleet:
     async def _start_all(self, loop: asyncio.AbstractEventLoop) -> None:
         rng = random.Random(0)
         t0 = loop.time()
+        # every socket first, then the streams: a busy loop must not slow the binding
+        for v in self.vehicles:
+            await v.bind(loop)
         for v in self.vehicles:
             # spread the streams over the second so 1,000 heartbeats do not leave at once
-            await v.start(loop, phase_s=rng.random())
+            v.start_streams(phase_s=rng.random())
         self.start_wall_s = loop.time() - t0
 
     def _close_all(self) -> None:

@@ -20,6 +20,7 @@ from .autopilot import MODE, Autopilot, Snapshot, VehicleParams
 from .clock import SimClock
 from .commands import handle_command, handle_set_mode
 from .faults import Faults
+from .geodesy import LocalGeodetic
 from .mavlink import mavlink
 from .mission_server import MISSION, Item, MissionServer, MissionSettings
 
@@ -107,9 +108,11 @@ class Vehicle:
         faults: Faults | None = None,
         signing_key: bytes | None = None,
         mission_settings: MissionSettings | None = None,
-        telemetry_hz: float = 4.0,
+        telemetry_hz: float = 2.0,
+        streams: str = "default",
         drone_id: int | None = None,
         compid: int = 1,
+        geo: LocalGeodetic | None = None,
     ) -> None:
         if not 1 <= sysid <= 255:
             raise ValueError(f"sysid must be 1..255 (got {sysid})")
@@ -125,7 +128,11 @@ class Vehicle:
         self.faults = faults or Faults()
         self.signing_key = signing_key
         self.mission_settings = mission_settings or MissionSettings()
+        if streams not in ("default", "heartbeat"):
+            raise ValueError(f"streams is 'default' or 'heartbeat' (got {streams!r})")
         self.telemetry_hz = telemetry_hz
+        self.streams = streams
+        self.geo = geo
         self.loop: asyncio.AbstractEventLoop | None = None
         self.transport: asyncio.DatagramTransport | None = None
         self.port = 0
@@ -165,28 +172,42 @@ class Vehicle:
             lambda: self.missions.items[MISSION],
             self.clock.to_utc_s,
             t_s=self.boot_s,
+            geo=self.geo,
         )
-        self._intervals = {
-            _ID["HEARTBEAT"]: 1.0,
-            _ID["GLOBAL_POSITION_INT"]: 1.0 / self.telemetry_hz if self.telemetry_hz > 0 else 0,
-            _ID["SYSTEM_TIME"]: 1.0,
-            _ID["SYS_STATUS"]: 1.0,
-            _ID["BATTERY_STATUS"]: 1.0,
-            _ID["MISSION_CURRENT"]: 1.0,
-            _ID["EXTENDED_SYS_STATE"]: 1.0,
-        }
-        self._intervals = {k: v for k, v in self._intervals.items() if v > 0}
+        self.geo = self.autopilot.geo
+        self._intervals = {_ID["HEARTBEAT"]: 1.0}
+        if self.streams == "default":
+            # periods in wall seconds; a ground station may change them
+            # (SET_MESSAGE_INTERVAL, REQUEST_DATA_STREAM) as it does on ArduPilot
+            self._intervals.update(
+                {
+                    _ID["SYSTEM_TIME"]: 2.0,
+                    _ID["SYS_STATUS"]: 2.0,
+                    _ID["BATTERY_STATUS"]: 5.0,
+                    _ID["MISSION_CURRENT"]: 2.0,
+                    _ID["EXTENDED_SYS_STATE"]: 2.0,
+                }
+            )
+            if self.telemetry_hz > 0:
+                self._intervals[_ID["GLOBAL_POSITION_INT"]] = 1.0 / self.telemetry_hz
         self._next_due = {}
 
     async def start(self, loop: asyncio.AbstractEventLoop, phase_s: float = 0.0) -> None:
         """Bind the socket (127.0.0.1, ephemeral port) and start the streams."""
+        await self.bind(loop)
+        self.start_streams(phase_s)
+
+    async def bind(self, loop: asyncio.AbstractEventLoop) -> None:
         self.loop = loop
         transport, _ = await loop.create_datagram_endpoint(
             lambda: _Protocol(self), local_addr=(self.host, 0)
         )
         self.transport = transport  # type: ignore[assignment]
         self.port = transport.get_extra_info("sockname")[1]
-        now = loop.time()
+
+    def start_streams(self, phase_s: float = 0.0) -> None:
+        assert self.loop is not None
+        now = self.loop.time()
         self._next_due = {mid: now + phase_s for mid in self._intervals}
         self._schedule_streams()
 
@@ -219,7 +240,11 @@ class Vehicle:
     # ---- link ----------------------------------------------------------------------------
     @property
     def down(self) -> bool:
-        return self.faults.dead or (self.loop is not None and self.loop.time() < self._down_until)
+        if self.faults.dead:
+            return True
+        return (
+            self._down_until > 0.0 and self.loop is not None and self.loop.time() < self._down_until
+        )
 
     def _datagram(self, data: bytes, addr: tuple[str, int]) -> None:
         if self.down or self.faults.drop():
@@ -268,6 +293,8 @@ class Vehicle:
             handle_command(self, msg, addr)
         elif kind == "SET_MODE":
             handle_set_mode(self, msg, addr)
+        elif kind == "REQUEST_DATA_STREAM":
+            self._request_data_stream(msg.req_stream_id, msg.req_message_rate, msg.start_stop)
         elif kind == "TIMESYNC":
             if msg.tc1 == 0:
                 now_ns = int(time.monotonic() * 1e9)
@@ -343,6 +370,23 @@ class Vehicle:
             self._next_due[msgid] = self.loop.time()
         self._schedule_streams()
         return True
+
+    _DATA_STREAMS = {
+        mavlink.MAV_DATA_STREAM_EXTENDED_STATUS: ("SYS_STATUS", "MISSION_CURRENT",
+                                                  "BATTERY_STATUS", "EXTENDED_SYS_STATE"),
+        mavlink.MAV_DATA_STREAM_POSITION: ("GLOBAL_POSITION_INT",),
+        mavlink.MAV_DATA_STREAM_EXTRA3: ("SYSTEM_TIME", "BATTERY_STATUS"),
+    }  # fmt: skip
+
+    def _request_data_stream(self, stream_id: int, rate_hz: int, start: int) -> None:
+        """REQUEST_DATA_STREAM (what MAVProxy and QGC send ArduPilot): a stream's rate."""
+        if stream_id == mavlink.MAV_DATA_STREAM_ALL:
+            names = {n for group in self._DATA_STREAMS.values() for n in group}
+        else:
+            names = set(self._DATA_STREAMS.get(stream_id, ()))
+        for name in names:
+            us = -1.0 if not start or rate_hz <= 0 else 1e6 / rate_hz
+            self.set_message_interval(_ID[name], us)
 
     def _schedule_streams(self) -> None:
         if self.loop is None:

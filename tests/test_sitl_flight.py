@@ -223,6 +223,12 @@ def test_showgen_mission_rehearsed_follows_the_plan(tmp_path):
             for i in dm.items
         ]
         sid = dm.sysid
+        # as a ground station would: ask for the battery at 10 Hz (default 0.5 Hz)
+        ack = ground.command(
+            mavlink.MAV_CMD_SET_MESSAGE_INTERVAL, mavlink.MAVLINK_MSG_ID_SYS_STATUS, 100_000,
+            sysid=sid,
+        )  # fmt: skip
+        assert ack.result == mavlink.MAV_RESULT_ACCEPTED
         assert ground.upload(items, sysid=sid)[0] == mavlink.MAV_MISSION_ACCEPTED
         guided = ground.command(mavlink.MAV_CMD_DO_SET_MODE, 1, 4, sysid=sid)
         assert guided.result == mavlink.MAV_RESULT_ACCEPTED
@@ -259,6 +265,7 @@ def test_showgen_mission_rehearsed_follows_the_plan(tmp_path):
     hb = [m for m in msgs if m.get_type() == "HEARTBEAT"][-1]
     assert not hb.base_mode & mavlink.MAV_MODE_FLAG_SAFETY_ARMED
     bats = [m.battery_remaining for m in msgs if m.get_type() == "SYS_STATUS"]
+    assert len(bats) > 30  # the 10 Hz asked for
     assert bats[0] > bats[-1]  # the battery drained in flight
 
 
@@ -283,3 +290,18 @@ def test_wind_pushes_within_bounds_and_waypoints_still_reached():
     assert max(offsets) <= 1.0 / 1.5**2 * 1.05 * math.sqrt(2) + 1e-6  # bounded: a / w^2
     ap.advance(300.0)
     assert [seq for _, seq in ap.reached] == [1, 2, 3]
+
+
+def test_local_geodetic_model_matches_pymap3d():
+    """The telemetry's ENU -> WGS84 (pymap3d tabulated as a 2nd-order model) agrees with
+    pymap3d itself to under 1 mm within 1.5 km of home, anywhere on Earth."""
+    from sitl.geodesy import local_models
+
+    homes = np.array([[30.7503, 103.9306, 500.0], [-45.0, 170.0, 10.0], [69.0, -20.0, 1200.0]])
+    rng = np.random.default_rng(0)
+    for model in local_models(homes):
+        for _ in range(100):
+            x = np.append(rng.uniform(-1500, 1500, 2), rng.uniform(-20, 300))
+            lat, lon, alt = model.to_geodetic(*x)
+            back = pymap3d.geodetic2enu(lat, lon, alt, *model.home)
+            assert np.linalg.norm(np.array(back, dtype=float) - x) < 1e-3
