@@ -225,7 +225,8 @@ def main() -> int:
     args = ap.parse_args()
     enc_us, dec_us = codec_costs()
     print(
-        f"machine: {os.cpu_count()} cores; python {sys.version.split()[0]}; pymavlink codec: "
+        f"machine: {os.cpu_count()} cores (load average {os.getloadavg()[0]:.1f} at start: "
+        f"other work shares them); python {sys.version.split()[0]}; pymavlink codec: "
         f"encode {enc_us:.1f} us, decode {dec_us:.1f} us per MISSION_ITEM_INT"
     )
     print(

@@ -326,3 +326,12 @@ def test_table_and_report() -> None:
     )
     assert doc["version"] == 1 and doc["verified"] == 1 and doc["failed"] == 1 and not doc["ok"]
     assert json.loads(json.dumps(doc))["drones"][1]["failure"] == "rejected"
+
+
+def test_id_ranges_round_trip_through_only() -> None:
+    from showgen.link.cli import _id_ranges
+
+    for ids in ([1, 2, 3, 7], [4], [1, 3, 5], [2, 3, 4, 5, 9, 10, 12]):
+        text = _id_ranges(ids)
+        assert parse_only(text) == sorted(ids)
+    assert _id_ranges([5, 1, 2, 3]) == "1-3,5"

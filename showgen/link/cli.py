@@ -60,6 +60,19 @@ def parse_only(text: str | None) -> list[int] | None:
     return sorted(set(ids))
 
 
+def _id_ranges(ids: list[int]) -> str:
+    """[1, 2, 3, 7] -> '1-3,7' (what --only reads)."""
+    parts: list[str] = []
+    for i in sorted(ids):
+        if parts and "-" in parts[-1] and int(parts[-1].split("-")[1]) == i - 1:
+            parts[-1] = f"{parts[-1].split('-')[0]}-{i}"
+        elif parts and "-" not in parts[-1] and int(parts[-1]) == i - 1:
+            parts[-1] = f"{parts[-1]}-{i}"
+        else:
+            parts.append(str(i))
+    return ",".join(parts)
+
+
 def prepare_upload(
     missions: str | Path,
     fleet_path: str | Path | None,
@@ -156,6 +169,12 @@ def run_upload_cli(args: argparse.Namespace) -> int:
     started = dt.datetime.now(dt.UTC).strftime("%Y-%m-%dT%H:%M:%SZ")
     progress = UploadProgress(len(plan.jobs))
     timings = UploadTimings()
+    finished: dict[int, DroneResult] = {}
+
+    def on_result(r: DroneResult) -> None:
+        finished[r.drone_id] = r
+        progress(r)
+
     try:
         results = asyncio.run(
             upload_jobs_async(
@@ -165,10 +184,21 @@ def run_upload_cli(args: argparse.Namespace) -> int:
                 force_armed=args.force_armed,
                 concurrency=args.concurrency,
                 heartbeat_timeout_s=args.heartbeat_timeout,
-                on_result=progress,
+                on_result=on_result,
                 timings=timings,
             )
         )
+    except KeyboardInterrupt:
+        progress.close()
+        done = sorted(d for d, r in finished.items() if r.verified)
+        rest = [j.drone_id for j in plan.jobs if j.drone_id not in done]
+        print(
+            f"showgen upload: interrupted after {len(done)} of {len(plan.jobs)} drones were "
+            "verified; the others may hold a partial mission (ArduPilot replaces items as they "
+            f"arrive). Run again (--only {_id_ranges(rest)}) to upload and verify them.",
+            file=sys.stderr,
+        )
+        raise
     finally:
         progress.close()
     print(format_table(results))
@@ -195,7 +225,7 @@ def run_upload_cli(args: argparse.Namespace) -> int:
             file=sys.stderr,
         )
     if failed:
-        ids = ",".join(str(r.drone_id) for r in failed)
+        ids = _id_ranges([r.drone_id for r in failed])
         print(f"showgen upload: re-run just these with --only {ids}", file=sys.stderr)
         return EXIT_FAILED
     return EXIT_OK
