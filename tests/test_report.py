@@ -525,8 +525,14 @@ def test_write_report_writes_figures_animation_and_memo(tmp_path: Path) -> None:
             im.verify()
             assert im.format == "PNG" and im.size[0] > 300
     with Image.open(out / "show.gif") as gif:
-        assert gif.n_frames == 20  # 4 s at 5 fps
-        assert gif.info["duration"] == pytest.approx(200, abs=10)  # ms per frame
+        # 4 s at 5 fps; Pillow merges identical frames and adds up their durations
+        assert 2 <= gif.n_frames <= 20
+        total_ms = 0
+        for i in range(gif.n_frames):
+            gif.seek(i)
+            total_ms += gif.info["duration"]
+        assert total_ms == pytest.approx(4000, abs=50)
+        gif.seek(0)
         rgb = gif.convert("RGB")
         corner = np.array(rgb.getpixel((5, 5)))
         assert corner.max() < 60  # a dark sky

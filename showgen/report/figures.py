@@ -93,6 +93,9 @@ def _equal_3d(ax: Any, pts: np.ndarray) -> None:
     ax.set_ylim(mid[1] - span[1] / 2, mid[1] + span[1] / 2)
     ax.set_zlim(mid[2] - span[2] / 2, mid[2] + span[2] / 2)
     ax.set_box_aspect(tuple(span))
+    for axis, sp in zip((ax.xaxis, ax.yaxis, ax.zaxis), span, strict=True):
+        if sp < 0.2 * span.max():  # a thin axis: two or three ticks are all it has room for
+            axis.set_major_locator(MaxNLocator(2))
 
 
 def _style_3d(ax: Any) -> None:

@@ -473,7 +473,8 @@ def recommend(s: Mapping[str, Any]) -> dict:
     if bat["margin_s"] is not None and bat["margin_s"] < 0:
         blockers.append(
             f"the show lasts {num(bat['duration_s'], 0)} s, longer than the "
-            f"{num(bat['flight_time_s'], 0)} s flight time (short by {num(-bat['margin_s'], 0)} s)"
+            f"{num(bat['flight_time_s'], 0)} s flight time (short by {num(-bat['margin_s'], 0)} s): "
+            f"shorten the holds, or fly packs good for {num(bat['required_flight_time_s'], 0)} s"
         )
     elif bat["margin_pct"] is not None and bat["margin_pct"] < bat["reserve_pct"]:
         conditions.append(
@@ -511,7 +512,8 @@ def recommend(s: Mapping[str, Any]) -> dict:
             blockers.append(
                 f"in wind up to {num(w['max_force_ms2'], 2)} m/s² the typical run keeps only "
                 f"{num(sep['median'], 2)} m between drones, under the "
-                f"{num(lim['min_separation_m'], 2)} m limit ({below} of {w['runs']} runs below it)"
+                f"{num(lim['min_separation_m'], 2)} m limit ({below} of {w['runs']} runs below it): "
+                "widen formation.spacing_m, or fly only in calmer air and replay at that bound"
             )
         elif below > 0:
             conditions.append(
