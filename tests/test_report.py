@@ -76,7 +76,7 @@ class Tiny:
     timings: dict
 
     def summary(self, **changes: Any) -> dict:
-        args = dataclasses.asdict(self) if False else dict(self.__dict__)
+        args = dict(self.__dict__)
         args.update(changes)
         return report.summarize(
             args["show"],
