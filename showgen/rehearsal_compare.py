@@ -48,6 +48,31 @@ def deviation(plan: Trajectories, track: FlownTrack) -> np.ndarray:
     return np.linalg.norm(track.positions - planned_at(plan, track.drone_id - 1, track.t_s), axis=1)
 
 
+def deviation_by_segment(plan: Trajectories, tracks: list[FlownTrack]) -> list[dict]:
+    """The worst deviation within each segment of the show (and after its planned end)."""
+    spans = [(seg.name, seg.kind, seg.t_start_s, seg.t_end_s) for seg in plan.segments]
+    spans.append(("after the plan", "after", float(plan.t[-1]), np.inf))
+    worst = {name: (-1.0, -1, 0.0) for name, *_ in spans}
+    for tr in tracks:
+        dev = deviation(plan, tr)
+        for name, _kind, t0, t1 in spans:
+            inside = (tr.t_s >= t0) & (tr.t_s < t1)
+            if inside.any():
+                k = int(np.argmax(np.where(inside, dev, -1.0)))
+                if dev[k] > worst[name][0]:
+                    worst[name] = (float(dev[k]), tr.drone_id, float(tr.t_s[k]))
+    return [
+        {
+            "segment": name,
+            "kind": kind,
+            "max_dev_m": None if worst[name][1] < 0 else worst[name][0],
+            "drone": None if worst[name][1] < 0 else worst[name][1],
+            "t_s": None if worst[name][1] < 0 else worst[name][2],
+        }
+        for name, kind, *_ in spans
+    ]
+
+
 def resample(track: FlownTrack, grid: np.ndarray, gap_s: float = 2.0) -> np.ndarray:
     """Track positions on ``grid`` (NaN outside the telemetry's time span or across gaps)."""
     out = np.full((len(grid), 3), np.nan)
@@ -193,6 +218,7 @@ def compare(
     rms = [d["rms_dev_m"] for d in per_drone if d["rms_dev_m"] is not None]
     return {
         "drones": per_drone,
+        "deviation_by_segment": deviation_by_segment(plan, tracks),
         "max_deviation_m": float(max(devs)) if devs else None,
         "rms_deviation_m": float(np.sqrt(np.mean(np.square(rms)))) if rms else None,
         "min_separation_m": None if not np.isfinite(best[0]) else best[0],

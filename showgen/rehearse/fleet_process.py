@@ -80,6 +80,8 @@ class FleetProcess:
 
     def start(self, timeout_s: float = 120.0) -> FleetProcess:
         """Start the fleet; return once every vehicle is bound and fleet.yaml is written."""
+        if self.proc is not None:
+            raise ShowgenError("this fake fleet is already running; one start per FleetProcess")
         self.workdir.mkdir(parents=True, exist_ok=True)
         with contextlib.suppress(FileNotFoundError):
             self.fleet_yaml.unlink()

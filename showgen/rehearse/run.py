@@ -28,7 +28,7 @@ import pymap3d
 
 from ..errors import ShowgenError
 from ..model import Segment, Trajectories
-from ..rehearsal_compare import FlownTrack, compare
+from ..rehearsal_compare import FlownTrack, compare, deviation, deviation_by_segment
 from .fleet_process import FleetOptions, FleetProcess
 from .ground import Ground, show_times, start_show
 
@@ -67,6 +67,10 @@ class Plan:
     min_separation_m: float
     wind_ms2: float
     notes: list[str] = field(default_factory=list)
+    # the mission files flown by the builder's autopilot model, when the plan is the
+    # choreography: tells a fake vehicle straying from its mission from a mission straying
+    # from the plan
+    model: Trajectories | None = None
 
 
 def default_speed(drones: int, interval_s: float = TELEMETRY_INTERVAL_S) -> float:
@@ -91,9 +95,19 @@ def _plan_from_show(path: Path, quiet: bool) -> Plan:
     build_args = argparse.Namespace(show=str(path), force=False, no_report=True, quiet=quiet)
     cli.cmd_build(build_args)
     reh = show.rehearsal
+    from ..mission import read_manifest
+
+    traj = planned["choreography"].trajectories
+    model = Trajectories(
+        t=traj.t,
+        positions=fly_mission_files(show.output, read_manifest(show.output), show, traj.t),
+        colors=traj.colors,
+        segments=traj.segments,
+    )
     return Plan(
         folder=show.output,
-        trajectories=planned["choreography"].trajectories,
+        trajectories=traj,
+        model=model,
         source="choreography",
         max_deviation_m=reh.max_deviation_m,
         arrival_tolerance_m=reh.arrival_tolerance_m,
@@ -110,7 +124,7 @@ def _plan_from_folder(folder: Path) -> Plan:
     """The plan rebuilt from the mission files (the autopilot model flying each mission),
     its time line from report.json; limits from report.json, rehearsal tolerances default."""
     from ..config import RehearsalSettings
-    from ..mission import fly_mission, read_manifest, read_waypoints, verify_files
+    from ..mission import read_manifest, verify_files
 
     manifest = read_manifest(folder)
     verify_files(folder, manifest)
@@ -183,12 +197,7 @@ def _plan_from_folder(folder: Path) -> Plan:
     t = np.arange(0.0, t_end + step / 2, step)
     if t[-1] < t_end:
         t = np.append(t, t_end)
-    positions = np.empty((len(manifest.drones), len(t), 3))
-    for i, d in enumerate(manifest.drones):
-        if d.id != i + 1:
-            raise ShowgenError(f"{folder}: manifest drones are not numbered 1..N; rebuild")
-        items = read_waypoints(folder / d.files["waypoints"])
-        positions[i] = fly_mission(shim, items).positions(t)
+    positions = fly_mission_files(folder, manifest, shim, t)
     segs = tuple(
         Segment(
             name,
@@ -221,6 +230,19 @@ def _plan_from_folder(folder: Path) -> Plan:
     )
 
 
+def fly_mission_files(folder: Path, manifest: Any, show: Any, t: np.ndarray) -> np.ndarray:
+    """(N, K, 3): every drone's mission file flown by the builder's autopilot model."""
+    from ..mission import fly_mission, read_waypoints
+
+    positions = np.empty((len(manifest.drones), len(t), 3))
+    for i, d in enumerate(manifest.drones):
+        if d.id != i + 1:
+            raise ShowgenError(f"{folder}: manifest drones are not numbered 1..N; rebuild")
+        items = read_waypoints(folder / d.files["waypoints"])
+        positions[i] = fly_mission(show, items).positions(t)
+    return positions
+
+
 def load_plan(target: str | Path, quiet: bool = False) -> Plan:
     path = Path(target)
     if path.is_dir():
@@ -235,18 +257,22 @@ def load_plan(target: str | Path, quiet: bool = False) -> Plan:
 # ------------------------------------------------------------------ ports
 
 
-def free_base_port(networks: int, preferred: int = 14550) -> int:
-    """A base port whose ``networks`` consecutive UDP ports on 127.0.0.1 are all free."""
+def free_base_port(networks: int) -> int:
+    """A base port whose ``networks`` consecutive UDP ports on 127.0.0.1 are all free.
+
+    Never the well-known 14550: another fleet on this machine (a test, a real ground
+    station's setup) sends there, and its vehicles would answer our commands. Below the
+    kernel's ephemeral range (32768+), so a vehicle's own socket cannot take it meanwhile.
+    """
     rng = np.random.default_rng()
-    candidates = [preferred] + [int(p) for p in rng.integers(20000, 60000 - networks, 50)]
-    for base in candidates:
+    for base in rng.integers(20000, 32000 - networks, 100):
         socks = []
         try:
             for k in range(networks):
                 s = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
                 socks.append(s)
-                s.bind(("127.0.0.1", base + k))
-            return base
+                s.bind(("127.0.0.1", int(base) + k))
+            return int(base)
         except OSError:
             continue
         finally:
@@ -338,7 +364,8 @@ async def _fly(
 
         # fly: until every started drone has landed and disarmed, or a bounded timeout
         t_end = float(plan.trajectories.t[-1])
-        grace = max(20.0, 0.15 * t_end)
+        # landing may run late; and the disarm shows in a heartbeat, 1 Hz of wall time
+        grace = max(20.0, 0.15 * t_end, 4.0 * speed)
         flying = [ground.vehicles[d] for d, ok, _ in started if ok]
         t2 = time.monotonic()
         wall_budget = (t_end + grace + 60.0) / speed + 30.0
@@ -447,6 +474,7 @@ def rehearse(target: str | Path, opts: RehearsalOptions) -> tuple[dict[str, Any]
             timings["fleet_start_s"] = time.monotonic() - t0
             _say(opts.quiet, f"fake fleet of {n} up on 127.0.0.1:{options.base_port}+k")
             ground = asyncio.run(_fly(plan, fleet_proc, manifest, opts, speed, timings, log))
+            log["fleet_log"] = fleet_proc.log_text().strip().splitlines()[-20:]
         finally:
             fleet_proc.close()
     t3 = time.monotonic()
@@ -458,6 +486,13 @@ def rehearse(target: str | Path, opts: RehearsalOptions) -> tuple[dict[str, Any]
         grid_step_s=opts.telemetry_interval_s,
         gap_s=max(2.0, 6.0 * opts.telemetry_interval_s),
     )
+    if plan.model is not None:
+        vs_model = [deviation(plan.model, tr) for tr in tracks]
+        flat = [d for d in vs_model if len(d)]
+        result["model_max_deviation_m"] = float(max(d.max() for d in flat)) if flat else None
+        for entry, d in zip(result["drones"], vs_model, strict=True):
+            entry["max_dev_model_m"] = float(d.max()) if len(d) else None
+        result["model_deviation_by_segment"] = deviation_by_segment(plan.model, tracks)
     timings["compare_s"] = time.monotonic() - t3
     verdict, breaches = judge(result, plan, log)
     expected = duration / opts.telemetry_interval_s

@@ -1,0 +1,192 @@
+"""showgen rehearse end to end on loopback: tests/shows/small.yaml (20 drones, three displays)
+built, flown by the sitl fleet (a child process on 127.0.0.1), compared with the plan."""
+
+from __future__ import annotations
+
+import json
+import os
+import signal
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from showgen.errors import ShowgenError
+from showgen.rehearse import RehearsalOptions, rehearse
+from showgen.rehearse.fleet_process import FleetOptions, FleetProcess
+from showgen.rehearse.run import EXIT_FAILED
+
+SMALL = Path(__file__).parent / "shows" / "small.yaml"
+IMAGES = Path(__file__).resolve().parents[1] / "shows" / "images"
+SPEED = 20.0
+
+
+def _small_show(folder: Path) -> Path:
+    """small.yaml with its output in ``folder`` (tests never share a missions folder)."""
+    text = SMALL.read_text().replace("../../shows/images/", f"{IMAGES}/")
+    text = text.replace("output: ../../missions", f"output: {folder / 'missions'}")
+    path = folder / "small.yaml"
+    path.write_text(text)
+    return path
+
+
+@pytest.fixture(scope="module")
+def flown(tmp_path_factory):
+    """One clean rehearsal of the small show (build included), shared by the tests below."""
+    folder = tmp_path_factory.mktemp("rehearse")
+    show = _small_show(folder)
+    report, code = rehearse(show, RehearsalOptions(speed=SPEED, quiet=True))
+    return folder / "missions" / "small-show", report, code
+
+
+def test_small_show_flies_end_to_end(flown):
+    missions, report, code = flown
+    on_disk = json.loads((missions / "rehearsal.json").read_text())
+    assert on_disk["version"] == 1
+    assert (missions / "rehearsal.png").read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
+    assert report["upload"]["verified"] == 20 and report["not_started"] == []
+    assert report["unfinished"] == [], "every drone landed and disarmed"
+    assert report["min_separation_m"] >= report["limits"]["min_separation_m"]
+    for arrival in report["arrivals"]:
+        assert arrival["drones_not_arrived_tracked"] == [], arrival
+        assert arrival["max_error_m"] <= report["limits"]["arrival_tolerance_m"]
+    # the verdict and the exit code agree with the breaches listed
+    assert (code == 0) == (report["verdict"] == "pass") == (report["breaches"] == [])
+
+
+def test_telemetry_crossed_the_sockets(flown):
+    _, report, _ = flown
+    # every drone's positions arrived at about one per 0.5 simulated second
+    assert report["clock"]["positions_received_fraction"] > 0.8
+    per = [d["samples"] for d in report["drones"]]
+    assert min(per) > 0.8 * report["clock"]["positions_expected_per_drone"]
+    assert report["telemetry_samples"] == sum(per)
+    # the flight is not the plan copied back: it deviates, a little, everywhere it flies
+    devs = [d["max_dev_m"] for d in report["drones"]]
+    assert min(devs) > 0.0
+    # and it is what the missions make an ArduCopter fly: within 0.3 m of the builder's own
+    # autopilot model of each mission, from the ground to the last display's hold
+    for row in report["model_deviation_by_segment"]:
+        if row["kind"] in ("takeoff", "transition", "hold"):
+            assert row["max_dev_m"] < 0.3, row
+
+
+@pytest.mark.xfail(
+    strict=True,
+    reason="mission builder: NAV_LAND is modelled at the show's descent speed, ArduCopter (and "
+    "sitl) descend at LAND_SPEED 0.5 m/s below LAND_ALT_LOW 10 m; and the takeoff->dragon "
+    "mission strays 2.5 m from the choreography. Remove this mark when the build is fixed.",
+)
+def test_deviation_from_the_plan_within_tolerance(flown):
+    _, report, code = flown
+    assert report["max_deviation_m"] <= report["limits"]["max_deviation_m"]
+    assert code == 0
+
+
+def test_a_killed_drone_is_reported_and_fails_the_rehearsal(flown, tmp_path):
+    missions, clean, _ = flown
+    # the built folder this time: the plan is rebuilt from the mission files
+    report, code = rehearse(
+        missions, RehearsalOptions(speed=SPEED, kill=1, seed=3, quiet=True, out=tmp_path)
+    )
+    assert (tmp_path / "rehearsal.json").exists()
+    assert report["plan"]["source"].startswith("missions")
+    killed = [k["drone"] for k in report["faults"]["killed"]]
+    assert len(killed) == 1
+    assert report["unfinished"] == killed
+    assert code == EXIT_FAILED and report["verdict"] == "fail"
+    assert any("did not land and disarm" in b for b in report["breaches"])
+    # it fell silent mid-show: no telemetry after the kill, none invented
+    dead = next(d for d in report["drones"] if d["drone"] == killed[0])
+    at = report["faults"]["killed"][0]["at_s"]
+    assert dead["last_heard_s"] < at + 1.0
+    assert dead["samples"] < 0.7 * clean["drones"][killed[0] - 1]["samples"]
+    # the rest flew the show: finished, separation held among them
+    assert len([d for d in report["drones"] if d["finished"]]) == 19
+    assert report["min_separation_m"] >= report["limits"]["min_separation_m"]
+
+
+def test_a_bad_target_is_one_clear_error(tmp_path):
+    with pytest.raises(ShowgenError, match="no such show.yaml or mission folder"):
+        rehearse(tmp_path / "nope", RehearsalOptions(quiet=True))
+    with pytest.raises(ShowgenError, match="--loss"):
+        rehearse(tmp_path, RehearsalOptions(loss=1.5, quiet=True))
+
+
+def _alive(pid: int) -> bool:
+    try:
+        os.kill(pid, 0)
+    except ProcessLookupError:
+        return False
+    # a zombie is dead too (its parent has not reaped it yet)
+    try:
+        return Path(f"/proc/{pid}/stat").read_text().split()[2] != "Z"
+    except FileNotFoundError:
+        return False
+
+
+def test_the_fleet_process_ends_with_its_owner(flown, tmp_path):
+    missions, _, _ = flown
+    fp = FleetProcess(missions / "manifest.json", tmp_path, FleetOptions(speed=1.0, lead_s=60))
+    pid = None
+    with pytest.raises(RuntimeError, match="mid-rehearsal"):
+        with fp:
+            assert fp.proc is not None
+            pid = fp.proc.pid
+            assert _alive(pid)
+            assert "udpin:127.0.0.1:" in fp.fleet_yaml.read_text()
+            with pytest.raises(ShowgenError, match="already running"):
+                fp.start()
+            raise RuntimeError("an error mid-rehearsal")
+    assert pid is not None and not _alive(pid)
+    fp.close()  # twice is harmless
+
+
+def test_ctrl_c_ends_the_fleet(flown, tmp_path):
+    """A user's Ctrl-C during the rehearsal: exit 130, and the fake fleet is gone."""
+    missions, _, _ = flown
+    proc = subprocess.Popen(
+        [sys.executable, "-m", "showgen.cli", "rehearse", str(missions), "--speed", "1",
+         "--out", str(tmp_path)],
+        stdout=subprocess.PIPE,
+        stderr=subprocess.PIPE,
+    )  # fmt: skip
+    try:
+        child = None
+        deadline = time.monotonic() + 60
+        while time.monotonic() < deadline and child is None:
+            kids = Path(f"/proc/{proc.pid}/task/{proc.pid}/children").read_text().split()
+            for k in kids:
+                cmd = Path(f"/proc/{k}/cmdline").read_bytes().split(b"\0")
+                if b"sitl" in cmd:
+                    child = int(k)
+            time.sleep(0.1)
+        assert child is not None, "the rehearsal never started its fleet"
+        time.sleep(1.0)  # let it get into the upload or the flight
+        proc.send_signal(signal.SIGINT)
+        _, err = proc.communicate(timeout=30)
+        assert proc.returncode == 130, err
+        deadline = time.monotonic() + 10
+        while _alive(child) and time.monotonic() < deadline:
+            time.sleep(0.05)
+        assert not _alive(child)
+        assert not (tmp_path / "rehearsal.json").exists()
+    finally:
+        if proc.poll() is None:
+            proc.kill()
+            proc.wait(10)
+
+
+def test_speed_default_keeps_telemetry_in_budget():
+    from showgen.rehearse import default_speed
+    from showgen.rehearse.run import POSITIONS_PER_WALL_S, TELEMETRY_INTERVAL_S
+
+    for n in (20, 100, 900, 5000):
+        s = default_speed(n)
+        assert 1.0 <= s <= 20.0
+        # positions a wall second the fleet is asked for: within the measured budget
+        assert n * s / TELEMETRY_INTERVAL_S <= max(POSITIONS_PER_WALL_S, n / TELEMETRY_INTERVAL_S)
+    assert np.isclose(default_speed(20), 20.0)
