@@ -146,6 +146,7 @@ def run(n: int, window_s: float, telemetry_hz: float, streams: str) -> dict[str,
         "hb_per_vehicle_hz": sum(counts.values()) / elapsed / n,
         "held_frac": held,
         "datagrams_hz": datagrams / elapsed,
+        "cpu_ms_per_1k": 1000.0 * cpu / max(1.0, datagrams / elapsed) * 1000.0,
     }
 
 
@@ -159,9 +160,10 @@ def main() -> None:
     print(f"machine: {os.cpu_count()} cores (the listener runs beside the fleet); streams "
           f"'default' = heartbeat 1 Hz + position {args.telemetry_hz:g} Hz + time/status/"
           f"mission/landed 0.5 Hz + battery 0.2 Hz, 'heartbeat' = heartbeats only; "
-          f"window {args.window:.0f} s")  # fmt: skip
+          f"window {args.window:.0f} s; load average {os.getloadavg()[0]:.1f} "
+          f"(other work on the machine delays the fleet's timers)")  # fmt: skip
     print(f"{'streams':>9} {'vehicles':>8} {'start s':>8} {'bind s':>7} {'CPU %':>6} "
-          f"{'HB/veh/s':>9} {'held 1Hz':>9} {'dgrams/s':>9}")  # fmt: skip
+          f"{'HB/veh/s':>9} {'held 1Hz':>9} {'dgrams/s':>9} {'CPU ms/1k dg':>12}")  # fmt: skip
     rows = []
     for streams in args.streams.split(","):
         for n in (int(x) for x in args.sizes.split(",")):
@@ -169,7 +171,7 @@ def main() -> None:
             rows.append(r)
             print(f"{streams:>9} {r['n']:>8} {r['start_s']:>8.2f} {r['up_s']:>7.2f} "
                   f"{r['cpu_pct']:>6.0f} {r['hb_per_vehicle_hz']:>9.3f} {r['held_frac']:>9.1%} "
-                  f"{r['datagrams_hz']:>9.0f}", flush=True)  # fmt: skip
+                  f"{r['datagrams_hz']:>9.0f} {r['cpu_ms_per_1k']:>12.0f}", flush=True)  # fmt: skip
     for streams in args.streams.split(","):
         mine = [r for r in rows if r["streams"] == streams]
         ok = [r for r in mine if r["held_frac"] >= 0.99 and r["heard"] == r["n"]]

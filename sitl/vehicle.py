@@ -38,6 +38,7 @@ CAPABILITIES = (
 )
 _SIGNING_EPOCH_S = 1420070400  # 2015-01-01, MAVLink 2 signing timestamps count 10 us from it
 _PEER_TTL_S = 30.0
+_SHED_LATE_S = 0.15  # a stream tick this late (wall s) skips all but the heartbeat
 _UNSIGNED_ALLOWED = {mavlink.MAVLINK_MSG_ID_RADIO_STATUS}  # as ArduPilot accepts unsigned
 _ID = {
     "HEARTBEAT": mavlink.MAVLINK_MSG_ID_HEARTBEAT,
@@ -142,6 +143,7 @@ class Vehicle:
         self.sent = 0
         self.send_errors = 0
         self.heartbeats_sent = 0
+        self.streams_shed = 0
         self.reboots = 0
         self._down_until = 0.0
         self._stream_timer: Any = None
@@ -403,6 +405,7 @@ class Vehicle:
         self._stream_timer = None
         now = self.loop.time()
         snap: Snapshot | None = None
+        hb = _ID["HEARTBEAT"]
         for msgid, period in list(self._intervals.items()):
             due = self._next_due.get(msgid, now)
             if due > now + 1e-4:
@@ -411,6 +414,11 @@ class Vehicle:
             nxt = due + period
             self._next_due[msgid] = nxt if nxt > now else now + period
             if self.down:
+                continue
+            if msgid != hb and now - due > _SHED_LATE_S:
+                # the loop is behind (a loaded machine): shed telemetry, keep heartbeats,
+                # as ArduPilot slows its streams when the link cannot keep up
+                self.streams_shed += 1
                 continue
             if snap is None and msgid != _ID["HEARTBEAT"]:
                 snap = self.snapshot()
