@@ -8,57 +8,16 @@ from __future__ import annotations
 
 import argparse
 import sys
-import time
-from collections.abc import Callable, Iterator
-from contextlib import contextmanager
-from pathlib import Path
-from typing import Any
+from collections.abc import Callable
 
 from .errors import ShowgenError, UnsafeShowError
+from .pipeline import Progress, fly_show, plan_show
+
+__all__ = ["Progress", "build_parser", "fly_show", "main", "plan_show"]
 
 EXIT_OK = 0
 EXIT_ERROR = 2  # bad input or an unsafe show
 EXIT_FAILED = 1  # the job ran but did not succeed (an upload not verified, a rehearsal off plan)
-
-
-class Progress:
-    """Per-stage progress lines on stderr: '[3/6] choreography ... 1.2 s'."""
-
-    def __init__(self, total: int, quiet: bool = False) -> None:
-        self.total = total
-        self.done = 0
-        self.quiet = quiet
-        self.timings: dict[str, float] = {}
-
-    @contextmanager
-    def stage(self, name: str) -> Iterator[None]:
-        self.done += 1
-        tty = sys.stderr.isatty()
-        if not self.quiet:
-            end = "" if tty else "\n"
-            print(f"[{self.done}/{self.total}] {name} ...", end=end, file=sys.stderr, flush=True)
-        t0 = time.perf_counter()
-        yield
-        dt = time.perf_counter() - t0
-        self.timings[name] = dt
-        if not self.quiet:
-            if tty:
-                print(f" {dt:.1f} s", file=sys.stderr, flush=True)
-            else:
-                print(f"[{self.done}/{self.total}] {name} done in {dt:.1f} s", file=sys.stderr)
-
-
-def plan_show(show: Any, progress: Progress) -> dict[str, Any]:
-    """Run the pure stages, formation to validation; return what the exporters need."""
-    from . import choreograph, formation, validate
-
-    with progress.stage("formations"):
-        displays = formation.build_displays(show)
-    with progress.stage("choreography"):
-        choreo = choreograph.choreograph(show, displays)
-    with progress.stage("validation"):
-        planned = validate.validate(choreo.trajectories, show.limits)
-    return {"displays": displays, "choreography": choreo, "validation": planned}
 
 
 def cmd_build(args: argparse.Namespace) -> int:
@@ -73,10 +32,8 @@ def cmd_build(args: argparse.Namespace) -> int:
     choreo, check = planned["choreography"], planned["validation"]
     if not check.ok and not args.force:
         raise UnsafeShowError(validate.describe(check) + "; missions not written (--force to override)")
-    with progress.stage("missions"):
-        missions = mission.build_missions(show, choreo)
-        flown = mission.reconstruct_trajectories(show, missions, choreo)
-        check_flown = validate.validate(flown, show.limits)
+    flight = fly_show(show, choreo, progress, check_wind=False)
+    missions, check_flown = flight["missions"], flight["validation"]
     if not check_flown.ok and not args.force:
         raise UnsafeShowError(
             "the missions as the autopilot flies them: "

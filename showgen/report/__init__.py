@@ -104,10 +104,9 @@ def run_report_cli(args: Any) -> int:
     the pure stages run again (they are deterministic and seeded). The build must exist and
     come from the same show.yaml; report/ and report.json are replaced whole.
     """
-    from .. import mission, sensitivity, validate
-    from ..cli import Progress, plan_show  # the CLI's own stage runner, so both agree
     from ..config import load_show
     from ..fsio import atomic_write_json, staged_folder
+    from ..pipeline import Progress, fly_show, plan_show  # the same stage runner as build
     from .summary import config_sha256
 
     show = load_show(args.show)
@@ -136,12 +135,8 @@ def run_report_cli(args: Any) -> int:
     progress = Progress(total=6, quiet=getattr(args, "quiet", False))
     planned = plan_show(show, progress)
     choreo = planned["choreography"]
-    with progress.stage("missions"):
-        missions = mission.build_missions(show, choreo)
-        flown = mission.reconstruct_trajectories(show, missions, choreo)
-        check_flown = validate.validate(flown, show.limits)
-    with progress.stage("wind sensitivity"):
-        wind = sensitivity.wind_sensitivity(show, choreo)
+    flight = fly_show(show, choreo, progress)
+    missions, check_flown, wind = flight["missions"], flight["validation"], flight["wind"]
     summary = summarize(
         show,
         planned["displays"],
