@@ -77,6 +77,14 @@ def _parser() -> argparse.ArgumentParser:
         help="on SIGUSR1 the clock jumps forward to S simulated seconds after start_utc "
         "(e.g. -30): skip the wait after an upload; meant for an idle (disarmed) fleet",
     )
+    p.add_argument(
+        "--jump-speed",
+        type=float,
+        default=None,
+        metavar="N",
+        help="with --jump-on-sigusr1: from the jump on the clock runs at N x real time "
+        "(e.g. --speed 1 for the upload, then the show at N)",
+    )
     return p
 
 
@@ -100,6 +108,8 @@ def _build(args: argparse.Namespace) -> Fleet:
         raise SitlError(f"--loss is a fraction in [0, 1] (got {args.loss}); e.g. --loss 0.05")
     if args.speed <= 0:
         raise SitlError(f"--speed must be > 0 (got {args.speed}); 1 is real time")
+    if args.jump_speed is not None and args.jump_speed <= 0:
+        raise SitlError(f"--jump-speed must be > 0 (got {args.jump_speed}); 1 is real time")
     key = None
     if args.signing_key is not None:
         try:
@@ -172,6 +182,8 @@ def main(argv: list[str] | None = None) -> int:
                 to_s = float(args.jump_on_sigusr1)
                 if to_s > fleet.clock.now_s():
                     fleet.clock.jump_to(to_s)
+                if args.jump_speed is not None:
+                    fleet.clock.set_speed(args.jump_speed)
                 print(f"sitl: clock at {fleet.clock.now_s():.1f} s after start_utc", flush=True)
             if doomed and fleet.clock.now_s() >= args.kill_at_s:
                 for drone_id, vehicle in doomed:
