@@ -206,7 +206,7 @@ def test_ardupilot_mission_shape(built, hand):
         # liftoff waits for the show's start, then takes off, and ends on the ground
         assert navs[0].command == mi.MAV_CMD_NAV_DELAY and navs[1].command == mi.MAV_CMD_NAV_TAKEOFF
         assert navs[-1].command == mi.MAV_CMD_NAV_LAND
-        delays = _navs(items, mi.MAV_CMD_NAV_DELAY)
+        delays = [d for d in _navs(items, mi.MAV_CMD_NAV_DELAY) if d.param1 < 0]
         want = [0.0] + [s.t_start_s for s in transitions]
         assert [(d.param1, (d.param2, d.param3, d.param4)) for d in delays] == [
             (-1.0, _utc(show, t)) for t in want
@@ -366,7 +366,7 @@ def test_short_slack_leaves_the_delay_out(hand):
     # a move that arrives on the dot: no slack for an absolute NAV_DELAY at the next start
     show = make_show(simplify_tolerance_m=0.15)
     m = build_missions(show, tight)[0]
-    delays = _navs(m.items, mi.MAV_CMD_NAV_DELAY)
+    delays = [d for d in _navs(m.items, mi.MAV_CMD_NAV_DELAY) if d.param1 < 0]
     assert len(delays) < 1 + sum(
         s.kind in ("transition", "landing") for s in tight.trajectories.segments
     )
@@ -472,3 +472,56 @@ def test_derived_tolerance_is_below_the_separation_margin(hand):
     assert 0 < tol <= 0.1 * show.limits.min_separation_m
     assert 2 * tol < margin or tol == mi.MIN_TOLERANCE_M
     assert mi.simplify_tolerance(make_show(simplify_tolerance_m=0.3), hand) == 0.3
+
+
+def _slow_choreography(speed_ms: float = 0.1) -> Choreography:
+    """Two drones: take off to 5 m, creep sideways at ``speed_ms`` for 12 s, land."""
+    dt = SAMPLE_S
+    g = np.array([[0.0, 0.0, 0.0], [3.0, 0.0, 0.0]])
+    legs = [
+        ("takeoff", "takeoff", 8.0),
+        ("hold", "hold", 2.0),
+        ("creep", "transition", 12.0),
+        ("hold2", "hold", 3.0),
+        ("landing", "landing", 8.0),
+    ]
+    t = [0.0]
+    pos = [g.copy()]
+    segs = []
+    k = 0
+    for name, kind, dur in legs:
+        n = int(dur / dt)
+        start = pos[-1]
+        for j in range(1, n + 1):
+            s = _trapezoid(n, dt)[j]
+            q = start.copy()
+            if kind == "takeoff":
+                q[:, 2] = 5.0 * s
+            elif kind == "transition":
+                q[:, 0] = start[:, 0] + speed_ms * 12.0 * s
+            elif kind == "landing":
+                q[:, 2] = 5.0 * (1 - s)
+            t.append(t[-1] + dt)
+            pos.append(q)
+        segs.append(Segment(name, kind, t[k], t[k + n], k, k + n))
+        k += n
+    p = np.stack(pos, axis=1)
+    return Choreography(
+        launch_positions=g,
+        landing_positions=p[:, -1].copy(),
+        transitions=(),
+        trajectories=Trajectories(np.array(t), p, np.zeros(p.shape, np.uint8), tuple(segs)),
+    )
+
+
+@pytest.mark.parametrize("dialect", ["ardupilot", "px4"])
+def test_a_move_slower_than_the_autopilot_hops_and_holds(dialect):
+    ch = _slow_choreography(0.1)  # ArduPilot paces horizontal moves at 0.2 m/s at least
+    show = make_show(dialect)
+    missions = build_missions(show, ch)
+    flown = reconstruct_trajectories(show, missions, ch)
+    seg = ch.trajectories.segments[2]
+    dev = np.linalg.norm(flown.positions - ch.trajectories.positions, axis=2)
+    assert dev[:, seg.k_start : seg.k_end + 1].max() < 0.3
+    holds = [it.param1 for it in _navs(missions[0].items, mi.MAV_CMD_NAV_WAYPOINT) if it.param1 > 0]
+    assert len(holds) >= 3  # several stops on the way, not one early arrival

@@ -22,6 +22,14 @@ PX4
     MPC_Z_V_AUTO_UP/DN and MPC_TKO_SPEED to the show's vertical speed, which the model
     assumes), and on-board light scripts (``lights.mode: script`` is refused).
 
+Stops are explicit: where the timing model has the vehicle stop between two moves, the
+items make it stop (a hold on the waypoint, or on ArduPilot, for a wait under a second, a
+zero relative NAV_DELAY), since a waypoint without a hold is flown through. A move slower
+than the autopilot can be paced (20 cm/s horizontally, 10 cm/s vertically on ArduPilot; PX4
+only horizontally) is flown as hops with holds. The planned path is simplified (RDP on the
+shape and on the synchronized distance, tolerance ``simplify_tolerance``), then waypoints are
+added where the modelled flight strays more than the tolerance from the plan.
+
 ArduPilot parameters the model assumes: WPNAV_ACCEL = ``mission.wp_accel_ms2``,
 WPNAV_ACCEL_Z = ``mission.wp_accel_z_ms2``, WP_YAW_BEHAVIOR = 0 (yaw stays), and, for the
 takeoff and landing, WPNAV_SPEED_UP / LAND_SPEED_HIGH = the show's vertical speed (some
@@ -51,11 +59,13 @@ from .kinematics import (
     AXIS_EPS,
     CORNER_S,
     MIN_SPEED_MS,
+    MIN_SPEED_Z_MS,
     Speeds,
     axis_parts,
     braking_ends,
     junction_caps,
     leg_profile,
+    min_track_speed,
     solve_speed,
     track_limit,
 )
@@ -188,13 +198,14 @@ class _Builder:
             return track_limit(h, z, self.speeds.xy, self.speeds.up, self.speeds.down)
         z_kind = SPEED_TYPE_CLIMB if z > 0 else SPEED_TYPE_DESCENT
         z_cur = self.speeds.up if z > 0 else self.speeds.down
-        if h > AXIS_EPS and need_xy >= MIN_SPEED_MS:
+        has_xy, has_z = h > AXIS_EPS, abs(z) > AXIS_EPS
+        if has_xy and need_xy >= MIN_SPEED_MS:  # the horizontal speed sets the pace
             self.set_speed(SPEED_TYPE_GROUNDSPEED, need_xy)
-            if abs(z) > AXIS_EPS and z_cur < need_z:
+            if has_z and z_cur < need_z:
                 self.set_speed(z_kind, need_z)
-        elif abs(z) > AXIS_EPS:
-            self.set_speed(z_kind, max(need_z, MIN_SPEED_MS * abs(z)))
-            if h > AXIS_EPS and self.speeds.xy < need_xy:
+        elif has_z:  # steep or slow: the climb/descent speed sets the pace
+            self.set_speed(z_kind, max(need_z, MIN_SPEED_Z_MS))
+            if has_xy and self.speeds.xy < need_xy:
                 self.set_speed(SPEED_TYPE_GROUNDSPEED, max(need_xy, MIN_SPEED_MS))
         else:
             self.set_speed(SPEED_TYPE_GROUNDSPEED, MIN_SPEED_MS)
@@ -344,7 +355,8 @@ def _fly_legs(
         if keep[j]:
             target = float(t[k_target]) - b.clock
             v_max = track_limit(h, zz, lim.max_speed_h_ms, lim.max_speed_v_ms, lim.max_speed_v_ms)
-            v = solve_speed(u, target, float(lengths[j]), accels[j], b_end[j], v_max)
+            v_min = min_track_speed(h, zz, vertical_pacing=not b.px4)
+            v = solve_speed(u, target, float(lengths[j]), accels[j], b_end[j], v_max, v_min)
             v_act = b.command_track_speed(v, h, zz)
             _, dt_leg, u = leg_profile(u, v_act, float(lengths[j]), accels[j], b_end[j])
             b.clock += dt_leg
@@ -379,9 +391,9 @@ def _climb_or_descend(b: _Builder, start: np.ndarray, z_end: float, t_end: float
         return 0.0
     up = dz > 0
     acc = b.show.mission.wp_accel_z_ms2
-    v = solve_speed(0.0, t_end - b.clock, length, acc, 0.0, lim.max_speed_v_ms)
+    v = solve_speed(0.0, t_end - b.clock, length, acc, 0.0, lim.max_speed_v_ms, MIN_SPEED_Z_MS)
     if not b.px4:
-        b.set_speed(SPEED_TYPE_CLIMB if up else SPEED_TYPE_DESCENT, max(v, MIN_SPEED_MS))
+        b.set_speed(SPEED_TYPE_CLIMB if up else SPEED_TYPE_DESCENT, max(v, MIN_SPEED_Z_MS))
     v_act = b.speeds.up if up else b.speeds.down  # PX4: fixed (MPC_TKO_SPEED, MPC_LAND_SPEED)
     return leg_profile(0.0, v_act, length, acc, 0.0)[1]
 
@@ -585,7 +597,9 @@ def _build_drone(
                 b.clock = float(wait_to)
             else:
                 # Too little slack for an absolute NAV_DELAY (a missed time waits a day):
-                # start on arrival; the first leg's speed absorbs the difference.
+                # start on arrival (a zero relative delay, which still stops the vehicle
+                # at its last waypoint); the first leg's speed absorbs the difference.
+                b.add(MAV_FRAME_MISSION, MAV_CMD_NAV_DELAY, (0.0, -1.0, -1.0, -1.0))
                 b.skipped_delays += 1
             b.lights(colors[ka])
         for r_i, run in enumerate(runs):
@@ -609,6 +623,11 @@ def _build_drone(
                         "launch.landing: own_slot"
                     )
                 _land(b, t, p, run, cmd == MAV_CMD_NAV_RETURN_TO_LAUNCH)
+            elif _is_slow(b, t, p, run):
+                _hop_and_hold(b, t, p, run, colors)
+                if nxt_start is not None:
+                    _stop_until(b, nxt_start)
+                continue
             else:
                 key = ("vertices", run.k0, run.k1)
                 if key not in cache:
@@ -619,7 +638,7 @@ def _build_drone(
                 b.fly_vertices[(run.k0, run.k1)] = ks
                 _fly_legs(b, t, p, ks, colors)
                 if nxt_start is not None:
-                    _hold_last_waypoint(b, nxt_start)
+                    _stop_until(b, nxt_start)
                 continue
             if nxt_start is not None and _held(b, nxt_start - b.clock) > 0:
                 # a pause after takeoff/land: a hold on a waypoint at the same place
@@ -627,16 +646,73 @@ def _build_drone(
     return b
 
 
-def _hold_last_waypoint(b: _Builder, until: float) -> None:
-    """Set the hold of the run's last waypoint so the next move starts at ``until``."""
-    held = _held(b, until - b.clock)
-    if held <= 0:
-        return
+#: Planned seconds between the stops of a move slower than the autopilot can fly
+#: (ArduPilot holds whole seconds, PX4 decimal ones).
+HOP_S = {"ardupilot": 2.0, "px4": 1.0}
+
+
+def _is_slow(b: _Builder, t: np.ndarray, p: np.ndarray, run: _Run) -> bool:
+    """A move whose planned speed is below the slowest the autopilot can be paced at."""
+    path = p[run.k0 : run.k1 + 1]
+    length = float(np.linalg.norm(np.diff(path, axis=0), axis=1).sum())
+    chord = path[-1] - path[0]
+    n = math.hypot(*chord)
+    duration = float(t[run.k1] - t[run.k0])
+    if n <= 1e-6 or duration <= 0:
+        return False
+    h, z = axis_parts(chord / n)
+    return length / duration < min_track_speed(h, z, vertical_pacing=not b.px4)
+
+
+def _hop_and_hold(b: _Builder, t: np.ndarray, p: np.ndarray, run: _Run, colors: np.ndarray) -> None:
+    """Fly a too-slow move as hops at the slowest pace, each followed by a hold until its
+    planned time: the drone stays near its planned place instead of arriving early. A hop
+    is long enough that, flown from rest to rest, it still ends before its planned time."""
+    path = p[run.k0 : run.k1 + 1]
+    length = float(np.linalg.norm(np.diff(path, axis=0), axis=1).sum())
+    duration = float(t[run.k1] - t[run.k0])
+    chord = path[-1] - path[0]
+    h, z = axis_parts(chord / math.hypot(*chord))
+    m = b.show.mission
+    v_plan = length / duration
+    v_min = min_track_speed(h, z, vertical_pacing=not b.px4)
+    acc = track_limit(h, z, m.wp_accel_ms2, m.wp_accel_z_ms2, m.wp_accel_z_ms2)
+    # rest to rest at v_min over d takes d/v_min + v_min/acc; the plan gives d/v_plan
+    d_min = (v_min / acc) / max(1.0 / v_plan - 1.0 / v_min, 1e-9)
+    hop_s = max(HOP_S[m.dialect], 1.5 * d_min / v_plan)
+    sample = float(t[1] - t[0]) if len(t) > 1 else 1.0
+    step = max(1, round(hop_s / sample))
+    ks = list(range(run.k0, run.k1, step)) + [run.k1]
+    if len(ks) > 2 and ks[-1] - ks[-2] < step / 2:
+        ks.pop(-2)  # no stub hop at the end
+    for a, c in zip(ks[:-1], ks[1:], strict=True):
+        _fly_legs(b, t, p, np.array([a, c]), colors)
+        if c != run.k1:
+            _stop_until(b, float(t[c]))
+
+
+#: PX4's shortest hold where the builder needs the vehicle to stop (s).
+PX4_MIN_HOLD_S = 0.05
+
+
+def _stop_until(b: _Builder, until: float) -> None:
+    """End the run just flown with a stop, waiting until ``until`` where the autopilot can:
+    a hold on its last waypoint (ArduPilot whole seconds, PX4 decimal, at least
+    PX4_MIN_HOLD_S), or on ArduPilot, for less than a second, a zero relative NAV_DELAY (a
+    waypoint with no hold would be flown through, which is not what was timed)."""
+    wait = until - b.clock
+    if b.px4:
+        held = geodesy.f32(max(wait, PX4_MIN_HOLD_S))
+    else:
+        held = float(math.floor(geodesy.f32(wait))) if wait > 0 else 0.0
+        if held < 1.0:
+            b.add(MAV_FRAME_MISSION, MAV_CMD_NAV_DELAY, (0.0, -1.0, -1.0, -1.0))
+            return
     idx = len(b.items) - 1
     while b.items[idx].command != MAV_CMD_NAV_WAYPOINT:
         idx -= 1
     last = b.items[idx]
-    b.items[idx] = MissionItem(**{**last.__dict__, "param1": geodesy.f32(held)})
+    b.items[idx] = MissionItem(**{**last.__dict__, "param1": held})
     b.clock += held
     b.path_t.append(b.clock)
     b.path_p.append(b.path_p[-1])

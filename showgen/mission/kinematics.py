@@ -34,9 +34,10 @@ AXIS_EPS = 1e-6
 #: A corner is taken at a speed whose velocity jump is at most this many seconds of the
 #: horizontal acceleration (a stand-in for the autopilot's corner blending; a reversal stops).
 CORNER_S = 0.5
-#: The slowest track speed the builder commands, m/s (ArduPilot clamps WPNAV_SPEED at 0.2 m/s
-#: horizontally; slower legs arrive early and wait).
+#: The slowest horizontal and vertical speeds the builder commands, m/s (ArduPilot's
+#: WPNAV_SPEED starts at 20 cm/s, WPNAV_SPEED_UP/DN at 10 cm/s). Slower legs arrive early.
 MIN_SPEED_MS = 0.2
+MIN_SPEED_Z_MS = 0.1
 
 
 @dataclass(frozen=True)
@@ -168,12 +169,29 @@ def leg_time(u: float, v: float, length: float, accel: float, b_end_sq: float) -
     return leg_profile(u, v, length, accel, b_end_sq)[1]
 
 
+def min_track_speed(h: float, z: float, vertical_pacing: bool = True) -> float:
+    """Slowest track speed a leg can be paced at: its horizontal part at MIN_SPEED_MS, or
+    (where the autopilot takes a climb/descent speed) its vertical part at MIN_SPEED_Z_MS."""
+    best = math.inf
+    if h > AXIS_EPS:
+        best = MIN_SPEED_MS / h
+    if vertical_pacing and abs(z) > AXIS_EPS:
+        best = min(best, MIN_SPEED_Z_MS / abs(z))
+    return best
+
+
 @functools.lru_cache(maxsize=1 << 16)  # refinement rebuilds re-solve unchanged legs
 def solve_speed(
-    u: float, target_s: float, length: float, accel: float, b_end_sq: float, v_max: float
+    u: float,
+    target_s: float,
+    length: float,
+    accel: float,
+    b_end_sq: float,
+    v_max: float,
+    v_min: float = MIN_SPEED_MS,
 ) -> float:
-    """The track speed that makes the leg take ``target_s`` (clipped to [MIN_SPEED_MS, v_max])."""
-    v_lo = min(MIN_SPEED_MS, v_max)
+    """The track speed that makes the leg take ``target_s`` (clipped to [v_min, v_max])."""
+    v_lo = min(v_min, v_max)
     if leg_time(u, v_max, length, accel, b_end_sq) >= target_s:
         return v_max  # cannot be on time: as fast as allowed
     if leg_time(u, v_lo, length, accel, b_end_sq) <= target_s:

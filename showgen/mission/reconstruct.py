@@ -47,7 +47,8 @@ GLOBAL_FRAMES = frozenset({0, 3, 5, 6, 10, 11})
 
 
 class FlownPath:
-    """A drone's flight as constant-acceleration pieces, plus the times of its NAV_DELAY ends."""
+    """A drone's flight as constant-acceleration pieces, plus the show times at which its
+    absolute (UTC) NAV_DELAYs end and its legs end."""
 
     def __init__(self, start: np.ndarray) -> None:
         self.pieces: list[Piece] = []
@@ -187,7 +188,8 @@ def fly_mission(
                 if math.isfinite(clock)
                 else (_delay_end(show, it, -DAY_S / 2))
             )
-            path.delay_ends_s.append(clock)
+            if it.param1 < 0:  # absolute (UTC) delays: where the show re-synchronises
+                path.delay_ends_s.append(clock)
         elif cmd == MAV_CMD_NAV_TAKEOFF:
             target = np.array([pos[0], pos[1], home_enu[2] + float(it.z)])
             leg = leg_of(target)
