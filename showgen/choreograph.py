@@ -22,6 +22,7 @@ Pure functions: numpy, scipy; no I/O.
 
 from __future__ import annotations
 
+import dataclasses
 import math
 import time
 from collections.abc import Callable
@@ -45,6 +46,7 @@ from .model import (
 from .validate import describe, validate
 
 BLACK = np.zeros(3, dtype=np.uint8)
+MIN_SLACK_S = 1.0  # seconds between arriving and the next move's NAV_DELAY, at the least
 
 
 # ---------------------------------------------------------------- launch grid
@@ -101,6 +103,11 @@ class _Move:
     goal: np.ndarray
     planner: str
     details: dict = field(default_factory=dict)
+
+
+def _timing_limits(show: Show) -> Limits:
+    """The show's limits, timed no faster than the autopilots accelerate."""
+    return show.limits.timing_limits(show.mission.wp_accel_ms2, show.mission.wp_accel_z_ms2)
 
 
 def _straight_move(
@@ -171,7 +178,12 @@ def _apf_move(
     show: Show,
     clock: str,
 ) -> _Move:
-    tm = timing.time_apf_paths(paths, show.limits, show.choreography.sample_s, clock=clock)
+    # APF timing has one acceleration bound: the gentlest of the autopilot's axes
+    lim = _timing_limits(show)
+    lim = dataclasses.replace(
+        lim, max_accel_ms2=min(lim.max_accel_ms2, lim.plan_accel_h_ms2, lim.plan_accel_v_ms2)
+    )
+    tm = timing.time_apf_paths(paths, lim, show.choreography.sample_s, clock=clock)
     what = "iteration index m(t)" if clock == "iteration" else "path-length fraction σ(t)"
     # Keep only the keyframes (what the show is made of), not the full iteration history.
     positions = tm.positions
@@ -257,7 +269,9 @@ def _plan_move(name: str, start: np.ndarray, goal: np.ndarray, show: Show, objec
     limits, planner = show.limits, show.choreography.planner
     capt = capt_facts(start, goal, objective, limits.min_separation_m)
     if planner in ("straight", "auto"):
-        move = _straight_move(name, "transition", start, goal, limits, show.choreography.sample_s)
+        move = _straight_move(
+            name, "transition", start, goal, _timing_limits(show), show.choreography.sample_s
+        )
         move.details.update(capt)
         if planner == "straight":
             return move
@@ -335,7 +349,7 @@ def _check_displays(show: Show, displays: tuple[DisplayFormation, ...]) -> int:
 def choreograph(show: Show, displays: tuple[DisplayFormation, ...]) -> Choreography:
     """The whole show from ground to ground: transitions, keyframes, colours, segments."""
     n = _check_displays(show, displays)
-    ch, limits, lau = show.choreography, show.limits, show.launch
+    ch, lau = show.choreography, show.launch
     sample_s = ch.sample_s
     launch = launch_grid(lau, n)
     lifted = launch.copy()
@@ -360,7 +374,7 @@ def choreograph(show: Show, displays: tuple[DisplayFormation, ...]) -> Choreogra
             "solve_s": 0.0,
         }
 
-    takeoff = _straight_move("takeoff", "takeoff", launch, lifted, limits, sample_s)
+    takeoff = _straight_move("takeoff", "takeoff", launch, lifted, _timing_limits(show), sample_s)
     takeoff.details["layers"] = lau.takeoff_layers
     plan.append((takeoff, 0.0, black, black, fixed("takeoff", "ground", "takeoff", takeoff)))
 
@@ -425,7 +439,9 @@ def choreograph(show: Show, displays: tuple[DisplayFormation, ...]) -> Choreogra
     if a_cost is not None:
         rec.update(assignment_cost=a_cost, longest_flight_m=a_long, solve_s=a_solve)
     plan.append((move, 0.0, here_colors, black, rec))
-    descent = _straight_move("landing", "landing", approach, landing_positions, limits, sample_s)
+    descent = _straight_move(
+        "landing", "landing", approach, landing_positions, _timing_limits(show), sample_s
+    )
     plan.append((descent, 0.0, black, black, fixed("landing", "approach", "ground", descent)))
     plan[-1][4]["assignment"] = land_assign.copy()
 
@@ -452,7 +468,9 @@ def _assemble(
         if idx == len(plan) - 1:
             holds.append(0.0)
             break
-        nxt = float(math.ceil(t_end + hold - 1e-9))
+        # at least MIN_SLACK_S before every move, so each absolute NAV_DELAY still lies ahead
+        # of a drone that arrives a little late (a missed one waits a day on ArduPilot)
+        nxt = float(math.ceil(t_end + max(hold, MIN_SLACK_S) - 1e-9))
         holds.append(nxt - t_end)
         if nxt - t_end > 1e-9:
             to_name = plan[idx][4]["to_name"]

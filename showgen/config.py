@@ -7,6 +7,7 @@ what is allowed. Defaults and where they come from are documented in README.md
 
 from __future__ import annotations
 
+import dataclasses
 import datetime as dt
 import math
 from dataclasses import dataclass, field
@@ -72,6 +73,19 @@ class Limits:
     max_accel_ms2: float
     max_altitude_m: float
     geofence: Geofence
+    # What timing plans under, per axis, when the autopilot accelerates more gently than the
+    # limit (ArduPilot WPNAV_ACCEL / WPNAV_ACCEL_Z): None = max_accel_ms2. Validation keeps
+    # checking max_accel_ms2; these only keep the plan flyable by a stock autopilot.
+    plan_accel_h_ms2: float | None = None
+    plan_accel_v_ms2: float | None = None
+
+    def timing_limits(self, accel_h_ms2: float, accel_v_ms2: float) -> Limits:
+        """These limits with the planning accelerations capped at the autopilot's."""
+        return dataclasses.replace(
+            self,
+            plan_accel_h_ms2=min(self.max_accel_ms2, accel_h_ms2),
+            plan_accel_v_ms2=min(self.max_accel_ms2, accel_v_ms2),
+        )
 
 
 @dataclass(frozen=True)
@@ -229,9 +243,7 @@ class _Node:
         for key in self.value:
             if key not in allowed:
                 path = f"{self.path}.{key}" if self.path else str(key)
-                raise self.fail(
-                    f"unknown key; allowed here: {', '.join(sorted(allowed))}", path
-                )
+                raise self.fail(f"unknown key; allowed here: {', '.join(sorted(allowed))}", path)
 
     def number(
         self,
@@ -556,9 +568,7 @@ def _choreography(root: _Node) -> Choreography:
             max_iterations=None if max_it is None else a.integer("max_iterations", ge=1),
             seed=a.integer("seed", 0, ge=0),
             schedule=a.choice("schedule", ("fixed", "paper"), "fixed"),
-            path_tolerance_m=None
-            if path_tol is None
-            else a.number("path_tolerance_m", gt=0.0),
+            path_tolerance_m=None if path_tol is None else a.number("path_tolerance_m", gt=0.0),
             keep_apart_m=None if keep_apart is None else a.number("keep_apart_m", ge=0.0),
         ),
         sample_s=c.number("sample_s", 0.5, gt=0.0, le=10.0),
@@ -618,7 +628,9 @@ def load_show(path: str | Path) -> Show:
     except FileNotFoundError:
         raise ConfigError(f"{file}: no such file; give the path of a show.yaml") from None
     except (OSError, UnicodeDecodeError) as exc:
-        raise ConfigError(f"{file}: cannot be read ({exc}); give a readable UTF-8 YAML file") from None
+        raise ConfigError(
+            f"{file}: cannot be read ({exc}); give a readable UTF-8 YAML file"
+        ) from None
     try:
         data = yaml.safe_load(text)
         lines = _line_map(text)
@@ -686,9 +698,7 @@ def load_show(path: str | Path) -> Show:
     rep = root.section(
         "report", {"enabled", "animation", "animation_fps", "animation_seconds", "flight_time_s"}
     )
-    reh = root.section(
-        "rehearsal", {"max_deviation_m", "arrival_tolerance_m", "min_separation_m"}
-    )
+    reh = root.section("rehearsal", {"max_deviation_m", "arrival_tolerance_m", "min_separation_m"})
     reh_sep = reh.child("min_separation_m").value
     output = root.child("output").value or "missions"
     if not isinstance(output, str):

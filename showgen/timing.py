@@ -134,6 +134,12 @@ def straight_rate_bounds(
     if v > 0:
         rate = min(rate, k * limits.max_speed_v_ms / v)
     accel = k * limits.max_accel_ms2 / full if full > 0 else math.inf
+    # the autopilot's own per-axis ramps (WPNAV_ACCEL, WPNAV_ACCEL_Z) bound the plan too, so
+    # that a stock mission can fly the shared curve
+    if limits.plan_accel_h_ms2 is not None and h > 0:
+        accel = min(accel, k * limits.plan_accel_h_ms2 / h)
+    if limits.plan_accel_v_ms2 is not None and v > 0:
+        accel = min(accel, k * limits.plan_accel_v_ms2 / v)
     facts = {"longest_h_m": h, "longest_v_m": v, "longest_m": full}
     return rate, accel, facts
 
