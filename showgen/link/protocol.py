@@ -91,6 +91,12 @@ class RetryPolicy:
         tries = math.ceil(math.log(self.step_failure) / math.log(p_try))
         return max(self.retries, min(self.max_retries, tries - 1))
 
+    def item_wait_s(self, tries: int) -> float:
+        """Wait for an answer about one item after ``tries`` re-sends: the devguide's 250 ms,
+        doubled from the second re-send on (at most 2 s), so a fleet that is slow to answer
+        (loaded, or a stalled process) is not flooded with duplicates it cannot answer."""
+        return min(self.item_timeout_s * 2 ** max(0, tries - 1), max(2.0, self.item_timeout_s))
+
     def stall_s(self, loss: float = 0.0) -> float:
         """How long a transfer may go without progress before it is abandoned."""
         return self.timeout_s * (self.retries_at(loss) + 1)
@@ -339,7 +345,7 @@ class Vehicle:
             # item and will ask for the next), wait the default timeout between re-sends.
             # Both stretch to the measured round trip when the link or the vehicles are slow.
             fast = last_sent is not None and not nacked and tries < self.retries(policy)
-            wait = self.link.timeout(policy.item_timeout_s if fast else policy.timeout_s)
+            wait = self.link.timeout(policy.item_wait_s(tries) if fast else policy.timeout_s)
             msg = await inbox.get(min(wait, stall_at - now))
             if msg is None:
                 if loop.time() >= stall_at:
@@ -543,7 +549,7 @@ class Vehicle:
                 attempt += 1
                 self.send(request)
                 sent_at = loop.time()
-                until = sent_at + self.link.timeout(policy.item_timeout_s)
+                until = sent_at + self.link.timeout(policy.item_wait_s(attempt - 1))
                 while (left := until - loop.time()) > 0:
                     msg = await self.inbox.get(left)
                     if msg is None:
