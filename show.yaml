@@ -21,7 +21,7 @@ launch:
   takeoff_altitude_m: 5.0
   takeoff_layer_m: 2.0
   takeoff_layers: 2
-  landing: own_slot
+  landing: nearest_free       # CAPT-safe straight descent; own_slot needs APF paths home
 
 limits:
   min_separation_m: 1.5       # RTK-positioned show drones; Skybrush's default is 3 m without RTK
@@ -32,7 +32,8 @@ limits:
   geofence: {box_m: 400.0, min_altitude_m: 0.0}
 
 formation:
-  spacing_m: 2.13             # sqrt(2) x 1.5 m, rounded up: straight synchronized moves stay >= 1.5 m
+  spacing_m: 2.4              # > sqrt(2) x 1.5 m = 2.13: straight synchronized moves stay >= 1.70 m,
+                              # a margin for wind and tracking error (see the memo's wind figures)
 
 displays:
   - name: dragon
@@ -40,7 +41,7 @@ displays:
     operator: auto
     plane: vertical
     viewing_angle_deg: 25
-    size_m: 120
+    size_m: 125
     base_altitude_m: 20
     hold_s: 10
   - name: uestc
@@ -48,7 +49,7 @@ displays:
     operator: auto
     plane: vertical
     viewing_angle_deg: 25
-    size_m: 120
+    size_m: 125
     base_altitude_m: 20
     hold_s: 10
   - name: firework
@@ -56,7 +57,7 @@ displays:
     operator: auto
     plane: vertical
     viewing_angle_deg: 25
-    size_m: 120
+    size_m: 125
     base_altitude_m: 20
     hold_s: 10
 
@@ -76,7 +77,7 @@ mission:
   end: land
   lights: {mode: off}
 
-wind: {max_force_ms2: 0.5, gust_s: 3.0, runs: 20, seed: 0}
+wind: {max_force_ms2: 0.3, gust_s: 3.0, runs: 20, seed: 0, common_fraction: 0.5}   # gusts mostly shared at 2 m
 
 report: {enabled: true, animation: true, animation_fps: 10, animation_seconds: 30, flight_time_s: 1200}
 
