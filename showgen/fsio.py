@@ -11,17 +11,28 @@ from collections.abc import Iterator
 from pathlib import Path
 from typing import Any
 
+# Staging folders being written now: a file inside one needs no fsync of its own, since the
+# folder is synced once, as a whole, before it replaces the old one (thousands of missions
+# would otherwise cost thousands of disk flushes).
+_ACTIVE_STAGES: set[Path] = set()
+
+
+def _in_stage(path: Path) -> bool:
+    return any(stage in path.parents for stage in _ACTIVE_STAGES)
+
 
 def atomic_write_bytes(path: Path, data: bytes) -> None:
     """Write ``data`` to ``path`` through a temporary file in the same folder and a rename."""
-    path = Path(path)
+    path = Path(path).absolute()
     path.parent.mkdir(parents=True, exist_ok=True)
+    durable = not _in_stage(path)
     fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".tmp", dir=path.parent)
     try:
         with os.fdopen(fd, "wb") as f:
             f.write(data)
-            f.flush()
-            os.fsync(f.fileno())
+            if durable:
+                f.flush()
+                os.fsync(f.fileno())
         os.chmod(tmp, 0o644)  # mkstemp makes 0600; missions and reports are for the crew to read
         os.replace(tmp, path)
     except BaseException:
@@ -47,12 +58,17 @@ def staged_folder(final: Path) -> Iterator[Path]:
     """
     final = Path(final)
     final.parent.mkdir(parents=True, exist_ok=True)
-    stage = Path(tempfile.mkdtemp(prefix=f".{final.name}.building.", dir=final.parent))
+    stage = Path(tempfile.mkdtemp(prefix=f".{final.name}.building.", dir=final.parent)).absolute()
+    os.chmod(stage, 0o755)  # mkdtemp makes 0700; the crew reads missions from other accounts
+    _ACTIVE_STAGES.add(stage)
     try:
         yield stage
     except BaseException:
         shutil.rmtree(stage, ignore_errors=True)
         raise
+    finally:
+        _ACTIVE_STAGES.discard(stage)
+    os.sync()  # everything written into the stage is on disk before it becomes the show
     old = None
     if final.exists():
         old = Path(tempfile.mkdtemp(prefix=f".{final.name}.old.", dir=final.parent))
