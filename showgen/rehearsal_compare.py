@@ -6,8 +6,8 @@ and the planned trajectories; output is a JSON-ready dict.
 - deviation: at each telemetry sample, the distance to the planned position at the same
   show time (the plan linear between its keyframes);
 - separation: the flown tracks resampled on a common grid (linear between samples, never
-  across a telemetry gap longer than ``gap_s``: a silent drone is not invented), closest
-  pair per grid time by KD-tree, airborne drones only;
+  across a telemetry gap longer than ``gap_s``: a silent drone is not invented), the exact
+  closest approach of those piecewise-linear tracks, airborne drones only;
 - arrivals: per transition, when each drone first came within ``arrival_tolerance_m`` of its
   planned goal (between the transition's start and the end of the hold that follows).
 """
@@ -122,6 +122,47 @@ def nearest_series(flown: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarra
     return dist, a, b
 
 
+def closest_approach(
+    grid: np.ndarray, flown: np.ndarray, start: tuple[float, int, int, float] | None = None
+) -> tuple[float, int, int, float]:
+    """The flown tracks' exact closest approach (linear between grid times), airborne pairs
+    only: (distance m, drone a, drone b (0-based), show time s); inf if none.
+
+    ``start``: a known pair distance (e.g. the closest at the grid times); an interval can
+    only beat it with a pair whose midpoints are closer than it plus the interval's largest
+    relative displacement, which keeps the KD-tree queries small."""
+    best = start if start is not None else (np.inf, -1, -1, 0.0)
+    for k in range(len(grid) - 1):
+        a, b = flown[:, k], flown[:, k + 1]
+        idx = np.flatnonzero(np.isfinite(a[:, 0]) & np.isfinite(b[:, 0]))
+        if len(idx) < 2:
+            continue
+        pa, d = a[idx], b[idx] - a[idx]
+        step = float(np.linalg.norm(d, axis=1).max())
+        radius = best[0] + step if np.isfinite(best[0]) else np.inf
+        if not np.isfinite(radius):
+            radius = 1e9
+        pairs = cKDTree(pa + d / 2).query_pairs(radius, output_type="ndarray")
+        if len(pairs) == 0:
+            continue
+        i, j = pairs[:, 0], pairs[:, 1]
+        r0, dr = pa[i] - pa[j], d[i] - d[j]
+        dd = np.einsum("ij,ij->i", dr, dr)
+        rd = np.einsum("ij,ij->i", r0, dr)
+        u = np.zeros_like(dd)
+        np.divide(-rd, dd, out=u, where=dd > 0.0)
+        np.clip(u, 0.0, 1.0, out=u)
+        dist = np.sqrt(np.maximum(np.einsum("ij,ij->i", r0, r0) + u * (2.0 * rd + u * dd), 0.0))
+        zi = pa[i, 2] + u * d[i, 2]
+        zj = pa[j, 2] + u * d[j, 2]
+        dist = np.where((zi > AIRBORNE_M) & (zj > AIRBORNE_M), dist, np.inf)
+        m = int(np.argmin(dist))
+        if dist[m] < best[0]:
+            t = float(grid[k] + u[m] * (grid[k + 1] - grid[k]))
+            best = (float(dist[m]), int(idx[i[m]]), int(idx[j[m]]), t)
+    return best
+
+
 def compare(
     plan: Trajectories,
     tracks: list[FlownTrack],
@@ -168,6 +209,7 @@ def compare(
         best = (float(dist[k]), int(pa[k]), int(pb[k]), float(grid[k]))
     else:
         best = (float("inf"), -1, -1, 0.0)
+    best = closest_approach(grid, flown, best)  # between the grid times too
     # how many drones the separation figure covers at its worst and overall
     tracked = np.isfinite(flown[:, :, 0])
 

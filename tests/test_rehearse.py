@@ -11,7 +11,6 @@ import sys
 import time
 from pathlib import Path
 
-import numpy as np
 import pytest
 
 from showgen.errors import ShowgenError
@@ -180,13 +179,16 @@ def test_ctrl_c_ends_the_fleet(flown, tmp_path):
             proc.wait(10)
 
 
-def test_speed_default_keeps_telemetry_in_budget():
-    from showgen.rehearse import default_speed
-    from showgen.rehearse.run import POSITIONS_PER_WALL_S, TELEMETRY_INTERVAL_S
+def test_clock_plan_keeps_telemetry_in_budget():
+    from showgen.rehearse.run import MAX_INTERVAL_S, POSITIONS_PER_WALL_S, clock_plan
 
     for n in (20, 100, 900, 5000):
-        s = default_speed(n)
-        assert 1.0 <= s <= 20.0
+        speed, interval = clock_plan(n)
+        assert 1.0 <= speed <= 20.0 and 0.5 <= interval <= 1.0
         # positions a wall second the fleet is asked for: within the measured budget
-        assert n * s / TELEMETRY_INTERVAL_S <= max(POSITIONS_PER_WALL_S, n / TELEMETRY_INTERVAL_S)
-    assert np.isclose(default_speed(20), 20.0)
+        assert n * speed / interval <= max(POSITIONS_PER_WALL_S, n / interval) + 1e-6
+    assert clock_plan(20) == (20.0, 0.5)  # a small fleet flies at the fastest clock
+    # an asked-for speed thins the positions out instead of flooding the socket
+    speed, interval = clock_plan(900, speed=10.0)
+    assert speed == 10.0 and interval == MAX_INTERVAL_S
+    assert clock_plan(20, speed=10.0) == (10.0, 0.5)

@@ -172,3 +172,21 @@ def test_judge_names_every_broken_limit():
     assert "a->b: 1 drone(s) never within 1 m" in text
     assert "did not land and disarm: [5]" in text
     assert "never started" in text
+
+
+def test_closest_approach_between_samples_is_found():
+    """Two drones pass 0.6 m apart at t = 5 s, between telemetry samples 2 s apart."""
+    plan = _plan()
+    t = np.arange(0.0, 20.01, 2.0)
+    x = np.clip(t - 5.0, -5.0, 5.0)  # 1 m/s east, passing x = 0 at t = 5
+    a = np.stack([x, np.zeros_like(t), np.full_like(t, 10.0)], axis=1)
+    b = np.stack([-x, np.full_like(t, 0.6), np.full_like(t, 10.0)], axis=1)
+    far = np.stack([np.zeros_like(t), np.full_like(t, 50.0), np.full_like(t, 10.0)], axis=1)
+    tracks = [FlownTrack(1, t, a, True), FlownTrack(2, t, b, True), FlownTrack(3, t, far, True)]
+    r = compare(plan, tracks, arrival_tolerance_m=1.0, grid_step_s=2.0, gap_s=3.0)
+    assert r["min_separation_m"] == pytest.approx(0.6, abs=1e-9)
+    assert r["min_separation_at"]["t_s"] == pytest.approx(5.0, abs=1e-9)
+    assert sorted(r["min_separation_at"]["drones"]) == [1, 2]
+    # on the ground nothing counts: the same crossing at 0.3 m height is not a breach
+    low = [FlownTrack(i + 1, t, tr.positions * [1, 1, 0.03], True) for i, tr in enumerate(tracks)]
+    assert compare(plan, low, arrival_tolerance_m=1.0, grid_step_s=2.0)["min_separation_m"] is None

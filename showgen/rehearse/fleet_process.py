@@ -23,13 +23,15 @@ from ..errors import ShowgenError
 class FleetOptions:
     """What the fake fleet is started with (see ``python -m sitl --help``)."""
 
-    speed: float
+    speed: float  # the clock's speed from the jump on (the show)
     loss: float = 0.0
     seed: int = 0
     wind_ms2: float = 0.0
-    telemetry_hz: float = 4.0
     lead_s: float = 600.0  # the clock starts this long before the show's start_utc
+    upload_speed: float = 1.0  # the clock's speed until the jump (real time: the upload)
     jump_to_s: float | None = None  # SIGUSR1 jumps the clock forward to this show time
+    streams: str = "heartbeat"  # the ground asks for what it reads (SET_MESSAGE_INTERVAL)
+    telemetry_hz: float = 2.0  # GLOBAL_POSITION_INT rate with streams "default"
     kill: tuple[int, ...] = ()  # drone ids that stop answering at kill_at_s
     kill_at_s: float = 0.0
     base_port: int = 14550
@@ -60,7 +62,9 @@ class FleetProcess:
             "--base-port",
             str(o.base_port),
             "--speed",
-            repr(float(o.speed)),
+            repr(float(o.upload_speed if o.jump_to_s is not None else o.speed)),
+            "--streams",
+            o.streams,
             "--loss",
             repr(float(o.loss)),
             "--seed",
@@ -73,7 +77,7 @@ class FleetProcess:
             repr(float(o.lead_s)),
         ]
         if o.jump_to_s is not None:
-            argv += ["--jump-on-sigusr1", repr(float(o.jump_to_s))]
+            argv += ["--jump-on-sigusr1", repr(float(o.jump_to_s)), "--jump-speed", repr(o.speed)]
         if o.kill:
             argv += ["--kill", ",".join(str(d) for d in o.kill), "--kill-at-s", repr(o.kill_at_s)]
         return argv
@@ -115,6 +119,17 @@ class FleetProcess:
         if self.proc is None or self.proc.poll() is not None:
             raise ShowgenError(f"the fake fleet is not running: {self.log_tail()}")
         os.kill(self.proc.pid, signal.SIGUSR1)
+
+    def cpu_s(self) -> float | None:
+        """CPU seconds the fleet process has used (Linux /proc; None elsewhere)."""
+        if self.proc is None:
+            return None
+        try:
+            with open(f"/proc/{self.proc.pid}/stat") as f:
+                fields = f.read().rsplit(")", 1)[1].split()
+        except OSError:
+            return None
+        return (int(fields[11]) + int(fields[12])) / os.sysconf("SC_CLK_TCK")
 
     def alive(self) -> bool:
         return self.proc is not None and self.proc.poll() is None

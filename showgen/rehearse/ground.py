@@ -52,6 +52,7 @@ class Telemetry:
     mission_total: int = -1  # MISSION_CURRENT.total (the last seq)
     reached: set[int] = field(default_factory=set)  # MISSION_ITEM_REACHED seqs
     last_heard_wall_s: float = 0.0
+    sync_wall_s: float = 0.0  # loop time the last SYSTEM_TIME arrived
     texts: list[str] = field(default_factory=list)  # STATUSTEXT, most recent few
 
 
@@ -78,6 +79,7 @@ class FlightVehicle(LinkVehicle):
         elif mtype == "SYSTEM_TIME":
             if msg.time_unix_usec > 0:
                 tel.sync.append((msg.time_unix_usec, msg.time_boot_ms))
+                tel.sync_wall_s = tel.last_heard_wall_s
         elif mtype == "HEARTBEAT":
             if self.heartbeat is msg and self.armed:
                 tel.armed_seen = True
@@ -180,12 +182,14 @@ class Ground:
     def datagrams_in(self) -> int:
         return sum(link.datagrams_in for link in self.links.values())
 
-    def latest_show_time_s(self, start_epoch_s: float) -> float | None:
-        """The latest simulated show time any vehicle's SYSTEM_TIME reported."""
+    def show_time_s(self, start_epoch_s: float, speed: float) -> float | None:
+        """The show time now, from the freshest SYSTEM_TIME any vehicle sent and the wall
+        time since it arrived at ``speed``; None before any arrived."""
         best = None
+        now = asyncio.get_running_loop().time()
         for v in self.vehicles.values():
             if v.tel.sync:
-                t = v.tel.sync[-1][0] / 1e6 - start_epoch_s
+                t = v.tel.sync[-1][0] / 1e6 - start_epoch_s + (now - v.tel.sync_wall_s) * speed
                 best = t if best is None else max(best, t)
         return best
 
@@ -210,6 +214,21 @@ async def start_show(v: FlightVehicle) -> tuple[bool, str]:
     )
     if not ok:
         return False, f"MISSION_START refused: {why}"
+    return True, ""
+
+
+async def request_streams(v: FlightVehicle, position_hz: float) -> tuple[bool, str]:
+    """Ask for what the rehearsal reads (SET_MESSAGE_INTERVAL, wall-clock rates as on an
+    autopilot): positions at ``position_hz``, SYSTEM_TIME and MISSION_CURRENT every 2 s."""
+    for msgid, hz in (
+        (mavlink.MAVLINK_MSG_ID_GLOBAL_POSITION_INT, position_hz),
+        (mavlink.MAVLINK_MSG_ID_SYSTEM_TIME, 0.5),
+        (mavlink.MAVLINK_MSG_ID_MISSION_CURRENT, 0.5),
+    ):
+        ok, why = await v.command(mavlink.MAV_CMD_SET_MESSAGE_INTERVAL, (msgid, 1e6 / hz))
+        if not ok:
+            name = mavlink.mavlink_map[msgid].msgname if msgid in mavlink.mavlink_map else msgid
+            return False, f"SET_MESSAGE_INTERVAL {name} refused: {why}"
     return True, ""
 
 

@@ -30,16 +30,17 @@ from ..errors import ShowgenError
 from ..model import Segment, Trajectories
 from ..rehearsal_compare import FlownTrack, compare, deviation, deviation_by_segment
 from .fleet_process import FleetOptions, FleetProcess
-from .ground import Ground, show_times, start_show
+from .ground import Ground, request_streams, show_times, start_show
 
 REHEARSAL_VERSION = 1
 EXIT_OK = 0
 EXIT_FAILED = 1  # the rehearsal ran and the flown show broke a limit (cli.EXIT_FAILED)
-TELEMETRY_INTERVAL_S = 0.5  # simulated seconds between two positions of one drone
-# Positions the two processes (fleet and ground) sustain per wall second on this machine,
-# shared by the whole fleet: the default speed is what keeps each drone at one position per
-# TELEMETRY_INTERVAL_S of show time (benchmarks/rehearse.py measures it).
-POSITIONS_PER_WALL_S = 4000.0
+TELEMETRY_INTERVAL_S = 0.5  # simulated seconds between two positions of one drone, at best
+MAX_INTERVAL_S = 2.0  # the sparsest telemetry a rehearsal accepts
+# Positions a second of wall time the two processes (fleet and ground) deliver on this
+# machine (2 cores, shared): measured by benchmarks/rehearse.py. The default clock speed is
+# the fastest at which every drone still reports often enough within this budget.
+POSITIONS_PER_WALL_S = 3000.0
 MAX_DEFAULT_SPEED = 20.0
 
 
@@ -52,7 +53,7 @@ class RehearsalOptions:
     seed: int = 0
     out: Path | None = None
     quiet: bool = False
-    telemetry_interval_s: float = TELEMETRY_INTERVAL_S
+    telemetry_interval_s: float | None = None  # None: from the speed and the budget
 
 
 @dataclass
@@ -74,9 +75,27 @@ class Plan:
 
 
 def default_speed(drones: int, interval_s: float = TELEMETRY_INTERVAL_S) -> float:
-    """The fastest clock at which every drone still reports a position every ``interval_s``
-    simulated seconds, within the machine's measured position throughput (1x..20x)."""
+    """The fastest clock (1x..20x) at which every drone still reports a position every
+    ``interval_s`` simulated seconds within the measured budget of positions a second."""
     return float(min(MAX_DEFAULT_SPEED, max(1.0, POSITIONS_PER_WALL_S * interval_s / drones)))
+
+
+def clock_plan(
+    drones: int, speed: float | None = None, interval_s: float | None = None
+) -> tuple[float, float]:
+    """(clock speed, simulated seconds between positions). Without a speed: 0.5 s positions
+    if that still allows 5x, else 1 s positions at the speed the budget allows. With a speed:
+    the positions thin out (up to one every 2 s) so the fleet is not asked for more than the
+    budget (a flooded socket drops more than it delivers)."""
+    if speed is None:
+        if interval_s is None:
+            fine = default_speed(drones, TELEMETRY_INTERVAL_S)
+            interval_s = TELEMETRY_INTERVAL_S if fine >= 5.0 else 1.0
+        return default_speed(drones, interval_s), float(interval_s)
+    if interval_s is None:
+        need = drones * speed / POSITIONS_PER_WALL_S
+        interval_s = min(MAX_INTERVAL_S, max(TELEMETRY_INTERVAL_S, need))
+    return float(speed), float(interval_s)
 
 
 # ------------------------------------------------------------------ the plan
@@ -294,13 +313,15 @@ async def _fly(
     fleet_proc: FleetProcess,
     manifest: Any,
     opts: RehearsalOptions,
-    speed: float,
+    options: FleetOptions,
+    interval_s: float,
     timings: dict[str, float],
     log: dict[str, Any],
 ) -> Ground:
     from ..link import prepare_upload, upload_jobs_async
 
     loop = asyncio.get_running_loop()
+    speed = options.speed
     start_epoch = manifest.start_utc.timestamp()
     t0 = time.monotonic()
     up = prepare_upload(plan.folder, fleet_proc.fleet_yaml)
@@ -333,33 +354,52 @@ async def _fly(
             if attempt == 49:
                 raise
     try:
+        gate = asyncio.Semaphore(64)
+        ok_ids = sorted(r.drone_id for r in verified)
+        position_hz = speed / interval_s
+
+        async def streams(drone_id: int) -> tuple[int, bool, str]:
+            async with gate:
+                ok, why = await request_streams(ground.vehicles[drone_id], position_hz)
+            return drone_id, ok, why
+
+        t1 = time.monotonic()
+        asked = await asyncio.gather(*(streams(d) for d in ok_ids))
+        timings["streams_s"] = time.monotonic() - t1
+        await asyncio.sleep(1.2)  # a SYSTEM_TIME from each: where the clock is
+        before = ground.show_time_s(start_epoch, options.upload_speed)
+        if before is not None and before > options.jump_to_s:  # type: ignore[operator]
+            raise ShowgenError(
+                f"the upload took {timings['upload_s']:.0f} s, longer than the fleet's lead of "
+                f"{options.lead_s:.0f} s before liftoff; nothing was flown"
+            )
         # skip the wait: the fleet's clock jumps to shortly before liftoff (idle fleet)
         fleet_proc.jump()
         t1 = time.monotonic()
-        ok_ids = {r.drone_id for r in verified}
-        gate = asyncio.Semaphore(64)
 
         async def one(drone_id: int) -> tuple[int, bool, str]:
-            v = ground.vehicles[drone_id]
             async with gate:
-                ok, why = await start_show(v)
+                ok, why = await start_show(ground.vehicles[drone_id])
             return drone_id, ok, why
 
-        started = await asyncio.gather(*(one(d) for d in sorted(ok_ids)))
+        no_streams = {d: why for d, ok, why in asked if not ok}
+        started = await asyncio.gather(*(one(d) for d in ok_ids if d not in no_streams))
         timings["start_s"] = time.monotonic() - t1
         not_started = [{"drone": d, "reason": why} for d, ok, why in started if not ok]
+        not_started += [{"drone": d, "reason": why} for d, why in no_streams.items()]
         not_started += [{"drone": r.drone_id, "reason": "upload failed"} for r in failed]
         log["not_started"] = sorted(not_started, key=lambda e: e["drone"])
-        now_show = ground.latest_show_time_s(start_epoch)
-        log["armed_at_show_s"] = None if now_show is None else round(now_show, 2)
+        now_show = ground.show_time_s(start_epoch, speed)
+        log["started_at_show_s"] = None if now_show is None else round(now_show, 2)
         if now_show is not None and now_show > 0:
             log.setdefault("notes", []).append(
-                f"the last drone was started {now_show:.1f} s after liftoff: raise the lead"
+                f"the last drone was started {now_show:.1f} s after liftoff: it misses the "
+                "show's start (its NAV_DELAY waits for tomorrow)"
             )
         _say(
             opts.quiet,
-            f"{len(ok_ids) - sum(1 for e in not_started if e['reason'] != 'upload failed')} "
-            f"drones armed in AUTO in {timings['start_s']:.1f} s; flying at {speed:g}x",
+            f"{sum(1 for _, ok, _ in started if ok)} drones armed in AUTO in "
+            f"{timings['start_s']:.1f} s; flying at {speed:g}x",
         )
 
         # fly: until every started drone has landed and disarmed, or a bounded timeout
@@ -368,11 +408,13 @@ async def _fly(
         grace = max(20.0, 0.15 * t_end, 4.0 * speed)
         flying = [ground.vehicles[d] for d, ok, _ in started if ok]
         t2 = time.monotonic()
+        cpu_ground, cpu_fleet = time.process_time(), fleet_proc.cpu_s()
+        datagrams = ground.datagrams_in()
         wall_budget = (t_end + grace + 60.0) / speed + 30.0
         while True:
             await asyncio.sleep(0.1)
             now_wall = loop.time()
-            show_t = ground.latest_show_time_s(start_epoch)
+            show_t = ground.show_time_s(start_epoch, speed)
             if all(v.mission_done for v in flying):
                 break
             if show_t is not None and show_t > t_end:
@@ -387,7 +429,16 @@ async def _fly(
             if not fleet_proc.alive():
                 raise ShowgenError(f"the fake fleet died mid-show: {fleet_proc.log_tail()}")
         timings["flight_s"] = time.monotonic() - t2
-        last = ground.latest_show_time_s(start_epoch)
+        # where the time went in flight: both processes' CPU, one core = 1.0
+        fleet_now = fleet_proc.cpu_s()
+        log["flight_load"] = {
+            "ground_cpu_per_s": round((time.process_time() - cpu_ground) / timings["flight_s"], 3),
+            "fleet_cpu_per_s": None
+            if fleet_now is None or cpu_fleet is None
+            else round((fleet_now - cpu_fleet) / timings["flight_s"], 3),
+            "datagrams_per_s": round((ground.datagrams_in() - datagrams) / timings["flight_s"]),
+        }
+        last = ground.show_time_s(start_epoch, speed)
         log["last_show_time_s"] = None if last is None else round(last, 2)
     except BaseException:
         ground.close()
@@ -442,7 +493,7 @@ def rehearse(target: str | Path, opts: RehearsalOptions) -> tuple[dict[str, Any]
     n = len(manifest.drones)
     if not 0 <= opts.kill < n:
         raise ShowgenError(f"--kill {opts.kill}: give 0..{n - 1} drones (the show has {n})")
-    speed = opts.speed if opts.speed is not None else default_speed(n, opts.telemetry_interval_s)
+    speed, interval_s = clock_plan(n, opts.speed, opts.telemetry_interval_s)
     traj = plan.trajectories
     duration = float(traj.t[-1])
     rng = np.random.default_rng(opts.seed)
@@ -450,7 +501,7 @@ def rehearse(target: str | Path, opts: RehearsalOptions) -> tuple[dict[str, Any]
     # mid-show: the middle of the show's time line, on a whole second
     kill_at = float(round(duration / 2.0))
     # how long before liftoff the clock jumps to: time to arm and start every drone
-    go_wall_s = 3.0 + n / 150.0 + (6.0 if opts.loss > 0 else 0.0)
+    go_wall_s = 2.0 + n / 100.0 + (4.0 if opts.loss > 0 else 0.0)
     jump_to = -max(5.0, go_wall_s * speed)
     nets = len({d.network for d in manifest.drones})
     options = FleetOptions(
@@ -458,8 +509,9 @@ def rehearse(target: str | Path, opts: RehearsalOptions) -> tuple[dict[str, Any]
         loss=opts.loss,
         seed=opts.seed,
         wind_ms2=plan.wind_ms2 if opts.wind else 0.0,
-        telemetry_hz=speed / opts.telemetry_interval_s,
-        lead_s=max(600.0, -jump_to + 60.0 * speed),
+        # real time until the jump: the upload has this long (wall seconds)
+        lead_s=max(900.0, 2.0 * n) - jump_to,
+        upload_speed=1.0,
         jump_to_s=jump_to,
         kill=kill,
         kill_at_s=kill_at,
@@ -473,7 +525,9 @@ def rehearse(target: str | Path, opts: RehearsalOptions) -> tuple[dict[str, Any]
             fleet_proc.start()
             timings["fleet_start_s"] = time.monotonic() - t0
             _say(opts.quiet, f"fake fleet of {n} up on 127.0.0.1:{options.base_port}+k")
-            ground = asyncio.run(_fly(plan, fleet_proc, manifest, opts, speed, timings, log))
+            ground = asyncio.run(
+                _fly(plan, fleet_proc, manifest, opts, options, interval_s, timings, log)
+            )
             log["fleet_log"] = fleet_proc.log_text().strip().splitlines()[-20:]
         finally:
             fleet_proc.close()
@@ -483,8 +537,8 @@ def rehearse(target: str | Path, opts: RehearsalOptions) -> tuple[dict[str, Any]
         traj,
         tracks,
         arrival_tolerance_m=plan.arrival_tolerance_m,
-        grid_step_s=opts.telemetry_interval_s,
-        gap_s=max(2.0, 6.0 * opts.telemetry_interval_s),
+        grid_step_s=interval_s,
+        gap_s=max(2.0, 6.0 * interval_s),
     )
     if plan.model is not None:
         vs_model = [deviation(plan.model, tr) for tr in tracks]
@@ -495,7 +549,7 @@ def rehearse(target: str | Path, opts: RehearsalOptions) -> tuple[dict[str, Any]
         result["model_deviation_by_segment"] = deviation_by_segment(plan.model, tracks)
     timings["compare_s"] = time.monotonic() - t3
     verdict, breaches = judge(result, plan, log)
-    expected = duration / opts.telemetry_interval_s
+    expected = duration / interval_s
     got = [len(tr.t_s[(tr.t_s >= 0) & (tr.t_s <= duration)]) for tr in tracks]
     alive = [g for tr, g in zip(tracks, got, strict=True) if tr.drone_id not in kill]
     report: dict[str, Any] = {
@@ -519,8 +573,8 @@ def rehearse(target: str | Path, opts: RehearsalOptions) -> tuple[dict[str, Any]
         "clock": {
             "speed": speed,
             "speed_default": opts.speed is None,
-            "telemetry_hz_wall": options.telemetry_hz,
-            "telemetry_interval_s": opts.telemetry_interval_s,
+            "positions_hz_wall": speed / interval_s,
+            "telemetry_interval_s": interval_s,
             "positions_expected_per_drone": round(expected, 1),
             "positions_received_per_drone_median": float(np.median(alive)) if alive else 0.0,
             "positions_received_fraction": round(float(np.median(alive)) / expected, 3)
