@@ -118,7 +118,9 @@ def synthetic_show(n: int):
         base,
         name=f"scale-{n}",
         fleet=dataclasses.replace(base.fleet, count=n),
-        launch=dataclasses.replace(base.launch, rows=side, cols=side, spacing_m=2.0),
+        launch=dataclasses.replace(
+            base.launch, rows=side, cols=side, spacing_m=2.0, landing="nearest_free"
+        ),
         limits=limits,
         formation_spacing_m=spacing,
         displays=displays,
