@@ -108,11 +108,11 @@ def write_set(folder: Path, drones: int, n: int) -> None:
     atomic_write_json(folder / MANIFEST_NAME, manifest_to_dict(m))
 
 
-def proc_cpu_s(pid: int) -> float:
-    """user + system CPU seconds of a process (Linux /proc)."""
+def proc_cpu(pid: int) -> tuple[float, float]:
+    """(user, system) CPU seconds of a process (Linux /proc)."""
     fields = Path(f"/proc/{pid}/stat").read_text().rsplit(")", 1)[1].split()
     ticks = os.sysconf("SC_CLK_TCK")
-    return (int(fields[11]) + int(fields[12])) / ticks
+    return int(fields[11]) / ticks, int(fields[12]) / ticks
 
 
 def codec_costs(samples: int = 20000) -> tuple[float, float]:
@@ -164,8 +164,8 @@ def run_size(
             fleet_up_s = time.perf_counter() - t_spawn
             plan = prepare_upload(folder, fleet_path)
             timings = UploadTimings()
-            sitl_cpu0 = proc_cpu_s(proc.pid)
-            cpu0 = time.process_time()
+            sitl_cpu0 = proc_cpu(proc.pid)
+            cpu0 = os.times()
             prof = cProfile.Profile() if profile else None
             if prof:
                 prof.enable()
@@ -176,8 +176,10 @@ def run_size(
             )
             if prof:
                 prof.disable()
-            ground_cpu = time.process_time() - cpu0
-            sitl_cpu = proc_cpu_s(proc.pid) - sitl_cpu0
+            cpu1 = os.times()
+            ground_user, ground_sys = cpu1.user - cpu0.user, cpu1.system - cpu0.system
+            sitl_cpu1 = proc_cpu(proc.pid)
+            sitl_user, sitl_sys = sitl_cpu1[0] - sitl_cpu0[0], sitl_cpu1[1] - sitl_cpu0[1]
         finally:
             proc.send_signal(signal.SIGTERM)
             try:
@@ -196,8 +198,10 @@ def run_size(
         "wall_s": wall,
         "items_per_s": items / wall if wall else 0.0,
         "fleet_up_s": fleet_up_s,
-        "ground_cpu_s": ground_cpu,
-        "sitl_cpu_s": sitl_cpu,
+        "ground_cpu_s": ground_user + ground_sys,
+        "ground_sys_s": ground_sys,
+        "sitl_sys_s": sitl_sys,
+        "sitl_cpu_s": sitl_user + sitl_sys,
         "retries": sum(r.retries for r in results),
         "median_drone_s": sorted(transfer)[len(transfer) // 2] if transfer else float("nan"),
         "datagrams": timings.datagrams_in + timings.datagrams_out,
@@ -242,7 +246,8 @@ def main() -> int:
             f"{r['drones']:>5} drones: {r['verified']:>5} verified, {r['items']:>7} items in "
             f"{r['wall_s']:6.1f} s = {r['items_per_s']:7.0f} items/s (upload + read-back); "
             f"fleet start {r['fleet_up_s']:.1f} s; ground CPU {r['ground_cpu_s']:.1f} s "
-            f"({per_item_ground_us:.0f} us/item), fleet CPU {r['sitl_cpu_s']:.1f} s; "
+            f"({r['ground_sys_s']:.1f} s kernel) "
+            f"({per_item_ground_us:.0f} us/item), fleet CPU {r['sitl_cpu_s']:.1f} s ({r['sitl_sys_s']:.1f} s kernel); "
             f"median drone {r['median_drone_s']:.2f} s; {r['retries']} retries; "
             f"{r['datagrams']:.0f} datagrams"
         )

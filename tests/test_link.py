@@ -335,3 +335,19 @@ def test_id_ranges_round_trip_through_only() -> None:
         text = _id_ranges(ids)
         assert parse_only(text) == sorted(ids)
     assert _id_ranges([5, 1, 2, 3]) == "1-3,5"
+
+
+def test_keyed_ground_drops_badly_signed_packets() -> None:
+    key = bytes(range(32))
+    ground = Codec(key)
+    item = make_items(1, 4)[0]
+
+    def packet(codec: Codec) -> bytes:
+        return codec.encode(item_to_message(item, 255, 190))
+
+    assert ground.decode_packet(packet(Codec(key, src_system=1))) is not None
+    assert ground.decode_packet(packet(Codec(src_system=2))) is not None  # unsigned: accepted
+    assert ground.decode_packet(packet(Codec(bytes(32), src_system=3))) is None  # forged
+    bad = bytearray(packet(Codec(src_system=4)))
+    bad[12] ^= 0xFF  # payload corrupted: CRC fails
+    assert ground.decode_packet(bytes(bad)) is None

@@ -176,8 +176,19 @@ def test_signing_vehicle_rejects_unsigned_accepts_signed(tmp_path: Path) -> None
             assert "no answer to MISSION_COUNT" in unsigned[d].reason
             assert fleet.vehicle(d).mission() == ()
         assert fleet.vehicle(1).rejected_unsigned > 0
-        wrong = by_id(run(folder, fleet_yaml, only="1", signing_key=bytes(32), policy=quick))
-        assert wrong[1].failure == "timeout" and fleet.vehicle(1).mission() == ()
+        wrong = by_id(
+            run(
+                folder,
+                fleet_yaml,
+                "1",
+                signing_key=bytes(32),
+                policy=quick,
+                heartbeat_timeout_s=2.0,
+            )
+        )
+        # its signed heartbeats do not verify with our key: we do not trust it as that vehicle
+        assert wrong[1].failure == "no_heartbeat" and "another key" in wrong[1].reason
+        assert fleet.vehicle(1).mission() == ()
         signed = by_id(run(folder, fleet_yaml, signing_key=key))
         assert signed[1].verified and signed[2].verified
         assert holds(fleet.vehicle(2), prepare_upload(folder, fleet_yaml, "2").jobs[0].items)

@@ -185,6 +185,7 @@ class Vehicle:
         self._last_seq: dict[int, int] = {}  # per source component
         self.rx_packets = 0
         self.rx_lost = 0  # packets missing from the vehicle's sequence numbers
+        self.bad_signatures = 0  # signed packets our key does not verify (or corrupted)
 
     def link_loss(self) -> float:
         """The fraction of this vehicle's packets that did not reach us (0 until we have a
@@ -692,7 +693,12 @@ class NetworkLink(asyncio.DatagramProtocol):
             if v is None:
                 self.stray += 1
             elif msgid in self.decoded_ids:
-                self._decode(bytes(view[i : i + size]), addr)
+                msg = self.codec.decode_packet(data[i : i + size])
+                if msg is not None:
+                    v.address = addr
+                    v.on_message(msg, msg.get_type())
+                elif magic == 0xFD and data[i + 2] & 0x01:
+                    v.bad_signatures += 1  # forged, signed with another key, or corrupted
             else:
                 self.skipped += 1
                 v.address = addr

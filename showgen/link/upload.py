@@ -129,7 +129,15 @@ async def _run_drone(
         await asyncio.wait_for(vehicle.heard.wait(), max(0.0, heartbeat_deadline - loop.time()))
     except TimeoutError:
         res.failure = "no_heartbeat"
-        res.reason = f"no HEARTBEAT from network {job.network} sysid {job.sysid} within {heartbeat_timeout_s:g} s"
+        res.reason = (
+            f"no HEARTBEAT from network {job.network} sysid {job.sysid} "
+            f"within {heartbeat_timeout_s:g} s"
+        )
+        if vehicle.bad_signatures:
+            res.reason += (
+                f" ({vehicle.bad_signatures} of its packets are signed with another key than "
+                "--signing-key, or corrupted)"
+            )
         return res
     if vehicle.armed and not force_armed:
         res.failure = "armed"

@@ -8,6 +8,7 @@ from __future__ import annotations
 
 import math
 import os
+import struct
 import time
 from pathlib import Path
 from typing import Any
@@ -90,15 +91,17 @@ class Codec:
         # not stop the uploads of the other vehicles on the socket.
         self.mav.robust_parsing = True
         self.signed = signing_key is not None
+        self._packet_signed = False  # the packet being decoded carries a signature
         if signing_key is not None:
             s = self.mav.signing
             s.secret_key = signing_key
             s.link_id = link_id
             s.sign_outgoing = True
             s.timestamp = int((time.time() - _SIGNING_EPOCH_UNIX_S) * 100_000)
-            # Vehicles answer signed or not; what we send is what a vehicle checks. Our
-            # verdict rests on the read-back, so an unsigned reply is still accepted.
-            s.allow_unsigned_callback = lambda _mav, _msgid: True
+            # Vehicles answer signed or not; what we send is what a vehicle checks, and our
+            # verdict rests on the read-back, so an unsigned reply is accepted. A *badly*
+            # signed one is not (pymavlink asks this callback for both: we tell them apart).
+            s.allow_unsigned_callback = lambda _mav, _msgid: not self._packet_signed
 
     def encode(self, msg: Any) -> bytes:
         """Pack (and sign) one message, advancing the packet sequence number."""
@@ -107,6 +110,7 @@ class Codec:
 
     def decode(self, data: bytes) -> list[Any]:
         """Every valid message in one datagram (bad bytes and bad signatures dropped)."""
+        self._packet_signed = True  # unknown framing: accept only good signatures (if keyed)
         try:
             msgs = self.mav.parse_buffer(data)
         except mavlink.MAVError:
@@ -117,6 +121,19 @@ class Codec:
         if not msgs:
             return []
         return [m for m in msgs if m.get_type() != "BAD_DATA"]
+
+    def decode_packet(self, packet: bytes) -> Any | None:
+        """One whole packet already framed by the caller (CRC and signature checked), or None.
+
+        Skips pymavlink's byte-stream parser, which costs as much again as the decoding."""
+        self._packet_signed = packet[0] == 0xFD and bool(packet[2] & 0x01)
+        try:
+            msg = self.mav.decode(bytearray(packet))
+        except (mavlink.MAVError, struct.error, IndexError):
+            return None
+        if msg is None or msg.get_type() == "BAD_DATA":
+            return None
+        return msg
 
 
 def item_to_message(item: MissionItem, target_system: int, target_component: int) -> Any:
