@@ -84,3 +84,45 @@ def test_bad_input_is_a_clear_error() -> None:
         assign(np.zeros((3, 3)), np.zeros((3, 3)), "fastest")
     with pytest.raises(ShowgenError, match="finite"):
         assign(np.full((2, 3), np.nan), np.zeros((2, 3)))
+
+
+def jittered_grid_plane(n: int, rng: np.random.Generator) -> np.ndarray:
+    side = int(np.ceil(np.sqrt(n)))
+    gx, gz = np.meshgrid(np.arange(side, dtype=float), np.arange(side, dtype=float))
+    pts = np.c_[gx.ravel(), np.zeros(side * side), gz.ravel() + 60.0][:n]
+    return pts + rng.uniform(-0.3, 0.3, (n, 3)) * [1, 0, 1]
+
+
+def disk_in_plane(n: int, rng: np.random.Generator) -> np.ndarray:
+    r = np.sqrt(rng.random(n)) * np.sqrt(n) / 2
+    th = rng.random(n) * 2 * np.pi
+    return np.c_[r * np.cos(th) + 10, np.zeros(n), 80 + r * np.sin(th)]
+
+
+@pytest.mark.parametrize(
+    "case", ["plane_to_disk_odd", "random_3d", "grid_to_same_grid", "integer_grids", "lines"]
+)
+def test_multiscale_equals_dense(case: str) -> None:
+    rng = np.random.default_rng(11)
+    if case == "plane_to_disk_odd":  # 2-D shared coordinates, odd N (a triplet group)
+        start, goal = jittered_grid_plane(1501, rng), disk_in_plane(1501, rng)
+    elif case == "random_3d":
+        start, goal = rng.uniform(0, 100, (1200, 3)), rng.normal(50, 30, (1200, 3))
+    elif case == "grid_to_same_grid":  # identical sets: cost 0, massive ties
+        start = launch_grid(30, 40)
+        goal = start[rng.permutation(len(start))] + [0.0, 0.0, 0.0]
+    elif case == "integer_grids":  # duplicated costs everywhere
+        start = launch_grid(30, 40, 1.0)
+        goal = launch_grid(40, 30, 1.0) + [3.0, -2.0, 10.0]
+        goal[:, 2] += (np.arange(len(goal)) % 3) * 1.0
+    else:  # collinear: both sets on lines (shared axis = 1-D, the sort path)
+        t = np.sort(rng.random(1000))
+        start = np.c_[t * 100, t * 50, np.zeros(1000)]
+        goal = np.c_[rng.random(1000) * 80, np.zeros(1000), np.full(1000, 100.0)]
+    res = assign(start, goal, "squared")
+    assert is_permutation(res.assignment)
+    assert res.certificate["optimal"], res.certificate
+    ref = dense_optimum(start, goal, "squared")
+    assert res.cost == pytest.approx(ref, rel=1e-10, abs=1e-8)
+    if case in ("plane_to_disk_odd", "random_3d", "integer_grids"):
+        assert res.method.startswith("multiscale")

@@ -14,13 +14,15 @@ import numpy as np
 from scipy.spatial.distance import cdist
 
 from showgen.assign.bottleneck import dense_bottleneck
-from showgen.assign.certificate import check_certificate, pair_costs
+from showgen.assign.certificate import certify, check_certificate, pair_costs
 from showgen.assign.dense import solve_dense
+from showgen.assign.multiscale import SparseSquared
 from showgen.assign.structure import sort_assignment, squared_frame
 from showgen.errors import ShowgenError
 
 OBJECTIVES = ("squared", "distance", "bottleneck")
-DENSE_MAX = 700  # below this many drones a dense solve is as fast as anything
+DENSE_MAX = 700  # up to this many drones a dense solve is as fast as anything
+MAX_PRICING_ROUNDS = 20
 
 
 @dataclass(frozen=True)
@@ -69,36 +71,55 @@ def _validate(start: np.ndarray, goal: np.ndarray, objective: str) -> tuple[np.n
 
 def _solve_squared(
     start: np.ndarray, goal: np.ndarray
-) -> tuple[np.ndarray, np.ndarray, np.ndarray, str]:
-    """Exact squared-cost assignment with duals in m^2, by the cheapest exact structure."""
-    frame = squared_frame(start, goal)
+) -> tuple[np.ndarray, np.ndarray, np.ndarray, str, dict]:
+    """Exact squared-cost assignment with duals in m^2, by the cheapest exact structure.
+
+    Returns (assignment, u, v, method, certificate); the certificate is checked over all
+    pairs in the original coordinates, whatever the method.
+    """
     n = len(start)
+    frame = squared_frame(start, goal)
     if frame.rank == 0:
-        # one set is a single point: every assignment costs the same
-        return (
-            np.arange(n),
-            frame.a,
-            frame.b,
-            "any (one point set has no extent: all assignments cost the same)",
-        )
+        a, u, v = np.arange(n), frame.a, frame.b
+        method = "any: one point set has no extent, every assignment costs the same (exact)"
+        return a, u, v, method, check_certificate(start, goal, a, u, v, "squared")
     if frame.rank == 1:
         a, uh, vh = sort_assignment(frame.p[:, 0], frame.q[:, 0])
         u, v = frame.original_duals(uh, vh)
-        return (
-            a,
-            u,
-            v,
-            "sort (exact: the sets share one axis, 1-D sorted order is optimal, closed-form dual)",
-        )
-    c = cdist(frame.p, frame.q, "sqeuclidean")
-    a, uh, vh = solve_dense(c)
-    u, v = frame.original_duals(uh, vh)
-    return (
-        a,
-        u,
-        v,
-        f"dense scipy linear_sum_assignment (exact) in {frame.rank}-D shared coordinates",
-    )
+        cert = check_certificate(start, goal, a, u, v, "squared")
+        if cert["optimal"]:
+            method = (
+                "sort (exact: the two sets share one axis, so sorted order along it is optimal; "
+                "closed-form dual)"
+            )
+            return a, u, v, method, cert
+        frame = squared_frame(start, goal, reduce=False)  # the reduction dropped too much
+    for attempt in range(2):
+        if n <= DENSE_MAX:
+            a, uh, vh = solve_dense(cdist(frame.p, frame.q, "sqeuclidean"))
+            u, v = frame.original_duals(uh, vh)
+            cert, _ = certify(start, goal, a, u, v, "squared")
+            method = (
+                f"dense scipy linear_sum_assignment (exact) in {frame.rank}-D shared coordinates"
+            )
+        else:
+            solver = SparseSquared(frame.p, frame.q)
+            for _ in range(MAX_PRICING_ROUNDS):
+                u, v = frame.original_duals(solver.u, solver.v)
+                cert, violated = certify(start, goal, solver.x, u, v, "squared")
+                if cert["optimal"] or len(violated) == 0:
+                    break
+                solver.add_starts(violated)
+            a = solver.x
+            cert = {**cert, "rounds": solver.rounds + 1, "levels": solver.levels}
+            method = (
+                f"multiscale sparse lap.lapmod in {frame.rank}-D shared coordinates, "
+                f"certified over all pairs (exact), {solver.rounds + 1} pricing round(s)"
+            )
+        if cert["optimal"] or attempt == 1:
+            return a, u, v, method, cert
+        frame = squared_frame(start, goal, reduce=False)
+    raise AssertionError("unreachable")
 
 
 def assign(start: np.ndarray, goal: np.ndarray, objective: str = "squared") -> Assignment:
@@ -127,8 +148,7 @@ def assign(start: np.ndarray, goal: np.ndarray, objective: str = "squared") -> A
         )
     extra: dict = {}
     if objective == "squared":
-        a, u, v, method = _solve_squared(s, g)
-        cert = check_certificate(s, g, a, u, v, "squared")
+        a, u, v, method, cert = _solve_squared(s, g)
     elif objective == "distance":
         d = cdist(s, g)
         a, u, v = solve_dense(d)

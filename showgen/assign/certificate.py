@@ -9,12 +9,14 @@ yields a proven lower bound sum u + sum v - N * max_violation, and so a proven g
 from __future__ import annotations
 
 import math
+from concurrent.futures import ThreadPoolExecutor
 
 import numpy as np
 from scipy.spatial.distance import cdist
 
 CHUNK_ENTRIES = 4_000_000  # reduced costs held at once while checking (32 MB)
 REL_TOL = 1e-9  # per-pair tolerance, relative to the cost scale of the instance
+WORKERS = 2  # threads for the chunks (the machine has 2 cores)
 
 
 def pair_costs(start: np.ndarray, goal: np.ndarray, objective: str) -> np.ndarray:
@@ -31,32 +33,26 @@ def _row_minima(
     objective: str,
     max_pair_m: float | None,
 ) -> tuple[np.ndarray, float]:
-    """min_j (c_ij - u_i - v_j) for every row, in chunks; and the rounding scale of c."""
+    """min_j (c_ij - u_i - v_j) for every row, in chunks; and the cost scale of the instance."""
     n = len(start)
     centre = np.vstack([start, goal]).mean(axis=0)  # a common shift leaves c unchanged
     p, q = start - centre, goal - centre
-    pp, qq = np.einsum("ij,ij->i", p, p), np.einsum("ij,ij->i", q, q)
     rows = max(1, CHUNK_ENTRIES // max(n, 1))
     out = np.empty(n)
-    if objective == "squared" and max_pair_m is None:
-        # r_ij = (|p_i|^2 - u_i) + (|q_j|^2 - v_j) - 2 p_i.q_j as one matrix product
-        left = np.hstack([-2.0 * p, (pp - u)[:, None], np.ones((n, 1))])
-        right = np.hstack([q, np.ones((n, 1)), (qq - v)[:, None]])
-        for s in range(0, n, rows):
-            out[s : s + rows] = (left[s : s + rows] @ right.T).min(axis=1)
-        scale = float(max(pp.max(), qq.max(), np.abs(u).max(), np.abs(v).max(), 1e-300))
-        return out, scale
     metric = "sqeuclidean" if objective == "squared" else "euclidean"
-    for s in range(0, n, rows):
-        c = cdist(p[s : s + rows], q, metric)
+
+    def chunk(s: int) -> None:
+        c = cdist(p[s : s + rows], q, metric)  # direct differences: no cancellation
         if max_pair_m is not None:
-            d = c if objective != "squared" else np.sqrt(c)
+            d = np.sqrt(c) if objective == "squared" else c
             c[d > max_pair_m] = np.inf
-        c -= u[s : s + rows, None]
         c -= v[None, :]
-        out[s : s + rows] = c.min(axis=1)
-    reach = float(max(pp.max(), qq.max()))
-    scale = reach if objective == "squared" else math.sqrt(reach)
+        out[s : s + rows] = c.min(axis=1) - u[s : s + rows]
+
+    with ThreadPoolExecutor(WORKERS) as pool:  # cdist releases the GIL
+        list(pool.map(chunk, range(0, n, rows)))
+    reach = float(max(np.einsum("ij,ij->i", p, p).max(), np.einsum("ij,ij->i", q, q).max()))
+    scale = 4.0 * reach if objective == "squared" else 2.0 * math.sqrt(reach)
     scale = max(scale, float(np.abs(u).max()), float(np.abs(v).max()), 1e-300)
     return out, scale
 
@@ -77,6 +73,19 @@ def check_certificate(
     The returned dict: checked, pairs_checked, max_violation, max_slack (on chosen pairs),
     lower_bound, cost, gap_bound (cost - lower_bound, proven), tolerance, optimal.
     """
+    return certify(start, goal, assignment, u, v, objective, max_pair_m)[0]
+
+
+def certify(
+    start: np.ndarray,
+    goal: np.ndarray,
+    assignment: np.ndarray,
+    u: np.ndarray,
+    v: np.ndarray,
+    objective: str,
+    max_pair_m: float | None = None,
+) -> tuple[dict, np.ndarray]:
+    """``check_certificate``'s dict, and the starts i with some u_i + v_j > c_ij + tolerance."""
     n = len(start)
     u = np.asarray(u, dtype=float)
     v = np.asarray(v, dtype=float)
@@ -93,14 +102,14 @@ def check_certificate(
             "gap_bound": 0.0,
             "tolerance": 0.0,
             "optimal": True,
-        }
+        }, np.zeros(0, dtype=np.int64)
     minima, scale = _row_minima(start, goal, u, v, objective, max_pair_m)
     tol = REL_TOL * scale
     max_violation = max(0.0, -float(minima.min()))
     max_slack = float(np.abs(u + v[assignment] - chosen).max())
     lower_bound = math.fsum(u) + math.fsum(v) - n * max_violation
     gap = cost - lower_bound
-    return {
+    cert = {
         "checked": True,
         "pairs_checked": n * n,
         "max_violation": max_violation,
@@ -111,3 +120,4 @@ def check_certificate(
         "tolerance": tol,
         "optimal": bool(max_violation <= tol and gap <= n * tol),
     }
+    return cert, np.nonzero(minima < -tol)[0]

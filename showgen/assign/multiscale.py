@@ -1,0 +1,276 @@
+"""Exact squared-cost assignment at scale: multiscale duals, sparse solve, pricing loop.
+
+The instance is the normalised one of ``structure.squared_frame``: c_ij = |p_i - q_j|^2.
+
+1. Coarsen each set by averaging consecutive pairs along its Morton (Z-order) curve,
+   solve the half-size problem the same way (dense below ``DENSE_MAX``), and spread its
+   duals down: goal j, in the coarse goal J matched to the coarse start I, starts from
+   v_j = |P_I - q_j|^2 - U_I (first order in q_j - Q_J).
+2. u_i = min_j c_ij - v_j over all goals makes (u, v) feasible for every pair. Candidate
+   pairs are the ``K_CANDIDATES`` lowest reduced costs of each start and of each goal
+   — found exactly by a KD-tree on the goals lifted by one coordinate, sqrt(M - v_j), since
+   |(p, 0) - (q, sqrt(M - v))|^2 = c(p, q) - v + M — plus every pair between matched
+   coarse groups, which holds a perfect matching by construction.
+3. Check a perfect matching exists (Hopcroft–Karp), solve the sparse problem on the
+   reduced costs with ``lap.lapmod``, recover its duals by Bellman–Ford (``duals``).
+4. Price every pair with the same lifted KD-tree: starts and goals whose duals are violated
+   bring their best pairs in; solve again until no pair is violated. The result is exact:
+   its duals are feasible for all N^2 pairs.
+"""
+
+from __future__ import annotations
+
+import time
+
+import numpy as np
+from lap import lapmod
+from scipy.spatial import cKDTree
+from scipy.spatial.distance import cdist
+
+from showgen.assign.dense import solve_dense
+from showgen.assign.duals import matching_duals
+
+DENSE_MAX = 32  # levels at most this size are solved dense
+K_CANDIDATES = 12  # lowest reduced costs kept per start and per goal
+PRICE_TOL = 1e-12  # violations below this (normalised units, costs ~1) are rounding
+WORKERS = 2  # KD-tree query threads (the machine has 2 cores)
+
+
+class SparseSolveError(RuntimeError):
+    """The sparse pricing loop did not converge (a bug, or a pathological instance)."""
+
+
+def _spread_bits(x: np.ndarray, dims: int) -> np.ndarray:
+    x = x.astype(np.uint64)
+    if dims == 2:
+        x &= np.uint64(0xFFFFFFFF)
+        for shift, mask in (
+            (16, 0x0000FFFF0000FFFF),
+            (8, 0x00FF00FF00FF00FF),
+            (4, 0x0F0F0F0F0F0F0F0F),
+            (2, 0x3333333333333333),
+            (1, 0x5555555555555555),
+        ):
+            x = (x | (x << np.uint64(shift))) & np.uint64(mask)
+        return x
+    x &= np.uint64(0x1FFFFF)
+    for shift, mask in (
+        (32, 0x1F00000000FFFF),
+        (16, 0x1F0000FF0000FF),
+        (8, 0x100F00F00F00F00F),
+        (4, 0x10C30C30C30C30C3),
+        (2, 0x1249249249249249),
+    ):
+        x = (x | (x << np.uint64(shift))) & np.uint64(mask)
+    return x
+
+
+def morton_order(x: np.ndarray) -> np.ndarray:
+    """Indices of the points (n, d), d <= 3, in Z-order of their bounding box."""
+    d = x.shape[1]
+    bits = {1: 62, 2: 31, 3: 21}[d]
+    lo, hi = x.min(axis=0), x.max(axis=0)
+    span = np.where(hi > lo, hi - lo, 1.0)
+    cells = np.floor((x - lo) / span * ((1 << bits) - 1)).astype(np.uint64)
+    if d == 1:
+        key = cells[:, 0]
+    else:
+        dims = 2 if d == 2 else 3
+        key = np.zeros(len(x), dtype=np.uint64)
+        for k in range(d):
+            key |= _spread_bits(cells[:, k], dims) << np.uint64(k)
+    return np.argsort(key, kind="stable")
+
+
+def coarsen(x: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Groups of 2 (one of 3 when n is odd) consecutive along the Morton curve.
+
+    Returns (members (m, 3) int, -1 padded; means (m, d)).
+    """
+    n = len(x)
+    order = morton_order(x)
+    m = n // 2
+    members = np.full((m, 3), -1, dtype=np.int64)
+    members[:, :2] = order[: 2 * m].reshape(m, 2)
+    if n % 2:
+        members[-1, 2] = order[-1]
+    sizes = (members >= 0).sum(axis=1)
+    safe = np.where(members >= 0, members, 0)
+    means = (x[safe] * (members >= 0)[:, :, None]).sum(axis=1) / sizes[:, None]
+    return members, means
+
+
+def _quadratic_fit(x: np.ndarray, f: np.ndarray) -> tuple[np.ndarray, np.ndarray, float]:
+    """Least-squares f(x) ~ x^T A x + a.x + b, with I - A kept positive definite."""
+    n, d = x.shape
+    iu = np.triu_indices(d)
+    feats = np.hstack([x[:, iu[0]] * x[:, iu[1]], x, np.ones((n, 1))])
+    coef, *_ = np.linalg.lstsq(feats, f, rcond=None)
+    quad = np.zeros((d, d))
+    quad[iu] = coef[: len(iu[0])]
+    quad = (quad + quad.T) / 2.0  # off-diagonal terms were fitted once, shared by (k, l), (l, k)
+    lam, vec = np.linalg.eigh(np.eye(d) - quad)
+    lam = np.maximum(lam, 0.05)  # keep the transformed cost a true squared distance
+    quad = np.eye(d) - (vec * lam) @ vec.T
+    return quad, coef[len(iu[0]) : len(iu[0]) + d], float(coef[-1])
+
+
+def _lifted_best(
+    points: np.ndarray, others: np.ndarray, dual: np.ndarray, k: int
+) -> tuple[np.ndarray, np.ndarray]:
+    """For each point p: the k others o with the lowest |p - o|^2 - dual_o, and those values.
+
+    Exact: with dual = o^T A o + a.o + b + r(o) (a quadratic fit, I - A = V diag(l) V^T
+    positive definite) |p - o|^2 - dual = |o' - p'|^2 - r(o) + (a term of p alone), where
+    o' = sqrt(l) V^T o and p' = V^T (p + a/2) / sqrt(l); lifting o' by sqrt(max r - r(o))
+    makes that a Euclidean nearest-neighbour query. The fit only keeps the KD-tree's
+    queries local; the values returned are computed directly.
+    """
+    quad, lin, const = _quadratic_fit(others, dual)
+    lam, vec = np.linalg.eigh(np.eye(others.shape[1]) - quad)
+    root = np.sqrt(lam)
+    resid = dual - (np.einsum("ij,jk,ik->i", others, quad, others) + others @ lin + const)
+    top = float(resid.max())
+    o_t = np.hstack([(others @ vec) * root, np.sqrt(np.maximum(top - resid, 0.0))[:, None]])
+    p_t = np.hstack([((points + lin / 2.0) @ vec) / root, np.zeros((len(points), 1))])
+    k = min(k, len(others))
+    _, idx = cKDTree(o_t).query(p_t, k=k, workers=WORKERS)
+    idx = idx.reshape(len(points), k).astype(np.int64)
+    diff = points[:, None, :] - others[idx]
+    vals = np.einsum("ijk,ijk->ij", diff, diff) - dual[idx]
+    order = np.argsort(vals, axis=1, kind="stable")
+    return np.take_along_axis(idx, order, axis=1), np.take_along_axis(vals, order, axis=1)
+
+
+def _edge_costs(p: np.ndarray, q: np.ndarray, rows: np.ndarray, cols: np.ndarray) -> np.ndarray:
+    d = p[rows] - q[cols]
+    return np.einsum("ij,ij->i", d, d)
+
+
+def _block_edges(
+    members_p: np.ndarray, members_q: np.ndarray, coarse_match: np.ndarray
+) -> tuple[np.ndarray, np.ndarray]:
+    """Every pair between matched coarse groups (+ the two triplets): holds a perfect matching."""
+    mq = members_q[coarse_match]
+    rows = np.repeat(members_p, 3, axis=1).ravel()
+    cols = np.tile(mq, (1, 3)).ravel()
+    if members_p[-1, 2] >= 0:  # odd n: join the two triplets
+        rows = np.concatenate([rows, np.repeat(members_p[-1], 3)])
+        cols = np.concatenate([cols, np.tile(members_q[-1], 3)])
+    ok = (rows >= 0) & (cols >= 0)
+    return rows[ok], cols[ok]
+
+
+def _block_matching(
+    members_p: np.ndarray, members_q: np.ndarray, coarse_match: np.ndarray
+) -> np.ndarray:
+    """A perfect matching inside ``_block_edges``: the proof that the candidate graph has one."""
+    n = int((members_p >= 0).sum())
+    x = np.full(n, -1, dtype=np.int64)
+    mq = members_q[coarse_match]
+    both = (members_p >= 0) & (mq >= 0)
+    x[members_p[both]] = mq[both]
+    spare_p = members_p[(members_p >= 0) & (mq < 0)]  # a triplet start matched to a pair
+    spare_q = mq[(mq >= 0) & (members_p < 0)]  # a triplet goal matched to a pair
+    x[spare_p] = spare_q  # both are members of the two triplets, joined in _block_edges
+    return x
+
+
+class SparseSquared:
+    """Exact min sum |p_i - q_x[i]|^2 for normalised (n, d) point sets, d in (2, 3).
+
+    Built by the multiscale scheme of this module; ``x``, ``u``, ``v`` hold the optimal
+    assignment on the candidate graph and its duals. ``violated(...)`` rows can be fed
+    back with ``add_starts`` until a certificate over all pairs holds.
+    """
+
+    def __init__(self, p: np.ndarray, q: np.ndarray) -> None:
+        self.p = np.ascontiguousarray(p, dtype=float)
+        self.q = np.ascontiguousarray(q, dtype=float)
+        self.n = len(p)
+        self.levels: list[dict] = []
+        self.rounds = 0
+        self.x, self.u, self.v, self.keys = self._level(self.p, self.q)
+
+    def _level(
+        self, p: np.ndarray, q: np.ndarray
+    ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+        n = len(p)
+        if n <= DENSE_MAX:
+            x, u, v = solve_dense(cdist(p, q, "sqeuclidean"))
+            self.levels.append({"n": n, "method": "dense"})
+            return x, u, v, np.arange(n) * n + x
+        members_p, coarse_p = coarsen(p)
+        members_q, coarse_q = coarsen(q)
+        c_match, c_u, _, _ = self._level(coarse_p, coarse_q)
+        t0 = time.perf_counter()
+        # spread: v_j = min_I |P_I - q_j|^2 - U_I, the c-transform of the coarse start duals
+        # at the fine goals (exact at the coarse goals); then u = its c-transform, v again
+        v = _lifted_best(q, coarse_p, c_u, 1)[1][:, 0]
+        k = K_CANDIDATES
+        row_idx, row_val = _lifted_best(p, q, v, k)
+        u = row_val[:, 0].copy()
+        col_idx, col_val = _lifted_best(q, p, u, k)
+        v = col_val[:, 0].copy()
+        br, bc = _block_edges(members_p, members_q, c_match)
+        arange = np.arange(n)
+        keys = np.unique(
+            np.concatenate(
+                [
+                    br * n + bc,
+                    np.repeat(arange, k) * n + row_idx.ravel(),
+                    col_idx.ravel() * n + np.repeat(arange, k),
+                ]
+            )
+        )
+        proof = _block_matching(members_p, members_q, c_match)
+        if not _contains(keys, arange * n + proof):
+            raise SparseSolveError("candidate graph lost its perfect matching")
+        t1 = time.perf_counter()
+        x, u, v = self._solve(p, q, keys, u, v)
+        self.levels.append(
+            {
+                "n": n,
+                "edges": int(len(keys)),
+                "candidates_s": round(t1 - t0, 4),
+                "solve_s": round(time.perf_counter() - t1, 4),
+            }
+        )
+        return x, u, v, keys
+
+    def _solve(
+        self, p: np.ndarray, q: np.ndarray, keys: np.ndarray, u: np.ndarray, v: np.ndarray
+    ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """Optimum on the graph ``keys`` (i * n + j), from duals (u, v) feasible on it."""
+        n = len(p)
+        rows, cols = np.divmod(keys, n)
+        reduced = np.maximum(_edge_costs(p, q, rows, cols) - u[rows] - v[cols], 0.0)
+        indptr = np.searchsorted(rows, np.arange(n + 1))
+        x, _ = lapmod(n, reduced, indptr, cols, return_cost=False)
+        x = np.asarray(x, dtype=np.int64)
+        if not _contains(keys, np.arange(n) * n + x):
+            raise SparseSolveError("lapmod returned a pair outside the candidate graph")
+        du, dv, _ = matching_duals(rows, cols, reduced, x, eps=PRICE_TOL * 1e-3)
+        return x, u + du, v + dv
+
+    def add_starts(self, starts: np.ndarray, k: int = K_CANDIDATES) -> None:
+        """Bring in the k best goals (lowest c_ij - v_j, over all goals) of ``starts``; re-solve."""
+        starts = np.asarray(starts, dtype=np.int64)
+        n = self.n
+        c = cdist(self.p[starts], self.q, "sqeuclidean") - self.v[None, :]
+        k = min(k, n)
+        best = np.argpartition(c, k - 1, axis=1)[:, :k]
+        self.keys = np.union1d(self.keys, (np.repeat(starts, k) * n + best.ravel()))
+        # duals feasible on the grown graph: u_i = min over the row's edges of c_ij - v_j
+        rows, cols = np.divmod(self.keys, n)
+        slack = _edge_costs(self.p, self.q, rows, cols) - self.v[cols]
+        u = np.full(n, np.inf)
+        np.minimum.at(u, rows, slack)
+        self.x, self.u, self.v = self._solve(self.p, self.q, self.keys, u, self.v)
+        self.rounds += 1
+
+
+def _contains(sorted_keys: np.ndarray, keys: np.ndarray) -> bool:
+    pos = np.searchsorted(sorted_keys, keys)
+    pos = np.minimum(pos, len(sorted_keys) - 1)
+    return bool((sorted_keys[pos] == keys).all())
