@@ -180,13 +180,13 @@ def test_ctrl_c_ends_the_fleet(flown, tmp_path):
 
 
 def test_clock_plan_keeps_telemetry_in_budget():
-    from showgen.rehearse.run import MAX_INTERVAL_S, POSITIONS_PER_WALL_S, clock_plan
+    from showgen.rehearse.run import MAX_INTERVAL_S, clock_plan, positions_budget
 
     for n in (20, 100, 900, 5000):
         speed, interval = clock_plan(n)
         assert 1.0 <= speed <= 20.0 and 0.5 <= interval <= 1.0
         # positions a wall second the fleet is asked for: within the measured budget
-        assert n * speed / interval <= max(POSITIONS_PER_WALL_S, n / interval) + 1e-6
+        assert n * speed / interval <= max(positions_budget(n), n / interval) + 1e-6
     assert clock_plan(20) == (20.0, 0.5)  # a small fleet flies at the fastest clock
     # an asked-for speed thins the positions out instead of flooding the socket
     speed, interval = clock_plan(900, speed=10.0)

@@ -107,7 +107,7 @@ def rehearsal_figure(plan: Trajectories, tracks: list[FlownTrack], report: dict[
 
     fig.suptitle(
         f"{report['show']} rehearsal: {report['verdict'].upper()} "
-        f"({report['plan']['drones']} drones at {report['clock']['speed']:g}x, "
+        f"({report['plan']['drones']} drones at {report['clock']['speed']:.3g}x, "
         f"loss {report['faults']['loss']:g})"
     )
     fig.tight_layout()

@@ -48,6 +48,7 @@ class Telemetry:
     # SYSTEM_TIME pairs (time_unix_usec, time_boot_ms): they put the samples on the show clock
     sync: list[tuple[int, int]] = field(default_factory=list)
     armed_seen: bool = False  # a heartbeat said armed at some point
+    flew: bool = False  # a position more than 1 m above home at some point
     mission_seq: int = -1  # MISSION_CURRENT.seq
     mission_total: int = -1  # MISSION_CURRENT.total (the last seq)
     reached: set[int] = field(default_factory=set)  # MISSION_ITEM_REACHED seqs
@@ -76,6 +77,8 @@ class FlightVehicle(LinkVehicle):
             tel.lon_e7.append(msg.lon)
             tel.alt_mm.append(msg.alt)
             tel.rel_alt_mm.append(msg.relative_alt)
+            if msg.relative_alt > 1000:
+                tel.flew = True
         elif mtype == "SYSTEM_TIME":
             if msg.time_unix_usec > 0:
                 tel.sync.append((msg.time_unix_usec, msg.time_boot_ms))
@@ -101,11 +104,15 @@ class FlightVehicle(LinkVehicle):
 
     @property
     def mission_done(self) -> bool:
-        """The last item was reached (or MISSION_CURRENT sits on it) and the motors are off."""
+        """Flown and landed: armed once, disarmed now, and at the end of its mission (the
+        last item reached, MISSION_CURRENT on it) or back on the ground after flying."""
         tel = self.tel
+        if not tel.armed_seen or self.armed:
+            return False
         last = tel.mission_total
         at_end = last > 0 and (last in tel.reached or tel.mission_seq >= last)
-        return tel.armed_seen and not self.armed and at_end
+        on_ground = tel.flew and tel.rel_alt_mm[-1] < 300
+        return at_end or on_ground
 
     async def command(
         self,
@@ -219,11 +226,11 @@ async def start_show(v: FlightVehicle) -> tuple[bool, str]:
 
 async def request_streams(v: FlightVehicle, position_hz: float) -> tuple[bool, str]:
     """Ask for what the rehearsal reads (SET_MESSAGE_INTERVAL, wall-clock rates as on an
-    autopilot): positions at ``position_hz``, SYSTEM_TIME and MISSION_CURRENT every 2 s."""
+    autopilot): positions at ``position_hz``, SYSTEM_TIME and MISSION_CURRENT every 5 s."""
     for msgid, hz in (
         (mavlink.MAVLINK_MSG_ID_GLOBAL_POSITION_INT, position_hz),
-        (mavlink.MAVLINK_MSG_ID_SYSTEM_TIME, 0.5),
-        (mavlink.MAVLINK_MSG_ID_MISSION_CURRENT, 0.5),
+        (mavlink.MAVLINK_MSG_ID_SYSTEM_TIME, 0.2),
+        (mavlink.MAVLINK_MSG_ID_MISSION_CURRENT, 0.2),
     ):
         ok, why = await v.command(mavlink.MAV_CMD_SET_MESSAGE_INTERVAL, (msgid, 1e6 / hz))
         if not ok:

@@ -37,10 +37,12 @@ EXIT_OK = 0
 EXIT_FAILED = 1  # the rehearsal ran and the flown show broke a limit (cli.EXIT_FAILED)
 TELEMETRY_INTERVAL_S = 0.5  # simulated seconds between two positions of one drone, at best
 MAX_INTERVAL_S = 2.0  # the sparsest telemetry a rehearsal accepts
-# Positions a second of wall time the two processes (fleet and ground) deliver on this
-# machine (2 cores, shared): measured by benchmarks/rehearse.py. The default clock speed is
-# the fastest at which every drone still reports often enough within this budget.
-POSITIONS_PER_WALL_S = 3000.0
+# Datagrams a second of wall time the two processes (fleet and ground) deliver on this
+# machine (2 cores, shared with other work): measured by benchmarks/rehearse.py. Each drone
+# also sends a heartbeat a second and SYSTEM_TIME, MISSION_CURRENT every 5 s; what is left
+# is for positions. The default clock speed is the fastest that stays within it.
+DATAGRAMS_PER_WALL_S = 3500.0
+OTHER_DATAGRAMS_PER_DRONE_S = 1.4
 MAX_DEFAULT_SPEED = 20.0
 
 
@@ -74,10 +76,15 @@ class Plan:
     model: Trajectories | None = None
 
 
+def positions_budget(drones: int) -> float:
+    """Positions a wall second the whole fleet can send (at least one a drone)."""
+    return max(float(drones), DATAGRAMS_PER_WALL_S - OTHER_DATAGRAMS_PER_DRONE_S * drones)
+
+
 def default_speed(drones: int, interval_s: float = TELEMETRY_INTERVAL_S) -> float:
     """The fastest clock (1x..20x) at which every drone still reports a position every
-    ``interval_s`` simulated seconds within the measured budget of positions a second."""
-    return float(min(MAX_DEFAULT_SPEED, max(1.0, POSITIONS_PER_WALL_S * interval_s / drones)))
+    ``interval_s`` simulated seconds within the measured budget."""
+    return float(min(MAX_DEFAULT_SPEED, max(1.0, positions_budget(drones) * interval_s / drones)))
 
 
 def clock_plan(
@@ -93,7 +100,7 @@ def clock_plan(
             interval_s = TELEMETRY_INTERVAL_S if fine >= 5.0 else 1.0
         return default_speed(drones, interval_s), float(interval_s)
     if interval_s is None:
-        need = drones * speed / POSITIONS_PER_WALL_S
+        need = drones * speed / positions_budget(drones)
         interval_s = min(MAX_INTERVAL_S, max(TELEMETRY_INTERVAL_S, need))
     return float(speed), float(interval_s)
 
@@ -399,13 +406,14 @@ async def _fly(
         _say(
             opts.quiet,
             f"{sum(1 for _, ok, _ in started if ok)} drones armed in AUTO in "
-            f"{timings['start_s']:.1f} s; flying at {speed:g}x",
+            f"{timings['start_s']:.1f} s; flying at {speed:.3g}x",
         )
 
         # fly: until every started drone has landed and disarmed, or a bounded timeout
         t_end = float(plan.trajectories.t[-1])
         # landing may run late; and the disarm shows in a heartbeat, 1 Hz of wall time
-        grace = max(20.0, 0.15 * t_end, 4.0 * speed)
+        # (ArduCopter lands the last 10 m at LAND_SPEED, 0.5 m/s: 20 s)
+        grace = max(60.0, 0.25 * t_end, 4.0 * speed)
         flying = [ground.vehicles[d] for d, ok, _ in started if ok]
         t2 = time.monotonic()
         cpu_ground, cpu_fleet = time.process_time(), fleet_proc.cpu_s()
@@ -657,7 +665,7 @@ def summary_text(report: dict[str, Any], out: Path | None = None) -> str:
     c = f["clock"]
     lines = [
         f"{f['show']}: {f['plan']['drones']} drones, {f['plan']['duration_s']:.0f} s show flown on "
-        f"the fake fleet at {c['speed']:g}x (loss {f['faults']['loss']:g}, "
+        f"the fake fleet at {c['speed']:.3g}x (loss {f['faults']['loss']:g}, "
         f"{len(f['faults']['killed'])} killed, wind {f['faults']['wind_max_accel_ms2']:g} m/s²)",
     ]
 
