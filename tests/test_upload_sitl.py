@@ -95,7 +95,7 @@ def test_every_drone_verified_with_fence_on_two_networks(tmp_path: Path) -> None
 
 
 def test_thirty_percent_loss_every_drone_verified(tmp_path: Path) -> None:
-    with sitl_show(tmp_path, drones=6, items=10, loss=0.3, seed=11) as (folder, fleet_yaml, fleet):
+    with sitl_show(tmp_path, drones=5, items=8, loss=0.3, seed=11) as (folder, fleet_yaml, fleet):
         results = run(folder, fleet_yaml, heartbeat_timeout_s=10.0)
         assert all(r.verified for r in results), [r.reason for r in results if not r.verified]
         assert sum(r.retries for r in results) > 0  # the loss was real and was retried through

@@ -91,11 +91,13 @@ class RetryPolicy:
         tries = math.ceil(math.log(self.step_failure) / math.log(p_try))
         return max(self.retries, min(self.max_retries, tries - 1))
 
-    def item_wait_s(self, tries: int) -> float:
-        """Wait for an answer about one item after ``tries`` re-sends: the devguide's 250 ms,
-        doubled from the second re-send on (at most 2 s), so a fleet that is slow to answer
-        (loaded, or a stalled process) is not flooded with duplicates it cannot answer."""
-        return min(self.item_timeout_s * 2 ** max(0, tries - 1), max(2.0, self.item_timeout_s))
+    def item_wait_s(self, tries: int, loss: float = 0.0) -> float:
+        """Wait for an answer about one item after ``tries`` re-sends: the devguide's 250 ms;
+        past half the retries a lossy link needs, doubled each time (at most 2 s), so a fleet
+        that is slow to answer (loaded, a stalled process) is not flooded with duplicates."""
+        steady = max(1, self.retries_at(loss) // 2)
+        factor = 2 ** max(0, tries - steady)
+        return min(self.item_timeout_s * factor, max(2.0, self.item_timeout_s))
 
     def stall_s(self, loss: float = 0.0) -> float:
         """How long a transfer may go without progress before it is abandoned."""
@@ -300,8 +302,6 @@ class Vehicle:
         nacked = False  # the vehicle NACKed our re-send: it has the item, wait for its request
         strikes = 0  # MAV_MISSION_ERROR / CANCELLED NACKs since the last request
         first_nack = ""
-        sent_at = loop.time()  # when the message now awaiting an answer was first sent
-        resent = False  # ... and whether it was sent again since (no RTT sample then)
         stall_at = loop.time() + self.stall_s(policy)
 
         def fail(kind_: str, step: str, message: str, result: str | None = None) -> TransferFailed:
@@ -311,9 +311,8 @@ class Vehicle:
             return exc
 
         def resend() -> None:
-            nonlocal tries, resent
+            nonlocal tries
             tries += 1
-            resent = True
             self.stats.retries += 1
             if last_sent is None:
                 self.send(count_msg)
@@ -346,7 +345,9 @@ class Vehicle:
             # item and will ask for the next), wait the default timeout between re-sends.
             # Both stretch to the measured round trip when the link or the vehicles are slow.
             fast = last_sent is not None and not nacked and tries < self.retries(policy)
-            wait = self.link.timeout(policy.item_wait_s(tries) if fast else policy.timeout_s)
+            wait = self.link.timeout(
+                policy.item_wait_s(tries, self.link_loss()) if fast else policy.timeout_s
+            )
             msg = await inbox.get(min(wait, stall_at - now))
             if msg is None:
                 if loop.time() >= stall_at:
@@ -374,8 +375,6 @@ class Vehicle:
                 nacked = False
                 strikes = 0
                 if seq > highest:
-                    if not resent:
-                        self.link.rtt_sample(loop.time() - sent_at)
                     highest = seq
                     tries = 0
                     stall_at = loop.time() + self.stall_s(policy)
@@ -385,15 +384,12 @@ class Vehicle:
                     tries = 0
                 self.send(item_to_message(items[seq], ts, tc))
                 last_sent = seq
-                sent_at, resent = loop.time(), False
             elif mtype == "MISSION_ACK":
                 if msg.mission_type != mission_type:
                     continue
                 result = msg.type
                 if result == mavlink.MAV_MISSION_ACCEPTED:
                     if highest == count - 1 or count == 0:
-                        if not resent and last_sent is not None:
-                            self.link.rtt_sample(loop.time() - sent_at)
                         return
                     if last_sent is None:
                         continue  # an ACK from an earlier transfer
@@ -550,7 +546,9 @@ class Vehicle:
                 attempt += 1
                 self.send(request)
                 sent_at = loop.time()
-                until = sent_at + self.link.timeout(policy.item_wait_s(attempt - 1))
+                until = sent_at + self.link.timeout(
+                    policy.item_wait_s(attempt - 1, self.link_loss())
+                )
                 while (left := until - loop.time()) > 0:
                     msg = await self.inbox.get(left)
                     if msg is None:
@@ -611,7 +609,8 @@ class NetworkLink(asyncio.DatagramProtocol):
     # ---- round trips -----------------------------------------------------------------------
 
     def rtt_sample(self, rtt_s: float) -> None:
-        """One request -> answer time (never of a re-sent request: Karn's rule)."""
+        """One request -> answer time of a download (never of a re-sent request: Karn's rule;
+        not of uploads either, where the vehicle's own re-requests would pose as answers)."""
         if self._srtt is None:
             self._srtt, self._rttvar = rtt_s, rtt_s / 2
         else:
