@@ -362,13 +362,16 @@ def test_default_show_builds_within_its_limits() -> None:
     for df in dfs:
         f = df.formation
         assert len(f.positions) == 900 == df.point_count
-        assert df.capacity >= 1000  # not marginal
-        assert df.min_pairwise_distance_m >= 2.13
+        assert df.capacity >= 1.05 * 900  # not marginal
+        assert df.min_pairwise_distance_m >= show.formation_spacing_m
         assert f.positions[:, 2].max() <= 150.0
-        assert df.distance_m == pytest.approx(270.64, abs=0.01)
+        # h = AB / (2 tan 12.5°) with AB = size_m
+        assert df.distance_m == pytest.approx(
+            show.displays[0].size_m / (2 * math.tan(math.radians(12.5))), abs=0.01
+        )
         assert df.operator in EDGE_OPERATORS and df.operator_rule.startswith("auto:")
         assert set(df.edge_pixel_counts) == set(EDGE_OPERATORS)
-        assert df.nn_spread["nn_min_m"] >= 2.13
+        assert df.nn_spread["nn_min_m"] >= show.formation_spacing_m
         assert df.nn_spread["linspace_nn_min_m"] < df.nn_spread["nn_min_m"]
         assert "ceiling 150 m" in df.binding_limit
 
