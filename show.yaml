@@ -41,24 +41,24 @@ displays:
     operator: auto
     plane: vertical
     viewing_angle_deg: 25
-    size_m: 125
-    base_altitude_m: 20
+    size_m: 130
+    base_altitude_m: 15
     hold_s: 10
   - name: uestc
     image: shows/images/uestc.png
     operator: auto
     plane: vertical
     viewing_angle_deg: 25
-    size_m: 125
-    base_altitude_m: 20
+    size_m: 130
+    base_altitude_m: 15
     hold_s: 10
   - name: firework
     image: shows/images/firework.png
     operator: auto
     plane: vertical
     viewing_angle_deg: 25
-    size_m: 125
-    base_altitude_m: 20
+    size_m: 130
+    base_altitude_m: 15
     hold_s: 10
 
 choreography:
