@@ -201,9 +201,14 @@ class Ground:
         return best
 
 
-async def start_show(v: FlightVehicle) -> tuple[bool, str]:
+async def start_show(
+    v: FlightVehicle, too_late: Callable[[], bool] = lambda: False
+) -> tuple[bool, str]:
     """GUIDED, arm, MISSION_START (ArduCopter does not arm in AUTO; MISSION_START switches
-    to AUTO and runs the mission, which waits on its NAV_DELAY for the show's start)."""
+    to AUTO and runs the mission, which waits on its NAV_DELAY for the show's start).
+
+    ``too_late()`` is asked before MISSION_START: a drone started after liftoff would wait
+    on its NAV_DELAY until that time tomorrow, so it is disarmed and left on the ground."""
     ok, why = await v.command(
         mavlink.MAV_CMD_DO_SET_MODE,
         (mavlink.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED, COPTER_MODE_GUIDED),
@@ -214,6 +219,9 @@ async def start_show(v: FlightVehicle) -> tuple[bool, str]:
     ok, why = await v.command(mavlink.MAV_CMD_COMPONENT_ARM_DISARM, (1,), done=lambda: v.armed)
     if not ok:
         return False, f"arming refused: {why}"
+    if too_late():
+        await v.command(mavlink.MAV_CMD_COMPONENT_ARM_DISARM, (0,), done=lambda: not v.armed)
+        return False, "armed too close to liftoff to start; disarmed on the ground"
     ok, why = await v.command(
         mavlink.MAV_CMD_MISSION_START,
         (0, 0),

@@ -44,6 +44,7 @@ MAX_INTERVAL_S = 2.0  # the sparsest telemetry a rehearsal accepts
 DATAGRAMS_PER_WALL_S = 3500.0
 OTHER_DATAGRAMS_PER_DRONE_S = 1.4
 MAX_DEFAULT_SPEED = 20.0
+MAX_POSITION_HZ = 50.0  # the fake vehicle's fastest stream (SET_MESSAGE_INTERVAL >= 20 ms)
 
 
 @dataclass(frozen=True)
@@ -100,7 +101,7 @@ def clock_plan(
             interval_s = TELEMETRY_INTERVAL_S if fine >= 5.0 else 1.0
         return default_speed(drones, interval_s), float(interval_s)
     if interval_s is None:
-        need = drones * speed / positions_budget(drones)
+        need = max(drones / positions_budget(drones), 1.0 / MAX_POSITION_HZ) * speed
         interval_s = min(MAX_INTERVAL_S, max(TELEMETRY_INTERVAL_S, need))
     return float(speed), float(interval_s)
 
@@ -361,7 +362,7 @@ async def _fly(
             if attempt == 49:
                 raise
     try:
-        gate = asyncio.Semaphore(64)
+        gate = asyncio.Semaphore(512)  # command round trips in flight
         ok_ids = sorted(r.drone_id for r in verified)
         position_hz = speed / interval_s
 
@@ -384,9 +385,13 @@ async def _fly(
         fleet_proc.jump()
         t1 = time.monotonic()
 
+        def too_late() -> bool:
+            now = ground.show_time_s(start_epoch, speed)
+            return now is not None and now > -1.0 * speed  # a wall second of margin
+
         async def one(drone_id: int) -> tuple[int, bool, str]:
             async with gate:
-                ok, why = await start_show(ground.vehicles[drone_id])
+                ok, why = await start_show(ground.vehicles[drone_id], too_late)
             return drone_id, ok, why
 
         no_streams = {d: why for d, ok, why in asked if not ok}
@@ -509,7 +514,7 @@ def rehearse(target: str | Path, opts: RehearsalOptions) -> tuple[dict[str, Any]
     # mid-show: the middle of the show's time line, on a whole second
     kill_at = float(round(duration / 2.0))
     # how long before liftoff the clock jumps to: time to arm and start every drone
-    go_wall_s = 2.0 + n / 100.0 + (4.0 if opts.loss > 0 else 0.0)
+    go_wall_s = 3.0 + n / 200.0 + (8.0 if opts.loss > 0 else 0.0)
     jump_to = -max(5.0, go_wall_s * speed)
     nets = len({d.network for d in manifest.drones})
     options = FleetOptions(
