@@ -22,7 +22,9 @@ SAMPLE_S = 0.5
 
 @pytest.fixture(scope="module")
 def base_show() -> Show:
-    return load_show(SHOW_YAML)
+    # every drone its own gusts unless a test says otherwise, whatever show.yaml's default
+    show = load_show(SHOW_YAML)
+    return dataclasses.replace(show, wind=dataclasses.replace(show.wind, common_fraction=0.0))
 
 
 def with_wind(show: Show, **wind: float) -> Show:
