@@ -2,7 +2,7 @@
 
 For each clock speed: rehearse a built mission set (the fake fleet on loopback, the real
 uploader) and print, from that one run:
-- wall seconds of each phase (upload, streams, start, flight, compare) and in all,
+- wall seconds of each phase (upload, prepare (streams, GUIDED), start (arm, MISSION_START), flight, compare) and in all,
 - the flight's datagrams a second at the ground, and both processes' CPU (one core = 1.0),
 - positions received per drone as a fraction of those asked for (1.0 = telemetry kept up),
 - the figures (max deviation, min separation), to see what sparse telemetry does to them.
@@ -37,7 +37,7 @@ def main() -> int:
         "(other work on the machine slows both processes)"
     )
     head = (
-        f"{'speed':>6} {'interval':>8} {'upload':>7} {'streams':>7} {'start':>6} {'flight':>7} "
+        f"{'speed':>6} {'interval':>8} {'upload':>7} {'prepare':>7} {'start':>6} {'flight':>7} "
         f"{'total':>7} {'dgram/s':>8} {'gnd CPU':>7} {'fleet CPU':>9} {'pos frac':>8} "
         f"{'max dev':>8} {'min sep':>8}"
     )
@@ -59,7 +59,7 @@ def main() -> int:
         c = report["clock"]
         print(
             f"{speed:6.1f} {c['telemetry_interval_s']:8.2f} {t['upload_s']:7.1f} "
-            f"{t.get('streams_s', 0):7.1f} {t['start_s']:6.1f} {t['flight_s']:7.1f} "
+            f"{t.get('prepare_s', 0):7.1f} {t['start_s']:6.1f} {t['flight_s']:7.1f} "
             f"{t['total_s']:7.1f} {load.get('datagrams_per_s', 0):8.0f} "
             f"{load.get('ground_cpu_per_s', 0):7.2f} {load.get('fleet_cpu_per_s') or 0:9.2f} "
             f"{c['positions_received_fraction']:8.2f} {report['max_deviation_m'] or 0:8.2f} "

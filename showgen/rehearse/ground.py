@@ -204,8 +204,9 @@ class Ground:
 async def start_show(
     v: FlightVehicle, too_late: Callable[[], bool] = lambda: False
 ) -> tuple[bool, str]:
-    """GUIDED, arm, MISSION_START (ArduCopter does not arm in AUTO; MISSION_START switches
-    to AUTO and runs the mission, which waits on its NAV_DELAY for the show's start).
+    """GUIDED (if not yet), arm, MISSION_START (ArduCopter does not arm in AUTO;
+    MISSION_START switches to AUTO and runs the mission, which waits on its NAV_DELAY for
+    the show's start).
 
     ``too_late()`` is asked before MISSION_START: a drone started after liftoff would wait
     on its NAV_DELAY until that time tomorrow, so it is disarmed and left on the ground."""
@@ -232,9 +233,24 @@ async def start_show(
     return True, ""
 
 
+async def prepare(v: FlightVehicle, position_hz: float) -> tuple[bool, str]:
+    """Before the show: ask for what the rehearsal reads (SET_MESSAGE_INTERVAL, wall-clock
+    rates as on an autopilot: positions at ``position_hz``, SYSTEM_TIME and MISSION_CURRENT
+    every 5 s) and put the vehicle in GUIDED, disarmed on the ground."""
+    ok, why = await request_streams(v, position_hz)
+    if not ok:
+        return ok, why
+    ok, why = await v.command(
+        mavlink.MAV_CMD_DO_SET_MODE,
+        (mavlink.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED, COPTER_MODE_GUIDED),
+        done=lambda: v.custom_mode == COPTER_MODE_GUIDED,
+    )
+    return ok, ("" if ok else f"mode GUIDED refused: {why}")
+
+
 async def request_streams(v: FlightVehicle, position_hz: float) -> tuple[bool, str]:
-    """Ask for what the rehearsal reads (SET_MESSAGE_INTERVAL, wall-clock rates as on an
-    autopilot): positions at ``position_hz``, SYSTEM_TIME and MISSION_CURRENT every 5 s."""
+    """SET_MESSAGE_INTERVAL: positions at ``position_hz``, SYSTEM_TIME and MISSION_CURRENT
+    every 5 s (wall-clock rates, as on an autopilot)."""
     for msgid, hz in (
         (mavlink.MAVLINK_MSG_ID_GLOBAL_POSITION_INT, position_hz),
         (mavlink.MAVLINK_MSG_ID_SYSTEM_TIME, 0.2),

@@ -30,7 +30,7 @@ from ..errors import ShowgenError
 from ..model import Segment, Trajectories
 from ..rehearsal_compare import FlownTrack, compare, deviation, deviation_by_segment
 from .fleet_process import FleetOptions, FleetProcess
-from .ground import Ground, request_streams, show_times, start_show
+from .ground import Ground, prepare, show_times, start_show
 
 REHEARSAL_VERSION = 1
 EXIT_OK = 0
@@ -41,7 +41,7 @@ MAX_INTERVAL_S = 2.0  # the sparsest telemetry a rehearsal accepts
 # machine (2 cores, shared with other work): measured by benchmarks/rehearse.py. Each drone
 # also sends a heartbeat a second and SYSTEM_TIME, MISSION_CURRENT every 5 s; what is left
 # is for positions. The default clock speed is the fastest that stays within it.
-DATAGRAMS_PER_WALL_S = 3500.0
+DATAGRAMS_PER_WALL_S = 3000.0
 OTHER_DATAGRAMS_PER_DRONE_S = 1.4
 MAX_DEFAULT_SPEED = 20.0
 MAX_POSITION_HZ = 50.0  # the fake vehicle's fastest stream (SET_MESSAGE_INTERVAL >= 20 ms)
@@ -368,12 +368,12 @@ async def _fly(
 
         async def streams(drone_id: int) -> tuple[int, bool, str]:
             async with gate:
-                ok, why = await request_streams(ground.vehicles[drone_id], position_hz)
+                ok, why = await prepare(ground.vehicles[drone_id], position_hz)
             return drone_id, ok, why
 
         t1 = time.monotonic()
         asked = await asyncio.gather(*(streams(d) for d in ok_ids))
-        timings["streams_s"] = time.monotonic() - t1
+        timings["prepare_s"] = time.monotonic() - t1
         await asyncio.sleep(1.2)  # a SYSTEM_TIME from each: where the clock is
         before = ground.show_time_s(start_epoch, options.upload_speed)
         if before is not None and before > options.jump_to_s:  # type: ignore[operator]
@@ -405,8 +405,8 @@ async def _fly(
         log["started_at_show_s"] = None if now_show is None else round(now_show, 2)
         if now_show is not None and now_show > 0:
             log.setdefault("notes", []).append(
-                f"the last drone was started {now_show:.1f} s after liftoff: it misses the "
-                "show's start (its NAV_DELAY waits for tomorrow)"
+                f"starting the fleet ran {now_show:.1f} s past liftoff: the drones not "
+                "started in time stayed on the ground (not_started says which)"
             )
         _say(
             opts.quiet,
@@ -514,7 +514,8 @@ def rehearse(target: str | Path, opts: RehearsalOptions) -> tuple[dict[str, Any]
     # mid-show: the middle of the show's time line, on a whole second
     kill_at = float(round(duration / 2.0))
     # how long before liftoff the clock jumps to: time to arm and start every drone
-    go_wall_s = 3.0 + n / 200.0 + (8.0 if opts.loss > 0 else 0.0)
+    # (measured: 900 drones arm and start in 4-8 s on 2 busy cores, 15 s at 20 % loss)
+    go_wall_s = 3.0 + n / 100.0 + (10.0 if opts.loss > 0 else 0.0)
     jump_to = -max(5.0, go_wall_s * speed)
     nets = len({d.network for d in manifest.drones})
     options = FleetOptions(
