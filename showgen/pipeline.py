@@ -53,9 +53,9 @@ def plan_show(show: Any, progress: Progress) -> dict[str, Any]:
     return {"displays": displays, "choreography": choreo, "validation": planned}
 
 
-
-
-def fly_show(show: Any, choreo: Any, progress: Progress, *, check_wind: bool = True) -> dict[str, Any]:
+def fly_show(
+    show: Any, choreo: Any, progress: Progress, *, check_wind: bool = True
+) -> dict[str, Any]:
     """Missions from the choreography, the trajectories the autopilots fly from them alone,
     their validation and (``check_wind``) the wind sensitivity of the plan."""
     from . import mission, sensitivity, validate
