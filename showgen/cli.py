@@ -31,7 +31,9 @@ def cmd_build(args: argparse.Namespace) -> int:
     planned = plan_show(show, progress)
     choreo, check = planned["choreography"], planned["validation"]
     if not check.ok and not args.force:
-        raise UnsafeShowError(validate.describe(check) + "; missions not written (--force to override)")
+        raise UnsafeShowError(
+            validate.describe(check) + "; missions not written (--force to override)"
+        )
     flight = fly_show(show, choreo, progress, check_wind=False)
     missions, check_flown = flight["missions"], flight["validation"]
     if not check_flown.ok and not args.force:
@@ -157,7 +159,9 @@ def main(argv: list[str] | None = None) -> int:
         print(f"showgen {args.command}: error: {exc}", file=sys.stderr)
         return EXIT_ERROR
     except KeyboardInterrupt:
-        print(f"showgen {args.command}: interrupted; nothing half-written was kept", file=sys.stderr)
+        print(
+            f"showgen {args.command}: interrupted; nothing half-written was kept", file=sys.stderr
+        )
         return 130
 
 
