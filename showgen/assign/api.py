@@ -104,17 +104,26 @@ def _solve_squared(
             )
         else:
             solver = SparseSquared(frame.p, frame.q)
-            for _ in range(MAX_PRICING_ROUNDS):
+            checks = 0
+            while True:
                 u, v = frame.original_duals(solver.u, solver.v)
                 cert, violated = certify(start, goal, solver.x, u, v, "squared")
-                if cert["optimal"] or len(violated) == 0:
+                checks += 1
+                if cert["optimal"] or len(violated) == 0 or checks >= MAX_PRICING_ROUNDS:
                     break
                 solver.add_starts(violated)
             a = solver.x
-            cert = {**cert, "rounds": solver.rounds + 1, "levels": solver.levels}
+            cert = {
+                **cert,
+                "rounds": solver.rounds + 1,  # sparse solves at full size
+                "kd_pricing_rounds": solver.kd_rounds,
+                "full_checks": checks,
+                "candidate_pairs": int(len(solver.keys)),
+                "levels": solver.levels,
+            }
             method = (
                 f"multiscale sparse lap.lapmod in {frame.rank}-D shared coordinates, "
-                f"certified over all pairs (exact), {solver.rounds + 1} pricing round(s)"
+                f"certified over all pairs (exact), {solver.rounds + 1} sparse solve(s)"
             )
         if cert["optimal"] or attempt == 1:
             return a, u, v, method, cert

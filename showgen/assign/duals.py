@@ -23,6 +23,7 @@ def matching_duals(
     match: np.ndarray,
     v0: np.ndarray | None = None,
     eps: float = 0.0,
+    max_passes: int | None = None,
 ) -> tuple[np.ndarray, np.ndarray, int]:
     """Potentials (u, v) for the perfect matching ``match`` on the edge list (rows, cols, cost).
 
@@ -48,6 +49,8 @@ def matching_duals(
         sel = active[src]
         if not sel.any():
             break
+        if max_passes is not None and passes >= max_passes:
+            break  # approximate potentials: good enough to seed a finer level
         passes += 1
         if passes > n + 1:
             raise NegativeCycleError("the matching is not optimal on its graph")

@@ -32,7 +32,12 @@ from showgen.assign.duals import matching_duals
 
 DENSE_MAX = 32  # levels at most this size are solved dense
 K_CANDIDATES = 12  # lowest reduced costs kept per start and per goal
+KD_PRICING_ROUNDS = 5  # lifted KD-tree pricing rounds before the full certificate
+COARSE_BF_PASSES = 150  # Bellman–Ford passes on coarse levels (their duals only seed)
+K_COARSE = 8  # the same on the coarser levels, which only seed duals
 PRICE_TOL = 1e-12  # violations below this (normalised units, costs ~1) are rounding
+COL_CANDIDATES = False  # goal-side candidates on coarse levels too
+TOP_COL = True  # goal-side candidates on the full-size level
 WORKERS = 2  # KD-tree query threads (the machine has 2 cores)
 
 
@@ -191,6 +196,7 @@ class SparseSquared:
         self.levels: list[dict] = []
         self.rounds = 0
         self.x, self.u, self.v, self.keys = self._level(self.p, self.q)
+        self.kd_rounds = self._price_kd()
 
     def _level(
         self, p: np.ndarray, q: np.ndarray
@@ -207,19 +213,22 @@ class SparseSquared:
         # spread: v_j = min_I |P_I - q_j|^2 - U_I, the c-transform of the coarse start duals
         # at the fine goals (exact at the coarse goals); then u = its c-transform, v again
         v = _lifted_best(q, coarse_p, c_u, 1)[1][:, 0]
-        k = K_CANDIDATES
+        k = K_CANDIDATES if n == self.n else K_COARSE
         row_idx, row_val = _lifted_best(p, q, v, k)
         u = row_val[:, 0].copy()
-        col_idx, col_val = _lifted_best(q, p, u, k)
-        v = col_val[:, 0].copy()
+        if COL_CANDIDATES or (n == self.n and TOP_COL):
+            col_idx, col_val = _lifted_best(q, p, u, k)
+            v = col_val[:, 0].copy()
+        else:
+            col_idx = row_idx[:0]
         br, bc = _block_edges(members_p, members_q, c_match)
         arange = np.arange(n)
-        keys = np.unique(
+        keys = _sorted_unique(
             np.concatenate(
                 [
                     br * n + bc,
                     np.repeat(arange, k) * n + row_idx.ravel(),
-                    col_idx.ravel() * n + np.repeat(arange, k),
+                    col_idx.ravel() * n + np.repeat(arange[: len(col_idx)], k),
                 ]
             )
         )
@@ -250,8 +259,33 @@ class SparseSquared:
         x = np.asarray(x, dtype=np.int64)
         if not _contains(keys, np.arange(n) * n + x):
             raise SparseSolveError("lapmod returned a pair outside the candidate graph")
-        du, dv, _ = matching_duals(rows, cols, reduced, x, eps=PRICE_TOL * 1e-3)
+        cap = None if n == self.n else COARSE_BF_PASSES
+        du, dv, _ = matching_duals(rows, cols, reduced, x, eps=PRICE_TOL * 1e-3, max_passes=cap)
         return x, u + du, v + dv
+
+    def _price_kd(self) -> int:
+        """Price every pair with the lifted KD-tree; bring violated pairs in and re-solve."""
+        n, k = self.n, K_CANDIDATES
+        for rnd in range(KD_PRICING_ROUNDS):
+            # a violated pair (i, j) shows in start i's minimum: one query finds them all
+            row_idx, row_val = _lifted_best(self.p, self.q, self.v, k)
+            bad_rows = np.nonzero(row_val[:, 0] < self.u - PRICE_TOL)[0]
+            if len(bad_rows) == 0:
+                return rnd
+            self._grow(np.repeat(bad_rows, k) * n + row_idx[bad_rows].ravel())
+        return KD_PRICING_ROUNDS
+
+    def _grow(self, new_keys: np.ndarray) -> None:
+        """Add candidate pairs (i * n + j) and re-solve from the current duals."""
+        n = self.n
+        self.keys = _sorted_unique(np.concatenate([self.keys, new_keys]))
+        # duals feasible on the grown graph: u_i = min over the row's edges of c_ij - v_j
+        rows, cols = np.divmod(self.keys, n)
+        slack = _edge_costs(self.p, self.q, rows, cols) - self.v[cols]
+        u = np.full(n, np.inf)
+        np.minimum.at(u, rows, slack)
+        self.x, self.u, self.v = self._solve(self.p, self.q, self.keys, u, self.v)
+        self.rounds += 1
 
     def add_starts(self, starts: np.ndarray, k: int = K_CANDIDATES) -> None:
         """Bring in the k best goals (lowest c_ij - v_j, over all goals) of ``starts``; re-solve."""
@@ -260,14 +294,12 @@ class SparseSquared:
         c = cdist(self.p[starts], self.q, "sqeuclidean") - self.v[None, :]
         k = min(k, n)
         best = np.argpartition(c, k - 1, axis=1)[:, :k]
-        self.keys = np.union1d(self.keys, (np.repeat(starts, k) * n + best.ravel()))
-        # duals feasible on the grown graph: u_i = min over the row's edges of c_ij - v_j
-        rows, cols = np.divmod(self.keys, n)
-        slack = _edge_costs(self.p, self.q, rows, cols) - self.v[cols]
-        u = np.full(n, np.inf)
-        np.minimum.at(u, rows, slack)
-        self.x, self.u, self.v = self._solve(self.p, self.q, self.keys, u, self.v)
-        self.rounds += 1
+        self._grow(np.repeat(starts, k) * n + best.ravel())
+
+
+def _sorted_unique(keys: np.ndarray) -> np.ndarray:
+    keys = np.sort(keys)
+    return keys[np.concatenate([[True], keys[1:] != keys[:-1]])] if len(keys) else keys
 
 
 def _contains(sorted_keys: np.ndarray, keys: np.ndarray) -> bool:
