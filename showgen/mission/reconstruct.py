@@ -17,6 +17,7 @@ from ..config import Show
 from ..errors import ShowgenError
 from ..model import Choreography, DroneMission, MissionItem, Trajectories
 from . import geodesy
+from .fleetfly import ItemColumns, fly_missions
 from .items import (
     MAV_CMD_DO_CHANGE_SPEED,
     MAV_CMD_NAV_DELAY,
@@ -43,6 +44,8 @@ from .kinematics import (
 from .manifest import GeoPoint
 
 DAY_S = 86400.0
+#: Positions sampled per chunk of drones (bounds the sampler's temporary memory).
+SAMPLE_VALUES = 2_000_000
 GLOBAL_FRAMES = frozenset({0, 3, 5, 6, 10, 11})
 
 
@@ -221,6 +224,9 @@ def reconstruct_trajectories(
 ) -> Trajectories:
     """Every drone's flight from its items alone, sampled on ``choreo.trajectories.t``.
 
+    The whole fleet is flown at once (``fleetfly.fly_missions``): the same positions as
+    ``fly_mission`` drone by drone, bit for bit.
+
     PX4 missions hold no home: the launch slot of ``choreo`` is home (PX4 sets it at arming).
     Colours are the choreography's (lights do not move drones).
     """
@@ -230,15 +236,21 @@ def reconstruct_trajectories(
         raise ShowgenError(
             f"{n} missions for {traj.positions.shape[0]} drones; rebuild the mission set"
         )
+    homes = None
+    if show.mission.dialect == "px4":
+        # the GeoPoint fly_mission would be given: int32 degrees, float32 altitude
+        lat, lon, alt = geodesy.enu_to_geodetic(show.site, choreo.launch_positions)
+        homes = np.column_stack(
+            [
+                geodesy.to_e7(lat) / 1e7,
+                geodesy.to_e7(lon) / 1e7,
+                alt.astype(np.float32).astype(np.float64),
+            ]
+        )
+    flight = fly_missions(show, ItemColumns.from_items([m.items for m in missions]), homes)
     out = np.empty((n, len(traj.t), 3))
-    for i, m in enumerate(missions):
-        home = None
-        if show.mission.dialect == "px4":
-            lat, lon, alt = geodesy.enu_to_geodetic(show.site, choreo.launch_positions[i][None, :])
-            home = GeoPoint(
-                int(geodesy.to_e7(lat)[0]) / 1e7,
-                int(geodesy.to_e7(lon)[0]) / 1e7,
-                geodesy.f32(float(alt[0])),
-            )
-        out[i] = fly_mission(show, m.items, home).positions(traj.t)
+    step = max(1, SAMPLE_VALUES // max(len(traj.t), 1))
+    for i0 in range(0, n, step):
+        lanes = np.arange(i0, min(i0 + step, n))
+        out[lanes] = flight.positions(traj.t, lanes)
     return Trajectories(t=traj.t, positions=out, colors=traj.colors, segments=traj.segments)
