@@ -22,6 +22,23 @@ from scipy.spatial import cKDTree
 from .model import Trajectories
 
 AIRBORNE_M = 0.5  # below this height a drone is on the ground: the launch grid is what it is
+SEPARATION_COVERAGE = 0.9  # separation counts as verified where this share of drones is tracked
+
+
+def _stretches(grid: np.ndarray, mask: np.ndarray) -> list[tuple[float, float]]:
+    """(from, to) show times of each run of True in ``mask`` over ``grid``, longest first."""
+    out = []
+    k = 0
+    while k < len(mask):
+        if mask[k]:
+            j = k
+            while j + 1 < len(mask) and mask[j + 1]:
+                j += 1
+            out.append((float(grid[k]), float(grid[j])))
+            k = j + 1
+        else:
+            k += 1
+    return sorted(out, key=lambda ab: ab[0] - ab[1])
 
 
 @dataclass(frozen=True)
@@ -84,9 +101,9 @@ def resample(track: FlownTrack, grid: np.ndarray, gap_s: float = 2.0) -> np.ndar
     for k in range(3):
         out[inside, k] = np.interp(grid[inside], t, p[:, k])
     # a telemetry gap longer than gap_s is not bridged: a dead drone must not be invented
-    idx = np.searchsorted(t, grid[inside], side="right")
-    idx = np.clip(idx, 1, len(t) - 1)
-    gap = (t[idx] - t[idx - 1]) > gap_s
+    g = grid[inside]
+    idx = np.clip(np.searchsorted(t, g, side="right"), 1, len(t) - 1)
+    gap = ((t[idx] - t[idx - 1]) > gap_s) & (t[idx - 1] != g) & (t[idx] != g)  # a sample is known
     rows = np.flatnonzero(inside)[gap]
     out[rows] = np.nan
     return out
@@ -210,8 +227,18 @@ def compare(
     else:
         best = (float("inf"), -1, -1, 0.0)
     best = closest_approach(grid, flown, best)  # between the grid times too
-    # how many drones the separation figure covers at its worst and overall
+    # how much of the show the separation figure covers: at each grid time, the drones with
+    # a position among those whose telemetry spans that time (a silenced drone's time after
+    # its last word is not counted against the coverage; it is reported as unfinished)
     tracked = np.isfinite(flown[:, :, 0])
+    spans = np.zeros_like(tracked)
+    for tr in tracks:
+        if len(tr.t_s):
+            spans[tr.drone_id - 1] = (grid >= tr.t_s.min()) & (grid <= tr.t_s.max())
+    expected = spans.sum(axis=0)
+    covered = tracked.sum(axis=0) >= SEPARATION_COVERAGE * np.maximum(expected, 1)
+    covered &= expected > 0
+    gaps = _stretches(grid, ~covered)
 
     arrivals = []
     for seg_i, seg in enumerate(plan.segments):
@@ -267,7 +294,11 @@ def compare(
         "min_separation_at": None
         if not np.isfinite(best[0])
         else {"drones": [best[1] + 1, best[2] + 1], "t_s": best[3]},
-        "separation_tracked_min_drones": int(tracked.sum(axis=0).min()) if tracked.size else 0,
+        # the share of the show's grid times where at least SEPARATION_COVERAGE of the drones
+        # had a position, and the stretches where they did not (separation unverified there)
+        "separation_coverage": float(covered.mean()) if covered.size else 0.0,
+        "separation_unverified": [{"from_s": a, "to_s": b} for a, b in gaps[:20]],
+        "separation_unverified_s": float(sum(b - a for a, b in gaps)),
         "arrivals": arrivals,
         "unfinished": [tr.drone_id for tr in tracks if not tr.finished],
         "telemetry_samples": int(sum(len(tr.t_s) for tr in tracks)),

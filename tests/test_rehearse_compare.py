@@ -95,6 +95,12 @@ def test_a_silent_drone_is_not_invented_across_its_gap():
     on_grid = resample(tr, grid, gap_s=2.0)
     assert np.isnan(on_grid[(grid > 8) & (grid < 14)]).all()
     assert np.isfinite(on_grid[grid < 7.5]).all() and np.isfinite(on_grid[grid > 14]).all()
+    # over that gap separation is unverified, and the comparison says where
+    others = [_track(plan, i, np.arange(0, 20.01, 0.5)) for i in (1, 2)]
+    r = compare(plan, [tr, *others], arrival_tolerance_m=1.0, gap_s=2.0)
+    assert r["separation_unverified"] == [{"from_s": 8.0, "to_s": 13.5}]
+    assert r["separation_unverified_s"] == pytest.approx(5.5)
+    assert r["separation_coverage"] < 1.0
     # and a dead drone (telemetry stops at 8 s) is unfinished and not counted as a late arrival
     dead = FlownTrack(
         1, np.arange(0, 8, 0.5), _track(plan, 0, np.arange(0, 8, 0.5)).positions, False
@@ -104,6 +110,7 @@ def test_a_silent_drone_is_not_invented_across_its_gap():
     assert r["unfinished"] == [1]
     assert r["arrivals"][0]["drones_not_arrived"] == [1]
     assert r["arrivals"][0]["drones_not_arrived_tracked"] == []
+    assert r["separation_unverified"] == []  # silence after its last word is not a gap
     _, flown = flown_on_grid(plan, [dead, *others])
     assert np.isnan(flown[0, -1]).all()
 

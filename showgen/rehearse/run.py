@@ -626,6 +626,14 @@ def judge(result: dict[str, Any], plan: Plan, log: dict[str, Any]) -> tuple[str,
             f"separation {sep:.2f} m < {plan.min_separation_m:g} m "
             f"(drones {at['drones'][0]} and {at['drones'][1]} at t = {at['t_s']:.1f} s)"
         )
+    lost = result.get("separation_unverified_s", 0.0)
+    if lost > 0:
+        worst = result["separation_unverified"][0]
+        breaches.append(
+            f"separation unverified for {lost:.0f} s of the show: fewer than 90 % of the drones "
+            f"reported positions (longest {worst['from_s']:.0f}..{worst['to_s']:.0f} s); "
+            "rehearse at a lower --speed"
+        )
     for a in result.get("arrivals", []):
         late = a.get("drones_not_arrived_tracked", [])
         if late:
@@ -690,7 +698,8 @@ def summary_text(report: dict[str, Any], out: Path | None = None) -> str:
     )
     lines.append(
         f"  flown min separation {m(f['min_separation_m'])}{where} "
-        f"(limit {f['limits']['min_separation_m']:g} m)"
+        f"(limit {f['limits']['min_separation_m']:g} m; verified over "
+        f"{f['separation_coverage'] * 100:.0f}% of the show)"
     )
     for a in f["arrivals"]:
         delay = a["arrival_delay_s"]
