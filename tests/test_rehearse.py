@@ -11,6 +11,7 @@ import sys
 import time
 from pathlib import Path
 
+import numpy as np
 import pytest
 
 from showgen.errors import ShowgenError
@@ -71,6 +72,25 @@ def test_telemetry_crossed_the_sockets(flown):
     for row in report["model_deviation_by_segment"]:
         if row["kind"] in ("takeoff", "transition", "hold"):
             assert row["max_dev_m"] < 0.3, row
+    assert report["separation_coverage"] >= 0.95
+
+
+def test_wind_pushes_the_fleet_within_its_bound(flown, tmp_path):
+    missions, calm, _ = flown
+    report, _ = rehearse(
+        missions, RehearsalOptions(speed=SPEED, wind=True, quiet=True, out=tmp_path)
+    )
+    wind = report["faults"]["wind_max_accel_ms2"]
+    assert wind == pytest.approx(0.5)  # show.yaml's wind.max_force_ms2 (folder: report.json)
+    holds = [r for r in report["deviation_by_segment"] if r["kind"] == "hold" and r["max_dev_m"]]
+    # in the holds the drones sit still in calm air; the wind moves them, by at most the
+    # position loop's steady error per axis (max_accel / omega^2, omega 1.5 rad/s), ~0.22 m
+    calm_holds = {r["segment"]: r["max_dev_m"] for r in calm["deviation_by_segment"]}
+    bound = np.sqrt(2 + (1 / 3) ** 2) * wind / 1.5**2
+    assert max(r["max_dev_m"] for r in holds) > max(calm_holds[r["segment"]] for r in holds) + 0.02
+    assert all(r["max_dev_m"] <= calm_holds[r["segment"]] + bound + 0.05 for r in holds)
+    assert report["unfinished"] == [] and report["not_started"] == []
+    assert report["min_separation_m"] >= report["limits"]["min_separation_m"]
 
 
 @pytest.mark.xfail(

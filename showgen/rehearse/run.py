@@ -250,11 +250,20 @@ def _plan_from_folder(folder: Path) -> Plan:
         max_deviation_m=float(reh.get("max_deviation_m", defaults.max_deviation_m)),
         arrival_tolerance_m=float(reh.get("arrival_tolerance_m", defaults.arrival_tolerance_m)),
         min_separation_m=float(min_sep),
-        wind_ms2=float((report.get("wind") or {}).get("max_force_ms2", 0.5))
-        if isinstance(report.get("wind"), dict)
-        else 0.5,
+        wind_ms2=_wind_of(report),
         notes=notes,
     )
+
+
+def _wind_of(report: dict[str, Any]) -> float:
+    """show.yaml's wind.max_force_ms2 as the build recorded it (report.json "wind")."""
+    wind = report.get("wind")
+    if isinstance(wind, dict):
+        settings = wind.get("settings") if isinstance(wind.get("settings"), dict) else wind
+        value = settings.get("max_force_ms2")
+        if isinstance(value, int | float):
+            return float(value)
+    return 0.5  # config's default
 
 
 def fly_mission_files(folder: Path, manifest: Any, show: Any, t: np.ndarray) -> np.ndarray:
