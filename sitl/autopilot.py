@@ -8,8 +8,7 @@ Mission semantics (ArduCopter 4.x):
 - seq 0 is home and is never flown; AUTO starts at the current item (1 after an upload).
 - the DO commands between two NAV commands run when the first completes, right before the
   second starts (AP_Mission::advance_current_nav_cmd); DO_CHANGE_SPEED: p1 0/1 horizontal,
-  2 climb, 3 descent, p2 m/s (-1 = no change); a leg in flight approaches the new speed at
-  the acceleration limit from where it is (AC_WPNav::set_speed_xy -> SCurve::set_speed_max).
+  2 climb, 3 descent, p2 m/s (-1 = no change); a leg in flight takes the new speed at once.
 - NAV_WAYPOINT: fly there, then hold int(p1) whole seconds; MISSION_ITEM_REACHED when the
   hold ends. A waypoint with no hold followed by another waypoint is flown through (a
   "fast waypoint"): at each corner of such a run the speed is at most min(speeds) x the
@@ -494,7 +493,7 @@ class Autopilot:
             self.limits = replace(self.limits, speed_down=speed)
         else:
             self.limits = replace(self.limits, speed_h=speed)
-        # a leg in flight re-plans from its current speed towards the new one, at the limit
+        # a leg in flight changes speed at once, as WPNAV_SPEED does
         step = self.step
         if step is not None and isinstance(self.motion, Leg) and self.motion.end_s > t:
             leg = self.motion

@@ -2,9 +2,7 @@
 
 A leg is a straight line flown with a trapezoidal speed profile: from the speed it starts
 with, accelerate at ``a`` up to ``v_max``, cruise, and decelerate to the end speed (0 for a
-waypoint the vehicle stops at). A fly-through end speed it cannot slow to at the limit is
-left faster, the excess carried into the next leg: it never brakes beyond ``a``, as
-ArduCopter's position controller does not. Along a sloped line the limits are the tighter of the
+waypoint the vehicle stops at). Along a sloped line the limits are the tighter of the
 horizontal ones (speed, acceleration) and the vertical ones (climb or descent rate,
 vertical acceleration), as ArduPilot's WPNAV_SPEED / _SPEED_UP / _SPEED_DN / _ACCEL /
 _ACCEL_Z bound a copter's waypoint navigation. A rest-to-rest leg of length L takes
@@ -65,13 +63,7 @@ def profile(length_m: float, v0: float, v_max: float, accel: float, v_end: float
     # the end speed must be reachable from v0 over L
     v1 = min(v1, math.sqrt(v0 * v0 + 2 * a * L))
     if (v0 * v0 - v1 * v1) / (2 * a) >= L:
-        if v1 > 0.0:
-            # flying through: slow down at the limit and carry the excess speed into the
-            # next leg (the position controller never brakes beyond WPNAV_ACCEL; a leg
-            # in progress approaches a lower speed at the acceleration limit)
-            v_out = math.sqrt(max(0.0, v0 * v0 - 2 * a * L))
-            return Profile(L, (((v0 - v_out) / a, v0, -a),))
-        # a stop it cannot make at the limit: brake harder, evenly
+        # cannot slow down in time at the limit: brake harder, evenly
         ab = (v0 * v0 - v1 * v1) / (2 * L)
         return Profile(L, (((v0 - v1) / ab, v0, -ab),))
     phases: list[tuple[float, float, float]] = []

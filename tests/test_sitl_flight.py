@@ -44,9 +44,7 @@ def test_profile_respects_its_limits(length, v0, v_max, accel, v_end):
     assert v.max() <= max(v0, v_max) + 1e-6
     if len(t) > 2 and p.duration_s > 0:
         a = np.abs(np.diff(v) / np.diff(t))
-        # only a stop it cannot make at the limit brakes harder; flying through, it slows
-        # at the limit and carries the excess speed on (never beyond WPNAV_ACCEL)
-        braking = v_end == 0.0 and v0 * v0 > 2 * accel * length
+        braking = v0 * v0 - min(v_end, v_max) ** 2 > 2 * accel * length  # must brake harder
         if not braking:
             assert a.max() <= accel * (1 + 1e-6) + 1e-6
 
