@@ -101,3 +101,50 @@ def test_fleet_flight_with_lights_rtl_hops_and_missed_delays():
     items[delays[2]] = dataclasses.replace(items[delays[2]], param1=3.0)
     missions[0] = dataclasses.replace(missions[0], items=tuple(items))
     _fleet_vs_scalar(show, choreo, tuple(missions))
+
+
+def _same_missions(show, choreo) -> None:
+    fast = build_missions(show, choreo)
+    ref = mi.build_missions_per_drone(show, choreo)
+    assert len(fast) == len(ref)
+    for a, b in zip(fast, ref, strict=True):
+        assert (a.drone_id, a.network, a.sysid) == (b.drone_id, b.network, b.sysid)
+        # repr: every float to its last bit, NaN equal to NaN, -0.0 apart from 0.0
+        assert repr(a.items) == repr(b.items), f"drone {a.drone_id}"
+        assert np.array_equal(a.waypoints_t, b.waypoints_t)
+        assert np.array_equal(a.waypoints, b.waypoints)
+
+
+@pytest.mark.parametrize("dialect", ["ardupilot", "px4"])
+def test_fleet_builder_makes_the_per_drone_builders_items(dialect):
+    show = make_show(dialect)
+    _same_missions(show, make_choreography(curved=True, n_side=3))
+    _same_missions(show, make_choreography(curved=False, hold_s=0.0))  # short slack
+    _same_missions(show, _slow_choreography(0.1))  # hop and hold
+    _same_missions(make_show(dialect, simplify_tolerance_m=0.15), make_choreography(hold_s=0.0))
+
+
+def test_fleet_builder_with_lights_and_rtl():
+    choreo = make_choreography(curved=False)
+    for mode in ("servo", "script"):
+        lights = dataclasses.replace(make_show().mission.lights, mode=mode)
+        _same_missions(make_show(lights=lights), choreo)
+    _same_missions(make_show(end="rtl"), choreo)
+
+
+def test_fleet_builder_on_a_planned_show():
+    """tests/shows/small.yaml with APF paths (curved, many waypoints) and straight ones."""
+    from pathlib import Path
+
+    from showgen import choreograph, formation
+    from showgen.config import load_show
+
+    base = load_show(Path(__file__).parent / "shows" / "small.yaml")
+    for planner in ("straight", "apf"):
+        show = dataclasses.replace(
+            base, choreography=dataclasses.replace(base.choreography, planner=planner)
+        )
+        choreo = choreograph.choreograph(show, formation.build_displays(show))
+        _same_missions(show, choreo)
+        px4 = dataclasses.replace(show, mission=dataclasses.replace(show.mission, dialect="px4"))
+        _same_missions(px4, choreo)

@@ -826,7 +826,56 @@ def _build_refined(show: Show, choreo: Choreography, i: int, tol: float, geo: _G
 
 
 def build_missions(show: Show, choreo: Choreography) -> tuple[DroneMission, ...]:
-    """One timed mission per drone, in drone order (drone id = index + 1)."""
+    """One timed mission per drone, in drone order (drone id = index + 1).
+
+    Built for the whole fleet at once (``fleet.build_fleet``): the very items the per-drone
+    builder (``_build_refined``, kept as the reference) makes, thousands of times faster.
+    """
+    from .fleet import build_fleet  # fleet imports this module's neighbours
+
+    _check_inputs(show, choreo)
+    tol = simplify_tolerance(show, choreo)
+    geo = _quantize(show, choreo)
+    n = choreo.trajectories.positions.shape[0]
+    res = build_fleet(show, choreo, tol, geo, _sync_keyframes(choreo))
+    capacity = show.mission.capacity_items
+    counts = np.array([res.count(i) for i in range(n)], dtype=np.int64)
+    over = np.flatnonzero(counts > capacity)
+    bad = sorted({*res.rtl_away.tolist(), *over.tolist()})
+    if bad:
+        i = int(bad[0])
+        if i in set(res.rtl_away.tolist()):
+            raise ShowgenError(
+                f"drone {i + 1} lands away from its launch slot, but mission.end: rtl "
+                "returns to the launch slot; use mission.end: land or "
+                "launch.landing: own_slot"
+            )
+        raise ShowgenError(
+            f"drone {i + 1}: its mission needs {counts[i]} items at simplification "
+            f"tolerance {tol:g} m, more than mission.capacity_items = "
+            f"{capacity}; raise the capacity (ArduPilot with SD "
+            "storage holds more), raise mission.simplify_tolerance_m (keep it below the "
+            "separation margin) or plan straight paths (choreography.planner: straight)"
+        )
+    out = []
+    for i in range(n):
+        net, sysid = network_of(i + 1, show.fleet.drones_per_network)
+        path_t, path_p = res.path(i)
+        out.append(
+            DroneMission(
+                drone_id=i + 1,
+                network=net,
+                sysid=sysid,
+                waypoints_t=path_t,
+                waypoints=path_p,
+                items=res.items(i),
+            )
+        )
+    return tuple(out)
+
+
+def build_missions_per_drone(show: Show, choreo: Choreography) -> tuple[DroneMission, ...]:
+    """The reference builder, one drone at a time (what ``build_missions`` must equal)."""
     _check_inputs(show, choreo)
     tol = simplify_tolerance(show, choreo)
     geo = _quantize(show, choreo)
