@@ -17,11 +17,12 @@ from typing import Any
 import numpy as np
 
 from ..link.fleet import FleetConfig
-from ..link.protocol import NetworkLink
+from ..link.protocol import NetworkLink, RetryPolicy
 from ..link.protocol import Vehicle as LinkVehicle
 from ..link.wire import Codec, mavlink
 
 COPTER_MODE_GUIDED = 4
+HEARD_TIMEOUT_S = 15.0  # a vehicle silent this long (wall) after the upload is not commanded
 COPTER_MODE_AUTO = 3
 # what the rehearsal reads on top of the link's heartbeat and mission protocol
 TELEMETRY_IDS = frozenset(
@@ -121,10 +122,21 @@ class FlightVehicle(LinkVehicle):
         *,
         done: Callable[[], bool] | None = None,
         timeout_s: float = 0.4,
-        retries: int = 10,
+        retries: int | None = None,
     ) -> tuple[bool, str]:
         """COMMAND_LONG until ACCEPTED (or until ``done()`` says the state already shows it:
-        a lost ACK must not make us send MISSION_START twice). (ok, what happened)."""
+        a lost ACK must not make us send MISSION_START twice). (ok, what happened).
+
+        ``retries`` None: as many as the loss measured on this vehicle's packets needs
+        (the link's RetryPolicy), at least 10."""
+        if retries is None:
+            retries = max(10, RetryPolicy().retries_at(self.link_loss()))
+        if not self.heard.is_set():
+            # nothing can be sent before the vehicle's address is known (its first packet)
+            try:
+                await asyncio.wait_for(self.heard.wait(), HEARD_TIMEOUT_S)
+            except TimeoutError:
+                return False, f"nothing heard from it for {HEARD_TIMEOUT_S:g} s"
         p = tuple(float(v) for v in params) + (0.0,) * (7 - len(params))
         last = "no COMMAND_ACK"
         for attempt in range(retries + 1):
