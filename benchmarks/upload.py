@@ -129,7 +129,7 @@ def codec_costs(samples: int = 20000) -> tuple[float, float]:
 
 
 def run_size(
-    drones: int, n: int, concurrency: int, profile: bool, base_port: int
+    drones: int, n: int, concurrency: int, profile: bool, base_port: int, streams: str
 ) -> dict[str, float]:
     with tempfile.TemporaryDirectory(prefix="showgen-bench-") as tmp:
         folder = Path(tmp) / "missions"
@@ -148,6 +148,8 @@ def run_size(
                 str(fleet_path),
                 "--base-port",
                 str(base_port),
+                "--streams",
+                streams,
             ],
             cwd=ROOT,
             stdout=subprocess.DEVNULL,
@@ -226,6 +228,12 @@ def main() -> int:
     ap.add_argument("--concurrency", type=int, default=32)
     ap.add_argument("--profile", action="store_true", help="cProfile the ground side (slower)")
     ap.add_argument("--base-port", type=int, default=24550)
+    ap.add_argument(
+        "--streams",
+        choices=("default", "heartbeat"),
+        default="default",
+        help="the fleet's telemetry: default streams, or heartbeats only (the upload alone)",
+    )
     args = ap.parse_args()
     enc_us, dec_us = codec_costs()
     print(
@@ -234,12 +242,13 @@ def main() -> int:
         f"encode {enc_us:.1f} us, decode {dec_us:.1f} us per MISSION_ITEM_INT"
     )
     print(
+        f"fleet streams: {args.streams}; "
         f"missions of {args.items} items, concurrency {args.concurrency} per network, "
         "spec timeouts (1.5 s / 0.25 s, 5 retries), no loss"
     )
     rows = []
     for size in (int(s) for s in args.sizes.split(",")):
-        r = run_size(size, args.items, args.concurrency, args.profile, args.base_port)
+        r = run_size(size, args.items, args.concurrency, args.profile, args.base_port, args.streams)
         rows.append(r)
         per_item_ground_us = r["ground_cpu_s"] / max(r["items"], 1) * 1e6
         print(

@@ -59,6 +59,9 @@ _DECODED_IDS = frozenset(
         mavlink.MAVLINK_MSG_ID_MISSION_ITEM_INT,
     }
 )
+# An upload's item -> next request time is a round trip only if it is shorter than the
+# vehicle's own re-request period (ArduPilot: 1 s); longer ones are not sampled.
+_UPLOAD_SAMPLE_MAX_S = 0.8
 _SOCKET_BUFFER_BYTES = 4 * 1024 * 1024  # bursts from hundreds of vehicles must not overflow
 
 
@@ -299,6 +302,7 @@ class Vehicle:
         highest = -1  # highest seq requested in this attempt
         last_sent: int | None = None
         tries = 0  # re-sends since the last progress
+        sent_at: float | None = None  # when the item now awaiting its successor went out once
         nacked = False  # the vehicle NACKed our re-send: it has the item, wait for its request
         strikes = 0  # MAV_MISSION_ERROR / CANCELLED NACKs since the last request
         first_nack = ""
@@ -311,8 +315,9 @@ class Vehicle:
             return exc
 
         def resend() -> None:
-            nonlocal tries
+            nonlocal tries, sent_at
             tries += 1
+            sent_at = None  # Karn: no round-trip sample from a re-sent item
             self.stats.retries += 1
             if last_sent is None:
                 self.send(count_msg)
@@ -375,6 +380,8 @@ class Vehicle:
                 nacked = False
                 strikes = 0
                 if seq > highest:
+                    if sent_at is not None and loop.time() - sent_at < _UPLOAD_SAMPLE_MAX_S:
+                        self.link.rtt_sample(loop.time() - sent_at)
                     highest = seq
                     tries = 0
                     stall_at = loop.time() + self.stall_s(policy)
@@ -384,6 +391,7 @@ class Vehicle:
                     tries = 0
                 self.send(item_to_message(items[seq], ts, tc))
                 last_sent = seq
+                sent_at = loop.time()
             elif mtype == "MISSION_ACK":
                 if msg.mission_type != mission_type:
                     continue
@@ -471,16 +479,19 @@ class Vehicle:
 
         Answers to our upload's last re-sent items can still be on their way when the
         download starts (a finished vehicle NACKs them with MAV_MISSION_ERROR); those are
-        ignored for a couple of round trips, and any other error must come twice in one step.
+        ignored for a second (or four round trips), and any other error must answer three
+        requests of one step before it counts: a stale NACK costs one re-send, not the drone.
         """
         if msg.type in (mavlink.MAV_MISSION_ACCEPTED, mavlink.MAV_MISSION_INVALID_SEQUENCE):
             return None
         loop = asyncio.get_running_loop()
-        if loop.time() - self.last_item_sent_at < max(0.5, 2 * self.link.rto()):
-            self.stats.notes.append(f"stale {mission_result_name(msg.type)} ignored")
+        if loop.time() - self.last_item_sent_at < max(1.0, 4 * self.link.rto()):
+            note = f"stale {mission_result_name(msg.type)} ignored"
+            if note not in self.stats.notes:
+                self.stats.notes.append(note)
             return None
         strikes[0] += 1
-        return mission_result_name(msg.type) if strikes[0] >= 2 else ""
+        return mission_result_name(msg.type) if strikes[0] >= 3 else ""
 
     async def _request_count(self, mission_type: int, policy: RetryPolicy) -> int:
         assert self.inbox is not None
@@ -609,8 +620,8 @@ class NetworkLink(asyncio.DatagramProtocol):
     # ---- round trips -----------------------------------------------------------------------
 
     def rtt_sample(self, rtt_s: float) -> None:
-        """One request -> answer time of a download (never of a re-sent request: Karn's rule;
-        not of uploads either, where the vehicle's own re-requests would pose as answers)."""
+        """One request -> answer time (never of a re-sent request: Karn's rule; in uploads
+        only answers faster than the vehicle's own re-request, which would pose as one)."""
         if self._srtt is None:
             self._srtt, self._rttvar = rtt_s, rtt_s / 2
         else:
