@@ -407,7 +407,9 @@ def fly_missions(
     nxt = np.flatnonzero(~last_in_run)
     if len(nxt):
         b = nxt + 1
-        cap = track_limit(h[b], zc[b], lim.max_speed_h_ms, lim.max_speed_v_ms, lim.max_speed_v_ms)
+        # the next leg's limit under the speeds in force on the leg ending there
+        rn = g_rows[nxt]
+        cap = track_limit(h[b], zc[b], xy[rn], up[rn], down[rn])
         jump = _hypot3(dirs[b] - dirs[nxt])
         turn = jump > 1e-9
         with np.errstate(divide="ignore"):

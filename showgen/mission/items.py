@@ -344,9 +344,8 @@ def _fly_legs(
     dirs = [seg[j] / lengths[j] if keep[j] else np.zeros(3) for j in range(len(seg))]
     parts = [axis_parts(d) for d in dirs]
     accels = [track_limit(h, zz, acc_xy, acc_z, acc_z) for h, zz in parts]
-    caps = junction_caps(
-        dirs, lim.max_speed_h_ms, lim.max_speed_v_ms, lim.max_speed_v_ms, CORNER_S * acc_xy
-    )
+    max_speeds = (lim.max_speed_h_ms, lim.max_speed_v_ms, lim.max_speed_v_ms)
+    caps = junction_caps(dirs, [max_speeds] * len(dirs), CORNER_S * acc_xy)
     b_end = braking_ends([float(v) for v in lengths], accels, caps)
     u = 0.0
     for j in range(len(seg)):

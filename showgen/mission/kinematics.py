@@ -150,14 +150,17 @@ def braking_ends(
 
 
 def junction_caps(
-    dirs: list[np.ndarray], xy: float, up: float, down: float, corner_dv: float
+    dirs: list[np.ndarray], speeds: list[tuple[float, float, float]], corner_dv: float
 ) -> list[float]:
-    """caps_sq for ``braking_ends``: at each corner, the next leg's track-speed limit and a
-    turn limit: the velocity may jump by at most ``corner_dv`` m/s (a reversal stops)."""
+    """caps_sq for ``braking_ends``: at each corner, the next leg's track-speed limit under
+    the speeds commanded for the leg that ends there (``speeds[j]`` = (xy, up, down) in force
+    on leg j: the autopilot plans a leg's end with the speeds it flies, a DO_CHANGE_SPEED
+    before the next waypoint runs only once it is reached), and a turn limit: the velocity
+    may jump by at most ``corner_dv`` m/s (a reversal stops)."""
     caps = []
-    for a, b in zip(dirs[:-1], dirs[1:], strict=True):
+    for a, b, sp in zip(dirs[:-1], dirs[1:], speeds[:-1], strict=True):
         h, z = axis_parts(b)
-        cap = track_limit(h, z, xy, up, down)
+        cap = track_limit(h, z, *sp)
         jump = math.hypot(*(b - a))  # 2·sin(θ/2) for unit directions
         if jump > 1e-9:
             cap = min(cap, corner_dv / jump)

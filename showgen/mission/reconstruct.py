@@ -125,15 +125,23 @@ def fly_mission(
     acc_xy, acc_z = show.mission.wp_accel_ms2, show.mission.wp_accel_z_ms2
     xy = geodesy.f32(lim.max_speed_h_ms)
     up = down = geodesy.f32(lim.max_speed_v_ms)
-    run: list[tuple[np.ndarray, float, float]] = []  # (target, track speed, accel)
+    # (target, track speed, accel, (xy, up, down) speeds in force on the leg)
+    run: list[tuple[np.ndarray, float, float, tuple[float, float, float]]] = []
 
-    def leg_of(target: np.ndarray) -> tuple[np.ndarray, float, float] | None:
+    def leg_of(
+        target: np.ndarray,
+    ) -> tuple[np.ndarray, float, float, tuple[float, float, float]] | None:
         seg = target - (run[-1][0] if run else pos)
         n = math.hypot(*seg)
         if n <= 1e-6:
             return None
         h, z = axis_parts(seg / n)
-        return target, track_limit(h, z, xy, up, down), track_limit(h, z, acc_xy, acc_z, acc_z)
+        return (
+            target,
+            track_limit(h, z, xy, up, down),
+            track_limit(h, z, acc_xy, acc_z, acc_z),
+            (xy, up, down),
+        )
 
     def flush() -> None:
         nonlocal pos, clock, run
@@ -144,12 +152,10 @@ def fly_mission(
         starts = [pos] + [r[0] for r in run[:-1]]
         lengths = [math.hypot(*(r[0] - s)) for r, s in zip(run, starts, strict=True)]
         dirs = [(r[0] - s0) / n for r, s0, n in zip(run, starts, lengths, strict=True)]
-        caps = junction_caps(
-            dirs, lim.max_speed_h_ms, lim.max_speed_v_ms, lim.max_speed_v_ms, CORNER_S * acc_xy
-        )
+        caps = junction_caps(dirs, [r[3] for r in run], CORNER_S * acc_xy)
         b_end = braking_ends(lengths, [r[2] for r in run], caps)
         u = 0.0
-        for (target, v, a), s0, length, be in zip(run, starts, lengths, b_end, strict=True):
+        for (target, v, a, _), s0, length, be in zip(run, starts, lengths, b_end, strict=True):
             prof, _, u = leg_profile(u, v, length, a, be)
             d = (target - s0) / length
             pieces, clock = pieces_of_leg(clock, s0, d, prof)
