@@ -253,12 +253,17 @@ def compare(
         gk = np.flatnonzero(window)
         arrived_at = np.full(n, np.nan)
         final_err = np.full(n, np.nan)
-        seen = np.zeros(n, dtype=bool)  # tracked through the end of the window
+        # a miss is only a miss if the drone reported a position after the planned arrival
+        # (in the hold): silence there leaves its arrival unverified, not failed
+        after = grid[gk] >= seg.t_end_s - 1e-9
+        if not after.any():
+            after[-1:] = True
+        seen = np.zeros(n, dtype=bool)
         for i in range(n):
             err = np.linalg.norm(flown[i, gk] - goal[i], axis=1)
             if not np.isfinite(err).any():
                 continue
-            seen[i] = bool(np.isfinite(err[-max(1, len(err) // 10) :]).any())
+            seen[i] = bool(np.isfinite(err[after]).any())
             within = np.flatnonzero(err <= arrival_tolerance_m)
             if len(within):
                 arrived_at[i] = grid[gk[within[0]]]
@@ -277,6 +282,7 @@ def compare(
                 "drones_not_arrived": [int(i + 1) for i in np.flatnonzero(late)],
                 # of those, the ones whose telemetry covered the window: a real miss, not silence
                 "drones_not_arrived_tracked": [int(i + 1) for i in np.flatnonzero(late & seen)],
+                "drones_unverified": [int(i + 1) for i in np.flatnonzero(late & ~seen)],
                 "max_error_m": None
                 if not np.isfinite(final_err).any()
                 else float(np.nanmax(final_err)),

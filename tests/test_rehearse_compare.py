@@ -110,6 +110,7 @@ def test_a_silent_drone_is_not_invented_across_its_gap():
     assert r["unfinished"] == [1]
     assert r["arrivals"][0]["drones_not_arrived"] == [1]
     assert r["arrivals"][0]["drones_not_arrived_tracked"] == []
+    assert r["arrivals"][0]["drones_unverified"] == [1]
     assert r["separation_unverified"] == []  # silence after its last word is not a gap
     _, flown = flown_on_grid(plan, [dead, *others])
     assert np.isnan(flown[0, -1]).all()

@@ -650,6 +650,12 @@ def judge(result: dict[str, Any], plan: Plan, log: dict[str, Any]) -> tuple[str,
                 f"{a['segment']}: {len(late)} drone(s) never within "
                 f"{plan.arrival_tolerance_m:g} m of their slot (e.g. {late[:5]})"
             )
+        silent = [d for d in a.get("drones_unverified", []) if d not in result["unfinished"]]
+        if silent:
+            breaches.append(
+                f"{a['segment']}: arrival unverified for {len(silent)} drone(s), no telemetry "
+                f"in the hold (e.g. {silent[:5]})"
+            )
     if result.get("unfinished"):
         u = result["unfinished"]
         breaches.append(f"{len(u)} drone(s) did not land and disarm: {u[:10]}")
@@ -712,10 +718,12 @@ def summary_text(report: dict[str, Any], out: Path | None = None) -> str:
     )
     for a in f["arrivals"]:
         delay = a["arrival_delay_s"]
+        unverified = a.get("drones_unverified", [])
         lines.append(
             f"  {a['segment']}: last drone within {f['limits']['arrival_tolerance_m']:g} m "
             + ("never" if delay is None else f"{delay:+.1f} s vs plan")
             + f", worst final error {m(a['max_error_m'])}"
+            + (f"; {len(unverified)} unverified (no telemetry in the hold)" if unverified else "")
         )
     lines.append(
         f"  finished {f['plan']['drones'] - len(f['unfinished'])}/{f['plan']['drones']}"
