@@ -14,7 +14,7 @@ import numpy as np
 
 from ..config import Show
 from ..errors import ShowgenError
-from ..fsio import atomic_write_json, atomic_write_text
+from ..fsio import atomic_write_text
 from ..model import DroneMission, MissionItem
 from . import geodesy
 from .manifest import (
@@ -24,14 +24,16 @@ from .manifest import (
     FenceEntry,
     GeoPoint,
     Manifest,
-    manifest_to_dict,
+    format_manifest,
     network_of,
     networks_of,
 )
-from .qgcplan import FencePolygon, fence_items, format_plan, plan_to_dict
-from .wpl import format_waypoints
+from .qgcplan import FencePolygon, fence_items, format_plan, format_plans_of, plan_to_dict
+from .wpl import ItemTexts
 
 FENCE_FILE = "fence.plan"
+#: Missions formatted at a time (their texts are held in memory until written).
+WRITE_CHUNK = 256
 
 
 def drone_file_stem(drone_id: int) -> str:
@@ -49,6 +51,25 @@ def launch_point(show: Show, mission: DroneMission) -> GeoPoint:
         int(geodesy.to_e7(lon)[0]) / 1e7,
         geodesy.f32(float(alt[0])),
     )
+
+
+def launch_points(show: Show, missions: tuple[DroneMission, ...]) -> list[GeoPoint]:
+    """``launch_point`` of every mission; the WGS84 conversions in one pymap3d call."""
+    out: list[GeoPoint | None] = [None] * len(missions)
+    need = []
+    for i, m in enumerate(missions):
+        if show.mission.dialect == "ardupilot" and m.items and m.items[0].frame == 0:
+            h = m.items[0]
+            out[i] = GeoPoint(h.x / 1e7, h.y / 1e7, float(h.z))
+        else:
+            need.append(i)
+    if need:
+        enu = np.array([missions[i].waypoints[0] for i in need], dtype=np.float64)
+        lat, lon, alt = geodesy.enu_to_geodetic(show.site, enu)
+        la, lo = geodesy.to_e7(lat), geodesy.to_e7(lon)
+        for j, i in enumerate(need):
+            out[i] = GeoPoint(int(la[j]) / 1e7, int(lo[j]) / 1e7, geodesy.f32(float(alt[j])))
+    return out  # type: ignore[return-value]
 
 
 def fence_polygons(show: Show) -> tuple[FencePolygon, ...]:
@@ -113,39 +134,40 @@ def write_mission_set(folder: Path, show: Show, missions: tuple[DroneMission, ..
         FENCE_FILE, len(fence_items(polygons)), hashlib.sha256(fence_text.encode()).hexdigest()
     )
 
+    launches = launch_points(show, missions)
     drones = []
-    for m in missions:
-        stem = drone_file_stem(m.drone_id)
-        launch = launch_point(show, m)
-        texts = {
-            f"{stem}.waypoints": format_waypoints(m.items),
-            f"{stem}.plan": format_plan(
-                plan_to_dict(
-                    m.items,
-                    dialect=dialect,
-                    home=launch,
-                    cruise_speed_ms=speed,
-                    hover_speed_ms=speed,
-                    fence_polygons=polygons,
-                )
-            ),
-        }
-        sha = {}
-        for name, text in texts.items():
-            data = text.encode("utf-8")
-            atomic_write_text(folder / name, text)
-            sha[name] = hashlib.sha256(data).hexdigest()
-        drones.append(
-            DroneEntry(
-                id=m.drone_id,
-                network=m.network,
-                sysid=m.sysid,
-                launch=launch,
-                files={"waypoints": f"{stem}.waypoints", "plan": f"{stem}.plan"},
-                items=len(m.items),
-                sha256=sha,
-            )
+    for c0 in range(0, len(missions), WRITE_CHUNK):
+        chunk = missions[c0 : c0 + WRITE_CHUNK]
+        homes = launches[c0 : c0 + WRITE_CHUNK]
+        item_texts = ItemTexts.of([m.items for m in chunk])
+        wpl_texts = item_texts.waypoints()
+        plan_texts = format_plans_of(
+            item_texts,
+            homes,
+            dialect=dialect,
+            cruise_speed_ms=speed,
+            hover_speed_ms=speed,
+            fence_polygons=polygons,
         )
+        for m, launch, wpl_text, plan_text in zip(chunk, homes, wpl_texts, plan_texts, strict=True):
+            stem = drone_file_stem(m.drone_id)
+            texts = {f"{stem}.waypoints": wpl_text, f"{stem}.plan": plan_text}
+            sha = {}
+            for name, text in texts.items():
+                data = text.encode("utf-8")
+                atomic_write_text(folder / name, text)
+                sha[name] = hashlib.sha256(data).hexdigest()
+            drones.append(
+                DroneEntry(
+                    id=m.drone_id,
+                    network=m.network,
+                    sysid=m.sysid,
+                    launch=launch,
+                    files={"waypoints": f"{stem}.waypoints", "plan": f"{stem}.plan"},
+                    items=len(m.items),
+                    sha256=sha,
+                )
+            )
     manifest = Manifest(
         version=MANIFEST_VERSION,
         show=show.name,
@@ -157,7 +179,7 @@ def write_mission_set(folder: Path, show: Show, missions: tuple[DroneMission, ..
         drones=tuple(drones),
         fence=fence,
     )
-    atomic_write_json(folder / MANIFEST_NAME, manifest_to_dict(manifest))
+    atomic_write_text(folder / MANIFEST_NAME, format_manifest(manifest))
 
 
 def read_fence(folder: Path, manifest: Manifest) -> tuple[MissionItem, ...]:

@@ -164,6 +164,63 @@ def manifest_to_dict(m: Manifest) -> dict[str, Any]:
     }
 
 
+_DRONE_ENTRY = """    {
+      "id": %d,
+      "network": %d,
+      "sysid": %d,
+      "launch": {
+        "lat_deg": %s,
+        "lon_deg": %s,
+        "alt_amsl_m": %s
+      },
+      "files": %s,
+      "items": %d,
+      "sha256": %s
+    }"""
+_DRONES_MARK = "@@showgen-drones@@"
+
+
+def _json_value(v: Any) -> str:
+    return json.dumps(v, allow_nan=False)
+
+
+def format_manifest(m: Manifest) -> str:
+    """The text of ``manifest.json``: ``json.dumps(manifest_to_dict(m), indent=2)`` and a
+    newline, with the drone entries written from a template (the JSON encoder pretty-prints
+    in pure Python, seconds for a large fleet)."""
+    d = manifest_to_dict(Manifest(**{**m.__dict__, "drones": ()}))
+    d["drones"] = [_DRONES_MARK]
+    head, tail = (json.dumps(d, indent=2, allow_nan=False) + "\n").split(
+        "    " + json.dumps(_DRONES_MARK)
+    )
+    if not m.drones:
+        return head[: -len("[\n")] + "[]" + tail[len("\n  ]") :]
+
+    def block(d: dict[str, str]) -> str:
+        if not d:
+            return "{}"
+        body = ",\n".join(f"        {_json_value(k)}: {_json_value(v)}" for k, v in d.items())
+        return "{\n" + body + "\n      }"
+
+    entries = []
+    for e in m.drones:
+        entries.append(
+            _DRONE_ENTRY
+            % (
+                int(e.id),
+                int(e.network),
+                int(e.sysid),
+                _json_value(e.launch.lat_deg),
+                _json_value(e.launch.lon_deg),
+                _json_value(e.launch.alt_amsl_m),
+                block(dict(e.files)),
+                int(e.items),
+                block(dict(e.sha256)),
+            )
+        )
+    return head + ",\n".join(entries) + tail
+
+
 # ---------------------------------------------------------------- reading, with checks
 
 

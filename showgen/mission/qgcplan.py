@@ -361,3 +361,148 @@ def fence_items(
         )
         add(cmd, c.radius_m, c.center[0], c.center[1])
     return tuple(out)
+
+
+# ---------------------------------------------------------------- many plans at once
+
+_IND = " " * 4
+_ITEM_HEAD_GLOBAL = (
+    _IND * 3
+    + "{\n"
+    + _IND * 4
+    + '"AMSLAltAboveTerrain": null,\n'
+    + _IND * 4
+    + '"Altitude": %s,\n'
+    + _IND * 4
+    + '"AltitudeMode": %d,\n'
+)
+_ITEM_BODY = (
+    _IND * 4
+    + '"autoContinue": %s,\n'
+    + _IND * 4
+    + '"command": %d,\n'
+    + _IND * 4
+    + '"doJumpId": %d,\n'
+    + _IND * 4
+    + '"frame": %d,\n'
+    + _IND * 4
+    + '"params": [\n'
+    + ",\n".join([_IND * 5 + "%s"] * 7)
+    + "\n"
+    + _IND * 4
+    + "],\n"
+    + _IND * 4
+    + '"type": "SimpleItem"\n'
+    + _IND * 3
+    + "}"
+)
+_ITEM_GLOBAL = _ITEM_HEAD_GLOBAL + _ITEM_BODY
+_ITEM_LOCAL = _IND * 3 + "{\n" + _ITEM_BODY
+_ITEMS_MARK = "@@showgen-items@@"
+_HOME_MARK = "@@showgen-home@@"
+
+
+def _json_num(v: float | None) -> str:
+    if v is None:
+        return "null"
+    if not math.isfinite(v):
+        raise ValueError("Out of range float values are not JSON compliant: " + repr(v))
+    return float.__repr__(v)  # as json does, numpy floats included
+
+
+def format_plans(
+    missions: list[tuple[MissionItem, ...]],
+    homes: list[GeoPoint],
+    *,
+    dialect: str,
+    cruise_speed_ms: float,
+    hover_speed_ms: float,
+    fence_polygons: tuple[FencePolygon, ...] = (),
+    fence_circles: tuple[FenceCircle, ...] = (),
+) -> list[str]:
+    """``format_plan(plan_to_dict(items, ...))`` of many missions at once (the same text)."""
+    from .wpl import ItemTexts
+
+    texts = ItemTexts.of(missions)
+    return format_plans_of(
+        texts,
+        homes,
+        dialect=dialect,
+        cruise_speed_ms=cruise_speed_ms,
+        hover_speed_ms=hover_speed_ms,
+        fence_polygons=fence_polygons,
+        fence_circles=fence_circles,
+    )
+
+
+def format_plans_of(
+    texts: Any,
+    homes: list[GeoPoint],
+    *,
+    dialect: str,
+    cruise_speed_ms: float,
+    hover_speed_ms: float,
+    fence_polygons: tuple[FencePolygon, ...] = (),
+    fence_circles: tuple[FenceCircle, ...] = (),
+) -> list[str]:
+    """The plans of the missions ``texts`` holds (``wpl.ItemTexts``): the text
+    ``json.dumps(indent=4, sort_keys=True)`` writes, from a template per item, since Python's
+    JSON encoder pretty-prints in pure Python (tens of microseconds a value)."""
+    skeleton = plan_to_dict(
+        (),
+        dialect=dialect,
+        home=GeoPoint(0.0, 0.0, 0.0),
+        cruise_speed_ms=cruise_speed_ms,
+        hover_speed_ms=hover_speed_ms,
+        fence_polygons=fence_polygons,
+        fence_circles=fence_circles,
+    )
+    skeleton["mission"]["items"] = [_ITEMS_MARK]
+    skeleton["mission"]["plannedHomePosition"] = [_HOME_MARK]
+    text = format_plan(skeleton)
+    items_at = _IND * 3 + json.dumps(_ITEMS_MARK)
+    home_at = _IND * 3 + json.dumps(_HOME_MARK)
+    closing = "\n" + _IND * 2 + "]"
+    pre_items, rest = text.split(items_at)
+    pre_home, post = rest.split(home_at)
+    t = texts
+    js = t.json_floats()  # p1..p4, z as JSON numbers (null for NaN)
+    frame, command, auto, x, y, z_raw = t.frame, t.command, t.autocontinue, t.x, t.y, t.z
+    out = []
+    for d, home in enumerate(homes):
+        a, b = t.start[d], t.start[d + 1]
+        if dialect == "ardupilot" and b > a:
+            if t.seq[a] != 0 or frame[a] != MAV_FRAME_GLOBAL:
+                raise ShowgenError("an ArduPilot mission must start with its home item at seq 0")
+            planned = [x[a] / 1e7, y[a] / 1e7, _jf(z_raw[a])]
+            a += 1
+        else:
+            planned = [home.lat_deg, home.lon_deg, _jf(home.alt_amsl_m)]
+        parts = []
+        for j in range(a, b):
+            fr = frame[j]
+            glob = fr in GLOBAL_FRAMES
+            tail = (
+                "true" if auto[j] else "false",
+                int(command[j]),
+                j - a + 1,
+                int(fr),
+                js[0][j],
+                js[1][j],
+                js[2][j],
+                js[3][j],
+                float.__repr__(x[j] / 1e7 if glob else float(x[j])),
+                float.__repr__(y[j] / 1e7 if glob else float(y[j])),
+                js[4][j],
+            )
+            if glob:
+                parts.append(_ITEM_GLOBAL % (js[4][j], 1 if fr in (3, 6) else 2, *tail))
+            else:
+                parts.append(_ITEM_LOCAL % tail)
+        home_text = ",\n".join(_IND * 3 + _json_num(v) for v in planned)
+        if parts:
+            doc = pre_items + ",\n".join(parts) + pre_home + home_text + post
+        else:  # an empty list is "[]" on the key's line
+            doc = pre_items[:-1] + "]" + pre_home[len(closing) :] + home_text + post
+        out.append(doc)
+    return out

@@ -139,3 +139,132 @@ def read_waypoints(path: str | Path) -> tuple[MissionItem, ...]:
     except (OSError, UnicodeDecodeError) as exc:
         raise ShowgenError(f"{path}: cannot be read ({exc}); rebuild the mission set") from None
     return parse_waypoints(text, str(path))
+
+
+_FIELDS = (
+    "seq",
+    "current",
+    "frame",
+    "command",
+    "param1",
+    "param2",
+    "param3",
+    "param4",
+    "x",
+    "y",
+    "z",
+    "autocontinue",
+)
+
+
+class ItemTexts:
+    """Many missions' items as columns, and their fields as the files print them (each
+    value converted once, for the ``.waypoints`` and the ``.plan`` alike)."""
+
+    def __init__(self, rows: list[tuple], start: list[int]) -> None:
+        cols = list(zip(*rows, strict=True)) if rows else [()] * len(_FIELDS)
+        (
+            self.seq,
+            self.current,
+            self.frame,
+            self.command,
+            p1,
+            p2,
+            p3,
+            p4,
+            self.x,
+            self.y,
+            self.z,
+            self.autocontinue,
+        ) = cols
+        self.start = start
+        # float32 values as the shortest text that reads back to them (NaN as nan)
+        self.floats = [
+            list(
+                map(repr, np.asarray(c, dtype=np.float64).astype(np.float32).astype(float).tolist())
+            )
+            for c in (p1, p2, p3, p4, self.z)
+        ]
+
+    @classmethod
+    def of(cls, missions: list[tuple[MissionItem, ...]] | tuple) -> ItemTexts:
+        from itertools import chain
+        from operator import attrgetter
+
+        get = attrgetter(*_FIELDS)
+        rows = list(map(get, chain.from_iterable(missions)))
+        start = [0]
+        for m in missions:
+            start.append(start[-1] + len(m))
+        return cls(rows, start)
+
+    def json_floats(self) -> list[list[str]]:
+        """p1..p4 and z as JSON numbers: NaN is null, infinities are refused (as json does)."""
+        out = []
+        for col in self.floats:
+            if "inf" in col or "-inf" in col:
+                raise ValueError("Out of range float values are not JSON compliant")
+            out.append(["null" if v == "nan" else v for v in col])
+        return out
+
+    def waypoints(self) -> list[str]:
+        """``format_waypoints`` of every mission."""
+        ints = [
+            list(map(str, map(int, c))) for c in (self.seq, self.current, self.frame, self.command)
+        ]
+        degrees = [_degrees_e7_many(c) for c in (self.x, self.y)]
+        auto = list(map(str, map(int, self.autocontinue)))
+        f = self.floats
+        lines = list(map("\t".join, zip(*ints, *f[:4], *degrees, f[4], auto, strict=True)))
+        head = WPL_HEADER + "\n"
+        s = self.start
+        return [
+            head + "\n".join(lines[a:b]) + "\n" if b > a else head
+            for a, b in zip(s[:-1], s[1:], strict=True)
+        ]
+
+
+def _degrees_e7_many(values) -> list[str]:
+    """``format_degrees_e7`` of many int32 values, digits made by numpy."""
+    v = np.asarray(values, dtype=np.int64)
+    if len(v) == 0:
+        return []
+    if (np.abs(v) >= 10**10).any():  # beyond int32 degrees: the plain way
+        return [format_degrees_e7(int(a)) for a in v.tolist()]
+    neg = v < 0
+    whole, frac = np.divmod(np.abs(v), 10_000_000)
+    nd = 1 + (whole >= 10) + (whole >= 100)
+    width = 12
+    chars = np.zeros((len(v), width), dtype=np.uint8)
+    sgn = neg.astype(np.int64)
+    dot = sgn + nd
+    for j in range(width):
+        c = np.zeros(len(v), dtype=np.int64)
+        c[(j < sgn)] = ord("-")
+        in_whole = (j >= sgn) & (j < dot)
+        pw = np.maximum(nd - 1 - (j - sgn), 0)
+        c[in_whole] = ord("0") + (whole[in_whole] // 10 ** pw[in_whole]) % 10
+        c[j == dot] = ord(".")
+        in_frac = (j > dot) & (j <= dot + 7)
+        fpw = np.maximum(7 - (j - dot), 0)
+        c[in_frac] = ord("0") + (frac[in_frac] // 10 ** fpw[in_frac]) % 10
+        chars[:, j] = c
+    return chars.view(f"S{width}").ravel().astype(f"U{width}").tolist()
+
+
+def format_waypoints_many(
+    seq: list,
+    current: list,
+    frame: list,
+    command: list,
+    params: tuple[list, list, list, list],
+    x: list,
+    y: list,
+    z: list,
+    autocontinue: list,
+    start: list[int],
+) -> list[str]:
+    """``format_waypoints`` of many missions at once, from their fields as columns (mission d
+    is rows start[d]:start[d+1]); the same text, built column by column."""
+    rows = list(zip(seq, current, frame, command, *params, x, y, z, autocontinue, strict=True))
+    return ItemTexts(rows, list(start)).waypoints()
