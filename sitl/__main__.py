@@ -78,6 +78,13 @@ def _parser() -> argparse.ArgumentParser:
         "(e.g. -30): skip the wait after an upload; meant for an idle (disarmed) fleet",
     )
     p.add_argument(
+        "--jump-file",
+        type=Path,
+        default=None,
+        help="with --jump-on-sigusr1: on the signal, S is read from this file when it holds "
+        "a number (the ground decides how far ahead of liftoff, once it knows)",
+    )
+    p.add_argument(
         "--jump-speed",
         type=float,
         default=None,
@@ -180,6 +187,11 @@ def main(argv: list[str] | None = None) -> int:
             if jump.is_set():
                 jump.clear()
                 to_s = float(args.jump_on_sigusr1)
+                if args.jump_file is not None:
+                    try:
+                        to_s = float(args.jump_file.read_text().split()[0])
+                    except (OSError, ValueError, IndexError):
+                        pass  # no usable number: the --jump-on-sigusr1 value stands
                 if to_s > fleet.clock.now_s():
                     fleet.clock.jump_to(to_s)
                 if args.jump_speed is not None:
