@@ -46,6 +46,7 @@ class FleetProcess:
         self.options = options
         self.fleet_yaml = workdir / "fleet.yaml"
         self.log_path = workdir / "sitl.log"
+        self.jump_file = workdir / "jump_to_s"
         self.proc: subprocess.Popen[bytes] | None = None
         self.started_s: float | None = None
 
@@ -78,6 +79,7 @@ class FleetProcess:
         ]
         if o.jump_to_s is not None:
             argv += ["--jump-on-sigusr1", repr(float(o.jump_to_s)), "--jump-speed", repr(o.speed)]
+            argv += ["--jump-file", str(self.jump_file)]
         if o.kill:
             argv += ["--kill", ",".join(str(d) for d in o.kill), "--kill-at-s", repr(o.kill_at_s)]
         return argv
@@ -114,10 +116,13 @@ class FleetProcess:
         self.close()
         raise ShowgenError(f"the fake fleet was not up within {timeout_s:g} s: {self.log_tail()}")
 
-    def jump(self) -> None:
-        """Ask the fleet to jump its clock forward (``options.jump_to_s``)."""
+    def jump(self, to_s: float | None = None) -> None:
+        """Ask the fleet to jump its clock forward to show time ``to_s`` (None: the
+        ``options.jump_to_s`` it was started with)."""
         if self.proc is None or self.proc.poll() is not None:
             raise ShowgenError(f"the fake fleet is not running: {self.log_tail()}")
+        if to_s is not None:
+            self.jump_file.write_text(f"{float(to_s)!r}\n")
         os.kill(self.proc.pid, signal.SIGUSR1)
 
     def cpu_s(self) -> float | None:

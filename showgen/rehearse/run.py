@@ -383,15 +383,20 @@ async def _fly(
         t1 = time.monotonic()
         asked = await asyncio.gather(*(streams(d) for d in ok_ids))
         timings["prepare_s"] = time.monotonic() - t1
-        await asyncio.sleep(1.2)  # a SYSTEM_TIME from each: where the clock is
+        # arming and starting take about what preparing took (a few commands a drone, all
+        # in flight at once): the clock jumps that far ahead of liftoff, with margin
+        go_wall_s = 3.0 + 3.0 * timings["prepare_s"] + (5.0 if opts.loss > 0 else 0.0)
+        jump_to = -max(5.0, go_wall_s * speed)
+        log["start_window_s"] = {"wall": round(go_wall_s, 2), "show": round(jump_to, 2)}
+        await asyncio.sleep(0.5)
         before = ground.show_time_s(start_epoch, options.upload_speed)
-        if before is not None and before > options.jump_to_s:  # type: ignore[operator]
+        if before is not None and before > jump_to:
             raise ShowgenError(
                 f"the upload took {timings['upload_s']:.0f} s, longer than the fleet's lead of "
                 f"{options.lead_s:.0f} s before liftoff; nothing was flown"
             )
         # skip the wait: the fleet's clock jumps to shortly before liftoff (idle fleet)
-        fleet_proc.jump()
+        fleet_proc.jump(jump_to)
         t1 = time.monotonic()
 
         def too_late() -> bool:
@@ -522,10 +527,9 @@ def rehearse(target: str | Path, opts: RehearsalOptions) -> tuple[dict[str, Any]
     kill = tuple(sorted(int(i) + 1 for i in rng.choice(n, opts.kill, replace=False)))
     # mid-show: the middle of the show's time line, on a whole second
     kill_at = float(round(duration / 2.0))
-    # how long before liftoff the clock jumps to: time to arm and start every drone
-    # (measured: 900 drones arm and start in 4-8 s on 2 busy cores, 15 s at 20 % loss)
-    go_wall_s = 3.0 + n / 100.0 + (10.0 if opts.loss > 0 else 0.0)
-    jump_to = -max(5.0, go_wall_s * speed)
+    # the jump's target is set once the drones are prepared (from how long that took);
+    # this is the fleet's fallback, and the upload has lead_s of real time before it
+    jump_to = -max(5.0, (3.0 + n / 50.0) * speed)
     nets = len({d.network for d in manifest.drones})
     options = FleetOptions(
         speed=speed,
