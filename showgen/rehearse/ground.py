@@ -148,12 +148,17 @@ class FlightVehicle(LinkVehicle):
             tc = self.compid if self.compid is not None else mavlink.MAV_COMP_ID_AUTOPILOT1
             # confirmation counts the re-sends, as the command protocol asks
             self.send(mavlink.MAVLink_command_long_message(ts, tc, command, attempt, *p))
+            sent_at = self._loop.time()
+            # a loaded fleet answers late: wait as long as its measured round trips say
+            # (the link's RFC 6298 estimate), never less than timeout_s
             try:
-                result = await asyncio.wait_for(asyncio.shield(fut), timeout_s)
+                result = await asyncio.wait_for(asyncio.shield(fut), self.link.timeout(timeout_s))
             except TimeoutError:
                 continue
             finally:
                 self.pending.pop(command, None)
+            if attempt == 0:
+                self.link.rtt_sample(self._loop.time() - sent_at)  # Karn: first sends only
             if result == mavlink.MAV_RESULT_ACCEPTED:
                 return True, "accepted"
             name = mavlink.enums["MAV_RESULT"].get(result)
@@ -241,6 +246,8 @@ async def start_show(
         done=lambda: v.armed and v.custom_mode == COPTER_MODE_AUTO,
     )
     if not ok:
+        # an armed drone that will not start is disarmed: it stays on the ground
+        await v.command(mavlink.MAV_CMD_COMPONENT_ARM_DISARM, (0,), done=lambda: not v.armed)
         return False, f"MISSION_START refused: {why}"
     return True, ""
 
