@@ -746,8 +746,16 @@ class _Fleet:
                     u[kp], target, lengths[kp, j], accels[kp, j], b_end[kp, j], v_max, v_min
                 )
                 v_act = self.command_track_speed(lk, v, hj, zj)
+                be = b_end[kp, j]
+                if j + 1 < jmax:
+                    # the corner ahead, planned with the speeds this leg flies (items._fly_legs)
+                    nx = has_next[kp, j]
+                    cap = track_limit(
+                        h[kp, j + 1], zz[kp, j + 1], self.xy[lk], self.up[lk], self.down[lk]
+                    )
+                    be = np.where(nx, np.minimum(be, cap * cap), be)
                 _, _, _, dt_leg, u_out = L.leg_profile(
-                    u[kp], v_act, lengths[kp, j], accels[kp, j], b_end[kp, j]
+                    u[kp], v_act, lengths[kp, j], accels[kp, j], be
                 )
                 u[kp] = u_out
                 self.clock[lk] = self.clock[lk] + dt_leg

@@ -17,7 +17,7 @@ from __future__ import annotations
 
 import datetime as dt
 import math
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from itertools import chain
 
 import numpy as np
@@ -99,6 +99,11 @@ class FleetFlight:
     d: np.ndarray  # (P, 3)
     v0: np.ndarray
     a: np.ndarray
+    #: Absolute (UTC) NAV_DELAYs reached in flight: drone lane, item seq, and the seconds to
+    #: spare on arrival before the time of day it names (negative: missed, it waits a day).
+    delay_lane: np.ndarray = field(default_factory=lambda: np.zeros(0, np.int64))
+    delay_seq: np.ndarray = field(default_factory=lambda: np.zeros(0, np.int64))
+    delay_spare_s: np.ndarray = field(default_factory=lambda: np.zeros(0))
 
     def positions(self, t: np.ndarray, lanes: np.ndarray | None = None) -> np.ndarray:
         """(n, len(t), 3) positions of drones ``lanes`` (default all) at show times t."""
@@ -407,9 +412,7 @@ def fly_missions(
     nxt = np.flatnonzero(~last_in_run)
     if len(nxt):
         b = nxt + 1
-        # the next leg's limit under the speeds in force on the leg ending there
-        rn = g_rows[nxt]
-        cap = track_limit(h[b], zc[b], xy[rn], up[rn], down[rn])
+        cap = track_limit(h[b], zc[b], lim.max_speed_h_ms, lim.max_speed_v_ms, lim.max_speed_v_ms)
         jump = _hypot3(dirs[b] - dirs[nxt])
         turn = jump > 1e-9
         with np.errstate(divide="ignore"):
@@ -428,6 +431,12 @@ def fly_missions(
         j = order_rev[bounds[r] : bounds[r + 1]]
         reach = b_end[j + 1] + 2.0 * acc[j + 1] * length[j + 1]
         b_end[j] = np.minimum(reach, caps[j])
+    if len(nxt):
+        # a corner never faster than the next leg's limit under the speeds commanded for the
+        # leg ending there (reconstruct.fly_mission)
+        rn = g_rows[nxt]
+        cap = track_limit(h[nxt + 1], zc[nxt + 1], xy[rn], up[rn], down[rn])
+        b_end[nxt] = np.minimum(b_end[nxt], cap * cap)
     # profiles, forwards within each run
     ds = np.zeros((len(li), 4))
     va = np.zeros((len(li), 4))
@@ -493,6 +502,9 @@ def fly_missions(
     max_ev = int(ev_idx.max()) + 1 if len(ev_idx) else 0
     ev_order = np.argsort(ev_idx, kind="stable")
     ev_bounds = np.searchsorted(ev_idx[ev_order], np.arange(max_ev + 1))
+    d_lane: list[np.ndarray] = []
+    d_seq: list[np.ndarray] = []
+    d_spare: list[np.ndarray] = []
     for e in range(max_ev):
         sel = ev_order[ev_bounds[e] : ev_bounds[e + 1]]
         kinds = ev_kind[sel]
@@ -533,6 +545,14 @@ def fly_missions(
             nn0 = np.ceil((-DAY_S / 2 - base[k]) / DAY_S - 1e-12)
             end_inf = np.where(rel, -DAY_S / 2 + dp1[k], base[k] + nn0 * DAY_S)
             clock[ln] = np.where(fin, np.maximum(end_fin, now), end_inf)
+            # on time: the occurrence ahead; missed: the one just past (spare < 0)
+            rec = fin & ~rel
+            if rec.any():
+                ahead = absolute[rec] - now[rec]
+                spare = np.where(ahead < DAY_S / 2, ahead, ahead - DAY_S)
+                d_lane.append(ln[rec])
+                d_seq.append(rows[ev_ref[ds_][rec]] - cols.start[ln[rec]])
+                d_spare.append(spare)
     piece_lane = g_lane[piece_leg]
     piece_start = np.searchsorted(piece_lane, np.arange(n + 1), side="left")
     return FleetFlight(
@@ -544,6 +564,9 @@ def fly_missions(
         d=dirs[piece_leg],
         v0=piece_v0,
         a=piece_a,
+        delay_lane=np.concatenate([np.zeros(0, np.int64), *d_lane]),
+        delay_seq=np.concatenate([np.zeros(0, np.int64), *d_seq]),
+        delay_spare_s=np.concatenate([np.zeros(0), *d_spare]),
     )
 
 

@@ -357,7 +357,14 @@ def _fly_legs(
             v_min = min_track_speed(h, zz, vertical_pacing=not b.px4)
             v = solve_speed(u, target, float(lengths[j]), accels[j], b_end[j], v_max, v_min)
             v_act = b.command_track_speed(v, h, zz)
-            _, dt_leg, u = leg_profile(u, v_act, float(lengths[j]), accels[j], b_end[j])
+            be = b_end[j]
+            if j + 1 < len(seg):
+                # the corner ahead is planned with the speeds this leg flies (as the model
+                # and the autopilot do), never faster than the next leg allows under them
+                hn, zn = parts[j + 1]
+                cap = track_limit(hn, zn, b.speeds.xy, b.speeds.up, b.speeds.down)
+                be = min(be, cap * cap)
+            _, dt_leg, u = leg_profile(u, v_act, float(lengths[j]), accels[j], be)
             b.clock += dt_leg
         b.add(
             MAV_FRAME_GLOBAL_RELATIVE_ALT_INT,
@@ -824,6 +831,34 @@ def _build_refined(show: Show, choreo: Choreography, i: int, tol: float, geo: _G
     return best
 
 
+#: Seconds a drone must have to spare on reaching an absolute (time-of-day) NAV_DELAY under
+#: the autopilot model: the builder keeps at least MIN_DELAY_SLACK_S; less than this means
+#: the model and the builder disagree, and a missed time of day waits a whole day.
+MIN_DELAY_SPARE_S = MIN_DELAY_SLACK_S
+
+
+def _check_delay_spare(show: Show, missions: list[tuple[MissionItem, ...]]) -> None:
+    """Fly every mission with the autopilot model; refuse if a drone would reach one of its
+    absolute NAV_DELAYs late or with less than MIN_DELAY_SPARE_S to spare."""
+    from .fleetfly import ItemColumns, fly_missions
+
+    if show.mission.dialect != "ardupilot" or not missions:
+        return  # PX4 missions carry no time-of-day delays
+    flight = fly_missions(show, ItemColumns.from_items(missions))
+    spare = flight.delay_spare_s
+    short = np.flatnonzero(spare < MIN_DELAY_SPARE_S - 1e-6)
+    if len(short):
+        k = int(short[np.argmin(spare[short])])
+        i, seq, s = int(flight.delay_lane[k]), int(flight.delay_seq[k]), float(spare[k])
+        raise ShowgenError(
+            f"drone {i + 1}: the autopilot model reaches its absolute NAV_DELAY (item seq "
+            f"{seq}) with {s:.2f} s to spare, {MIN_DELAY_SPARE_S - s:.2f} s short of the "
+            f"{MIN_DELAY_SPARE_S:g} s needed (a missed time of day waits a whole day, the "
+            "drone hovering in the show); this is a mission-builder bug: report it with the "
+            "show, or plan slower moves (choreography limits) to give the drone more slack"
+        )
+
+
 def build_missions(show: Show, choreo: Choreography) -> tuple[DroneMission, ...]:
     """One timed mission per drone, in drone order (drone id = index + 1).
 
@@ -856,6 +891,7 @@ def build_missions(show: Show, choreo: Choreography) -> tuple[DroneMission, ...]
             "storage holds more), raise mission.simplify_tolerance_m (keep it below the "
             "separation margin) or plan straight paths (choreography.planner: straight)"
         )
+    _check_delay_spare(show, [res.items(i) for i in range(n)])
     out = []
     for i in range(n):
         net, sysid = network_of(i + 1, show.fleet.drones_per_network)

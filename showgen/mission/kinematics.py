@@ -103,6 +103,13 @@ def leg_profile(
     s_f = abs(v2 - u2) / a2 if a2 > 0 else 0.0
     slope_f = a2 if v2 > u2 else -a2
     top = b_end_sq + a2 * big_l  # b² at s = 0; b² falls with slope -a2
+    if u2 > top:
+        # entered too fast to brake at the limit (a speed cut as the leg starts): the
+        # autopilot brakes harder, evenly over the leg, to the speed it must end with
+        vb = math.sqrt(b_end_sq) if b_end_sq > 0.0 else 0.0
+        if big_l <= 1e-12:
+            return [], 0.0, vb
+        return [(big_l, u, vb)], 2.0 * big_l / (u + vb), vb
     s_mid = s_f if s_f < big_l else big_l
     pts = [0.0]
     # f² − b² on the ramp [0, s_mid] and on the flat part [s_mid, L]: add a sign change
@@ -110,8 +117,10 @@ def leg_profile(
     g1 = (u2 + slope_f * s_mid) - (top - a2 * s_mid)
     if s_mid > 0.0 and g0 * g1 < 0.0:
         pts.append(s_mid * g0 / (g0 - g1))
-    if 0.0 < s_mid < big_l:
-        pts.append(s_mid)
+    if s_mid < big_l:
+        if s_mid > 0.0:
+            pts.append(s_mid)
+        # (also when the leg starts at its speed, s_mid = 0: cruise, then the braking curve)
         h0 = v2 - (top - a2 * s_mid)
         h1 = v2 - b_end_sq
         if h0 * h1 < 0.0:

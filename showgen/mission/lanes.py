@@ -53,7 +53,7 @@ def leg_profile(
     has2 = (s_mid > 0.0) & (s_mid < big_l)
     h0 = v2 - (top - a2 * s_mid)
     h1 = v2 - b_end_sq
-    has3 = has2 & (h0 * h1 < 0.0)
+    has3 = (s_mid < big_l) & (h0 * h1 < 0.0)  # also from s_mid = 0 (kinematics.leg_profile)
     with np.errstate(divide="ignore", invalid="ignore"):
         p3 = np.where(has3, s_mid + (big_l - s_mid) * h0 / np.where(has3, h0 - h1, 1.0), 0.0)
     # the points 0, [p1], [s_mid], [p3], L and their speeds
@@ -83,7 +83,21 @@ def leg_profile(
         vb_out[..., j - 1] = vb
         prev_s = np.where(valid[j], pts[j], prev_s)
         prev_v = np.where(valid[j], speeds[j], prev_v)
-    return ds_out, va_out, vb_out, total, speeds[4]
+    exit_v = speeds[4]
+    # entered too fast to brake at the limit: one even braking piece (kinematics.leg_profile)
+    drop = u2 > top
+    if drop.any():
+        vb = np.sqrt(np.where(b_end_sq > 0.0, b_end_sq, 0.0))
+        one = drop & (big_l > 1e-12)
+        ds_out[drop] = 0.0
+        ds_out[..., 0] = np.where(one, big_l, ds_out[..., 0])
+        va_out[..., 0] = np.where(drop, u, va_out[..., 0])
+        vb_out[..., 0] = np.where(drop, vb, vb_out[..., 0])
+        with np.errstate(divide="ignore", invalid="ignore"):
+            t_even = 2.0 * big_l / (u + vb)
+        total = np.where(one, t_even, np.where(drop, 0.0, total))
+        exit_v = np.where(drop, vb, exit_v)
+    return ds_out, va_out, vb_out, total, exit_v
 
 
 def leg_time(

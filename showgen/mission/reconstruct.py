@@ -152,8 +152,15 @@ def fly_mission(
         starts = [pos] + [r[0] for r in run[:-1]]
         lengths = [math.hypot(*(r[0] - s)) for r, s in zip(run, starts, strict=True)]
         dirs = [(r[0] - s0) / n for r, s0, n in zip(run, starts, lengths, strict=True)]
-        caps = junction_caps(dirs, [r[3] for r in run], CORNER_S * acc_xy)
+        max_speeds = (lim.max_speed_h_ms, lim.max_speed_v_ms, lim.max_speed_v_ms)
+        caps = junction_caps(dirs, [max_speeds] * len(dirs), CORNER_S * acc_xy)
         b_end = braking_ends(lengths, [r[2] for r in run], caps)
+        for j in range(len(run) - 1):
+            # a corner is never taken faster than the next leg's limit under the speeds
+            # commanded for the leg ending there (a slower next leg is not entered fast)
+            h, z = axis_parts(dirs[j + 1])
+            cap = track_limit(h, z, *run[j][3])
+            b_end[j] = min(b_end[j], cap * cap)
         u = 0.0
         for (target, v, a, _), s0, length, be in zip(run, starts, lengths, b_end, strict=True):
             prof, _, u = leg_profile(u, v, length, a, be)
