@@ -8,13 +8,14 @@ folder that replaces the old set in one rename, so a failed build leaves the pre
 from __future__ import annotations
 
 import hashlib
+import os
 from pathlib import Path
 
 import numpy as np
 
+from .. import fsio
 from ..config import Show
 from ..errors import ShowgenError
-from ..fsio import atomic_write_text
 from ..model import DroneMission, MissionItem
 from . import geodesy
 from .manifest import (
@@ -34,6 +35,31 @@ from .wpl import ItemTexts
 FENCE_FILE = "fence.plan"
 #: Missions formatted at a time (their texts are held in memory until written).
 WRITE_CHUNK = 256
+
+
+#: Folders of a staged write in progress -> an open descriptor of the folder.
+_STAGED: dict[Path, int] = {}
+
+
+def atomic_write_text(path: Path, text: str) -> None:
+    """``fsio.atomic_write_text``; but inside a staging folder (which replaces the previous
+    mission set in one rename, so a failed build leaves no trace), each file is written in
+    place, without a temporary file and a rename of its own: 2 x N files are the bulk of a
+    large fleet's export."""
+    path = Path(path)
+    fd = _STAGED.get(path.parent)
+    if fd is None:
+        fsio.atomic_write_text(path, text)
+        return
+    data = text.encode("utf-8")
+    f = os.open(path.name, os.O_WRONLY | os.O_CREAT | os.O_TRUNC | os.O_CLOEXEC, 0o644, dir_fd=fd)
+    try:
+        view = memoryview(data)
+        while view:
+            view = view[os.write(f, view) :]
+        os.fchmod(f, 0o644)  # readable by the crew whatever the umask, as fsio writes
+    finally:
+        os.close(f)
 
 
 def drone_file_stem(drone_id: int) -> str:
@@ -112,6 +138,20 @@ def _check(show: Show, missions: tuple[DroneMission, ...]) -> None:
 def write_mission_set(folder: Path, show: Show, missions: tuple[DroneMission, ...]) -> None:
     """Write every drone's ``.waypoints`` and ``.plan``, ``fence.plan``, then ``manifest.json``."""
     folder = Path(folder)
+    if fsio._in_stage(folder.absolute() / MANIFEST_NAME) and folder not in _STAGED:
+        folder.mkdir(parents=True, exist_ok=True)
+        fd = os.open(folder, os.O_RDONLY | os.O_DIRECTORY | os.O_CLOEXEC)
+        _STAGED[folder] = fd
+        try:
+            _write_mission_set(folder, show, missions)
+        finally:
+            del _STAGED[folder]
+            os.close(fd)
+        return
+    _write_mission_set(folder, show, missions)
+
+
+def _write_mission_set(folder: Path, show: Show, missions: tuple[DroneMission, ...]) -> None:
     missions = tuple(missions)
     _check(show, missions)
     dialect = show.mission.dialect

@@ -374,17 +374,17 @@ _ITEM_HEAD_GLOBAL = (
     + _IND * 4
     + '"Altitude": %s,\n'
     + _IND * 4
-    + '"AltitudeMode": %d,\n'
+    + '"AltitudeMode": %s,\n'
 )
 _ITEM_BODY = (
     _IND * 4
     + '"autoContinue": %s,\n'
     + _IND * 4
-    + '"command": %d,\n'
+    + '"command": %s,\n'
     + _IND * 4
-    + '"doJumpId": %d,\n'
+    + '"doJumpId": %s,\n'
     + _IND * 4
-    + '"frame": %d,\n'
+    + '"frame": %s,\n'
     + _IND * 4
     + '"params": [\n'
     + ",\n".join([_IND * 5 + "%s"] * 7)
@@ -467,41 +467,69 @@ def format_plans_of(
     pre_home, post = rest.split(home_at)
     t = texts
     js = t.json_floats()  # p1..p4, z as JSON numbers (null for NaN)
-    frame, command, auto, x, y, z_raw = t.frame, t.command, t.autocontinue, t.x, t.y, t.z
+    frame, x, y, z_raw = t.frame, t.x, t.y, t.z
+    m_rows = len(frame)
+    start = np.asarray(t.start, dtype=np.int64)
+    # the body of each mission (ArduPilot: its home item is plannedHomePosition instead)
+    body0 = start[:-1].copy()
+    has_home = np.zeros(len(homes), dtype=bool)
+    if dialect == "ardupilot":
+        has_home = start[1:] > start[:-1]
+        hr = body0[has_home]
+        seq = np.asarray(t.seq, dtype=np.int64)
+        fr_a = np.asarray(frame, dtype=np.int64)
+        if len(hr) and ((seq[hr] != 0) | (fr_a[hr] != MAV_FRAME_GLOBAL)).any():
+            raise ShowgenError("an ArduPilot mission must start with its home item at seq 0")
+        body0[has_home] += 1
+    # every item's text, column by column, then one template fill per item (in C)
+    fr_np = np.asarray(frame, dtype=np.int64)
+    glob = np.isin(fr_np, tuple(GLOBAL_FRAMES))
+    mission_of = np.repeat(np.arange(len(homes)), np.diff(start))
+    jump = (np.arange(m_rows) - body0[mission_of] + 1).tolist()
+    xs = np.where(glob, np.asarray(x, dtype=np.int64) / 1e7, np.asarray(x, dtype=np.float64))
+    ys = np.where(glob, np.asarray(y, dtype=np.int64) / 1e7, np.asarray(y, dtype=np.float64))
+    xs_t = list(map(float.__repr__, xs.tolist()))
+    ys_t = list(map(float.__repr__, ys.tolist()))
+    auto = ["true" if a else "false" for a in t.autocontinue]
+    cmd_t = list(map(str, map(int, t.command)))
+    fr_t = list(map(str, fr_np.tolist()))
+    jump_t = list(map(str, jump))
+    mode_t = np.where(np.isin(fr_np, (3, 6)), "1", "2").tolist()
+    texts_g = zip(
+        js[4],
+        mode_t,
+        auto,
+        cmd_t,
+        jump_t,
+        fr_t,
+        js[0],
+        js[1],
+        js[2],
+        js[3],
+        xs_t,
+        ys_t,
+        js[4],
+        strict=True,
+    )
+    texts_l = zip(
+        auto, cmd_t, jump_t, fr_t, js[0], js[1], js[2], js[3], xs_t, ys_t, js[4], strict=True
+    )
+    g_list = glob.tolist()
+    parts = [
+        _ITEM_GLOBAL % tg if gl else _ITEM_LOCAL % tl
+        for gl, tg, tl in zip(g_list, texts_g, texts_l, strict=True)
+    ]
     out = []
     for d, home in enumerate(homes):
-        a, b = t.start[d], t.start[d + 1]
-        if dialect == "ardupilot" and b > a:
-            if t.seq[a] != 0 or frame[a] != MAV_FRAME_GLOBAL:
-                raise ShowgenError("an ArduPilot mission must start with its home item at seq 0")
-            planned = [x[a] / 1e7, y[a] / 1e7, _jf(z_raw[a])]
-            a += 1
+        a, b = int(body0[d]), int(start[d + 1])
+        if has_home[d]:
+            h = a - 1
+            planned = [x[h] / 1e7, y[h] / 1e7, _jf(z_raw[h])]
         else:
             planned = [home.lat_deg, home.lon_deg, _jf(home.alt_amsl_m)]
-        parts = []
-        for j in range(a, b):
-            fr = frame[j]
-            glob = fr in GLOBAL_FRAMES
-            tail = (
-                "true" if auto[j] else "false",
-                int(command[j]),
-                j - a + 1,
-                int(fr),
-                js[0][j],
-                js[1][j],
-                js[2][j],
-                js[3][j],
-                float.__repr__(x[j] / 1e7 if glob else float(x[j])),
-                float.__repr__(y[j] / 1e7 if glob else float(y[j])),
-                js[4][j],
-            )
-            if glob:
-                parts.append(_ITEM_GLOBAL % (js[4][j], 1 if fr in (3, 6) else 2, *tail))
-            else:
-                parts.append(_ITEM_LOCAL % tail)
         home_text = ",\n".join(_IND * 3 + _json_num(v) for v in planned)
-        if parts:
-            doc = pre_items + ",\n".join(parts) + pre_home + home_text + post
+        if b > a:
+            doc = pre_items + ",\n".join(parts[a:b]) + pre_home + home_text + post
         else:  # an empty list is "[]" on the key's line
             doc = pre_items[:-1] + "]" + pre_home[len(closing) :] + home_text + post
         out.append(doc)
