@@ -22,6 +22,7 @@ from ..link.protocol import Vehicle as LinkVehicle
 from ..link.wire import Codec, mavlink
 
 COPTER_MODE_GUIDED = 4
+MAX_COMMAND_WAIT_S = 4.0  # the longest wait for one COMMAND_ACK
 HEARD_TIMEOUT_S = 15.0  # a vehicle silent this long (wall) after the upload is not commanded
 COPTER_MODE_AUTO = 3
 # what the rehearsal reads on top of the link's heartbeat and mission protocol
@@ -123,6 +124,7 @@ class FlightVehicle(LinkVehicle):
         done: Callable[[], bool] | None = None,
         timeout_s: float = 0.4,
         retries: int | None = None,
+        give_up: Callable[[], bool] | None = None,
     ) -> tuple[bool, str]:
         """COMMAND_LONG until ACCEPTED (or until ``done()`` says the state already shows it:
         a lost ACK must not make us send MISSION_START twice). (ok, what happened).
@@ -142,6 +144,8 @@ class FlightVehicle(LinkVehicle):
         for attempt in range(retries + 1):
             if done is not None and done():
                 return True, "state confirms it"
+            if give_up is not None and give_up():
+                return False, f"no COMMAND_ACK in time ({attempt} tries)"
             fut: asyncio.Future[int] = self._loop.create_future()
             self.pending[command] = fut
             ts = self.sysid
@@ -150,9 +154,11 @@ class FlightVehicle(LinkVehicle):
             self.send(mavlink.MAVLink_command_long_message(ts, tc, command, attempt, *p))
             sent_at = self._loop.time()
             # a loaded fleet answers late: wait as long as its measured round trips say
-            # (the link's RFC 6298 estimate), never less than timeout_s
+            # (the link's RFC 6298 estimate, never less than timeout_s), doubling with each
+            # re-send (RFC 6298 backoff) so a fleet seconds behind is not flooded
+            wait = min(MAX_COMMAND_WAIT_S, self.link.timeout(timeout_s) * 2.0**attempt)
             try:
-                result = await asyncio.wait_for(asyncio.shield(fut), self.link.timeout(timeout_s))
+                result = await asyncio.wait_for(asyncio.shield(fut), wait)
             except TimeoutError:
                 continue
             finally:
@@ -244,6 +250,7 @@ async def start_show(
         mavlink.MAV_CMD_MISSION_START,
         (0, 0),
         done=lambda: v.armed and v.custom_mode == COPTER_MODE_AUTO,
+        give_up=too_late,
     )
     if not ok:
         # an armed drone that will not start is disarmed: it stays on the ground
