@@ -113,15 +113,24 @@ def _closest_approach(
     a: np.ndarray, d: np.ndarray, i: np.ndarray, j: np.ndarray
 ) -> tuple[np.ndarray, np.ndarray]:
     """Exact minimum distance and its interval fraction u for pairs moving linearly a + u·d."""
-    r0 = a[i] - a[j]
-    dr = d[i] - d[j]
-    dd = np.einsum("ij,ij->i", dr, dr)
-    rd = np.einsum("ij,ij->i", r0, dr)
+    # one coordinate at a time: gathers of contiguous columns and flat arithmetic (about
+    # twice as fast as (M, 3) temporaries and einsum for the millions of pairs of a big show)
+    ac = a.T if a.flags.f_contiguous else np.ascontiguousarray(a.T)
+    dc = d.T if d.flags.f_contiguous else np.ascontiguousarray(d.T)
+    dd = np.zeros(len(i))
+    rd = np.zeros(len(i))
+    r00 = np.zeros(len(i))
+    for c in range(3):
+        r0 = ac[c][i] - ac[c][j]
+        dr = dc[c][i] - dc[c][j]
+        dd += dr * dr
+        rd += r0 * dr
+        r00 += r0 * r0
     u = np.zeros_like(dd)
     np.divide(-rd, dd, out=u, where=dd > 0.0)
     np.clip(u, 0.0, 1.0, out=u)
     # |r0 + u dr|² = |r0|² + 2u r0·dr + u²|dr|², never below 0 through rounding
-    d2 = np.einsum("ij,ij->i", r0, r0) + u * (2.0 * rd + u * dd)
+    d2 = r00 + u * (2.0 * rd + u * dd)
     return np.sqrt(np.maximum(d2, 0.0)), u
 
 
@@ -191,6 +200,31 @@ def separation_pairs(
         return _EMPTY
     i, j, ts, ds = (np.concatenate([q[c] for q in parts]) for c in range(4))
     return i.astype(np.int64), j.astype(np.int64), ts, ds
+
+
+def _search_radius(traj: Trajectories, limit_m: float) -> float:
+    """How far pairs are searched for the closest approach: up to REPORT_RADIUS_FACTOR x the
+    limit, but no farther than the closest pair of a hold (drones standing still, never
+    exempt): the show's closest approach is at most that, so a smaller radius still finds it
+    exactly, and every breach of the limit. Fewer candidate pairs in every interval."""
+    cap = REPORT_RADIUS_FACTOR * limit_m
+    p = traj.positions
+    if p.shape[0] < 2:
+        return cap
+    best = math.inf
+    for seg in traj.segments:
+        if seg.kind != "hold" or not 0 <= seg.k_start <= seg.k_end < p.shape[1]:
+            continue
+        k = (seg.k_start + seg.k_end) // 2
+        pts = np.asarray(p[:, k], dtype=np.float64)
+        tree = cKDTree(pts, balanced_tree=False, compact_nodes=False)
+        d, _ = tree.query(pts, k=2, distance_upper_bound=min(best, cap) * 1.01 + 1e-9)
+        near = d[:, 1][np.isfinite(d[:, 1])]
+        if len(near):
+            best = min(best, float(near.min()))
+    if not math.isfinite(best):
+        return cap
+    return float(min(cap, max(limit_m, best * (1.0 + 1e-9) + 1e-9)))
 
 
 def _scan_separation(
@@ -420,7 +454,7 @@ def validate(traj: Trajectories, limits: Limits, *, at_rest: bool = True) -> Val
 
     # --- separation in continuous time
     lim = limits.min_separation_m
-    radius = REPORT_RADIUS_FACTOR * lim
+    radius = _search_radius(traj, lim)
     best, (bi, bj, bt, bd) = _scan_separation(traj, radius, lim)
     tries = 0
     while best is None and n >= 2 and tries < 4:  # nobody within the radius: widen it
