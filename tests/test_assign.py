@@ -126,3 +126,116 @@ def test_multiscale_equals_dense(case: str) -> None:
     assert res.cost == pytest.approx(ref, rel=1e-10, abs=1e-8)
     if case in ("plane_to_disk_odd", "random_3d", "integer_grids"):
         assert res.method.startswith("multiscale")
+
+
+def dense_bottleneck_reference(start: np.ndarray, goal: np.ndarray) -> tuple[float, float]:
+    """Longest flight by bisection over all pair lengths, then min sum d^2 within it."""
+    from scipy.sparse import csr_matrix
+    from scipy.sparse.csgraph import maximum_bipartite_matching
+
+    d = cdist(start, goal)
+    values = np.unique(d)
+    lo, hi = 0, len(values) - 1
+    while lo < hi:
+        mid = (lo + hi) // 2
+        m = maximum_bipartite_matching(csr_matrix(d <= values[mid]), perm_type="column")
+        if (m >= 0).all():
+            hi = mid
+        else:
+            lo = mid + 1
+    t = values[lo]
+    c = np.where(d <= t, d * d, np.inf)
+    r, k = linear_sum_assignment(c)
+    return float(t), float(c[r, k].sum())
+
+
+def test_distance_multiscale_equals_dense() -> None:
+    rng = np.random.default_rng(21)
+    start, goal = jittered_grid_plane(1100, rng), disk_in_plane(1100, rng)
+    res = assign(start, goal, "distance")
+    assert res.method.startswith("multiscale")
+    assert res.certificate["optimal"]
+    assert res.cost == pytest.approx(dense_optimum(start, goal, "distance"), rel=1e-10)
+
+
+@pytest.mark.parametrize("case", ["grid_to_vertical", "plane_to_disk"])
+def test_sparse_bottleneck_equals_dense(case: str) -> None:
+    rng = np.random.default_rng(22)
+    n = 900  # above the dense size: the sparse threshold search and restricted solve run
+    if case == "grid_to_vertical":
+        start, goal = launch_grid(30, 30), vertical_display(n, rng)
+    else:
+        start, goal = jittered_grid_plane(n, rng), disk_in_plane(n, rng)
+    res = assign(start, goal, "bottleneck")
+    t_ref, sq_ref = dense_bottleneck_reference(start, goal)
+    proof = res.certificate["bottleneck"]
+    assert proof["exact"] and proof["proven"] and res.exact
+    assert res.longest_m == pytest.approx(t_ref, rel=1e-12)
+    assert res.sum_squared_m2 == pytest.approx(sq_ref, rel=1e-9)
+    assert res.certificate["optimal"]
+    sq = assign(start, goal, "squared")
+    assert res.longest_m <= sq.longest_m + 1e-9
+
+
+def test_nearly_flat_sets_stay_exact() -> None:
+    """A launch grid with 0.1 mm of height noise: no exact 1-D structure, still exact."""
+    rng = np.random.default_rng(23)
+    start = launch_grid(30, 30) + np.c_[np.zeros((900, 2)), rng.normal(0, 1e-4, 900)]
+    goal = vertical_display(900, rng)
+    res = assign(start, goal, "squared")
+    assert res.certificate["optimal"]
+    assert res.cost == pytest.approx(dense_optimum(start, goal, "squared"), rel=1e-10)
+
+
+def test_max_matching_matches_scipy() -> None:
+    from scipy.sparse import csr_matrix
+    from scipy.sparse.csgraph import maximum_bipartite_matching
+
+    from showgen.assign.bottleneck import max_matching
+
+    rng = np.random.default_rng(24)
+    for n in (1, 5, 40, 200):
+        for density in (0.02, 0.1, 0.5):
+            mask = rng.random((n, n)) < density
+            r, c = np.nonzero(mask)
+            m = max_matching(n, r, c)
+            ref = maximum_bipartite_matching(csr_matrix(mask), perm_type="column")
+            assert (m >= 0).sum() == (ref >= 0).sum()
+            hit = m >= 0
+            assert mask[np.nonzero(hit)[0], m[hit]].all()  # only real pairs
+            assert len(set(m[hit])) == hit.sum()  # each goal once
+
+
+try:
+    from hypothesis import given, settings
+    from hypothesis import strategies as st
+except ImportError:  # pragma: no cover
+    given = None
+
+if given is not None:
+
+    @settings(max_examples=40, deadline=None)
+    @given(
+        n=st.integers(1, 25),
+        seed=st.integers(0, 2**31 - 1),
+        objective=st.sampled_from(["squared", "distance", "bottleneck"]),
+        integer=st.booleans(),
+    )
+    def test_small_instances_match_dense(n: int, seed: int, objective: str, integer: bool) -> None:
+        rng = np.random.default_rng(seed)
+        if integer:  # small integer grids: duplicated points and costs
+            start = rng.integers(0, 3, (n, 3)).astype(float)
+            goal = rng.integers(0, 3, (n, 3)).astype(float)
+        else:
+            start, goal = rng.normal(size=(n, 3)) * 10, rng.normal(size=(n, 3)) * 10
+        res = assign(start, goal, objective)
+        assert is_permutation(res.assignment)
+        assert res.certificate["optimal"]
+        if objective == "bottleneck":
+            t_ref, sq_ref = dense_bottleneck_reference(start, goal)
+            assert res.longest_m == pytest.approx(t_ref, rel=1e-12, abs=1e-12)
+            assert res.sum_squared_m2 == pytest.approx(sq_ref, rel=1e-9, abs=1e-9)
+        else:
+            assert res.cost == pytest.approx(
+                dense_optimum(start, goal, objective), rel=1e-9, abs=1e-9
+            )

@@ -13,10 +13,15 @@ from dataclasses import dataclass, field
 import numpy as np
 from scipy.spatial.distance import cdist
 
-from showgen.assign.bottleneck import dense_bottleneck
+from showgen.assign.bottleneck import dense_bottleneck, masked_best, sparse_bottleneck
 from showgen.assign.certificate import certify, check_certificate, pair_costs
 from showgen.assign.dense import solve_dense
-from showgen.assign.multiscale import SparseSquared
+from showgen.assign.multiscale import (
+    K_CANDIDATES,
+    SparseAssignment,
+    graph_row_duals,
+    solve_on_graph,
+)
 from showgen.assign.structure import sort_assignment, squared_frame
 from showgen.errors import ShowgenError
 
@@ -103,7 +108,7 @@ def _solve_squared(
                 f"dense scipy linear_sum_assignment (exact) in {frame.rank}-D shared coordinates"
             )
         else:
-            solver = SparseSquared(frame.p, frame.q)
+            solver = SparseAssignment(frame.p, frame.q)
             checks = 0
             while True:
                 u, v = frame.original_duals(solver.u, solver.v)
@@ -129,6 +134,89 @@ def _solve_squared(
             return a, u, v, method, cert
         frame = squared_frame(start, goal, reduce=False)
     raise AssertionError("unreachable")
+
+
+def _solve_distance(
+    start: np.ndarray, goal: np.ndarray
+) -> tuple[np.ndarray, np.ndarray, np.ndarray, str, dict]:
+    """Exact sum-of-distances assignment with duals in m, certified over all pairs.
+
+    Unlike the squared cost, the distance optimum changes when one set moves, so only a
+    common shift and scale (of both sets) normalise it.
+    """
+    n = len(start)
+    if n <= DENSE_MAX:
+        a, u, v = solve_dense(cdist(start, goal))
+        cert = check_certificate(start, goal, a, u, v, "distance")
+        return a, u, v, "dense scipy linear_sum_assignment (exact)", cert
+    both = np.vstack([start, goal])
+    centre = both.mean(axis=0)
+    scale = float(np.sqrt(np.mean(np.einsum("ij,ij->i", both - centre, both - centre)))) or 1.0
+    solver = SparseAssignment((start - centre) / scale, (goal - centre) / scale, "euclidean")
+    checks = 0
+    while True:
+        u, v = solver.u * scale, solver.v * scale
+        cert, violated = certify(start, goal, solver.x, u, v, "distance")
+        checks += 1
+        if cert["optimal"] or len(violated) == 0 or checks >= MAX_PRICING_ROUNDS:
+            break
+        solver.add_starts(violated)
+    cert = {
+        **cert,
+        "rounds": solver.rounds + 1,
+        "full_checks": checks,
+        "candidate_pairs": int(len(solver.keys)),
+        "levels": solver.levels,
+    }
+    method = (
+        "multiscale sparse lap.lapmod, candidates and pricing by exhaustive chunked search, "
+        f"certified over all pairs (exact), {solver.rounds + 1} sparse solve(s)"
+    )
+    return solver.x, u, v, method, cert
+
+
+def _solve_bottleneck(
+    start: np.ndarray, goal: np.ndarray
+) -> tuple[np.ndarray, np.ndarray, np.ndarray, str, dict]:
+    """Min longest flight, then min sum d^2 among flights no longer; duals of the latter (m^2)."""
+    n = len(start)
+    if n <= DENSE_MAX:
+        d = cdist(start, goal)
+        t_star, _, proof = dense_bottleneck(d)
+        a, u, v = solve_dense(np.where(d <= t_star, d * d, np.inf))
+        cert = check_certificate(start, goal, a, u, v, "squared", max_pair_m=t_star)
+        method = "bottleneck threshold search on all pairs (exact) + dense min sum d^2 within it"
+        cert = {**cert, "certifies": "min sum d^2 among flights no longer than longest_m"}
+        return a, u, v, method, {**cert, "bottleneck": {**proof, "exact": True}}
+    sq_a, sq_u, sq_v, _, _ = _solve_squared(start, goal)
+    t_star, m_star, proof = sparse_bottleneck(start, goal, sq_a)
+    limit = t_star * (1 + 1e-12)  # the pair that sets t* stays allowed after rounding
+    both = np.vstack([start, goal])
+    centre = both.mean(axis=0)
+    sc = float(np.sqrt(np.mean(np.einsum("ij,ij->i", both - centre, both - centre)))) or 1.0
+    p, q = (start - centre) / sc, (goal - centre) / sc
+    v_n = sq_v / sc**2  # the squared optimum's duals: feasible for every pair, so within t* too
+    keys = np.concatenate(
+        [np.arange(n) * n + m_star, masked_best(p, q, np.arange(n), v_n, limit / sc, K_CANDIDATES)]
+    )
+    keys = np.unique(keys)
+    checks = 0
+    while True:
+        u_n = graph_row_duals(p, q, keys, v_n, "sqeuclidean")
+        a, u_n, v_n = solve_on_graph(p, q, keys, u_n, v_n, "sqeuclidean")
+        u, v = u_n * sc**2, v_n * sc**2
+        cert, violated = certify(start, goal, a, u, v, "squared", max_pair_m=limit)
+        checks += 1
+        if cert["optimal"] or len(violated) == 0 or checks >= MAX_PRICING_ROUNDS:
+            break
+        keys = np.union1d(keys, masked_best(p, q, violated, v_n, limit / sc, K_CANDIDATES))
+    exact = "exact" if proof["exact"] else "NOT proven: upper bound, see lower_bound_m"
+    method = (
+        f"bottleneck threshold search, sparse + KD-tree Hall-set checks ({exact}) + "
+        "sparse lap.lapmod min sum d^2 within it, certified over all allowed pairs"
+    )
+    cert = {**cert, "certifies": "min sum d^2 among flights no longer than longest_m"}
+    return a, u, v, method, {**cert, "full_checks": checks, "bottleneck": proof}
 
 
 def assign(start: np.ndarray, goal: np.ndarray, objective: str = "squared") -> Assignment:
@@ -159,18 +247,9 @@ def assign(start: np.ndarray, goal: np.ndarray, objective: str = "squared") -> A
     if objective == "squared":
         a, u, v, method, cert = _solve_squared(s, g)
     elif objective == "distance":
-        d = cdist(s, g)
-        a, u, v = solve_dense(d)
-        method = "dense scipy linear_sum_assignment (exact)"
-        cert = check_certificate(s, g, a, u, v, "distance")
+        a, u, v, method, cert = _solve_distance(s, g)
     else:
-        d = cdist(s, g)
-        t_star, _, proof = dense_bottleneck(d)
-        c = np.where(d <= t_star, d * d, np.inf)
-        a, u, v = solve_dense(c)
-        method = "bottleneck threshold search (exact) + dense min sum d^2 within it"
-        cert = check_certificate(s, g, a, u, v, "squared", max_pair_m=t_star)
-        extra = {"bottleneck": proof}
+        a, u, v, method, cert = _solve_bottleneck(s, g)
     lengths = np.sqrt(pair_costs(s, g[a], "squared"))
     sum_sq = math.fsum(lengths * lengths)
     sum_d = math.fsum(lengths)
@@ -185,7 +264,7 @@ def assign(start: np.ndarray, goal: np.ndarray, objective: str = "squared") -> A
         solve_s=time.perf_counter() - t0,
         method=method,
         certificate=cert,
-        exact=bool(cert.get("optimal", False)),
+        exact=bool(cert.get("optimal", False) and cert.get("bottleneck", {}).get("exact", True)),
         sum_squared_m2=sum_sq,
         sum_distance_m=sum_d,
     )

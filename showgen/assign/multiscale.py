@@ -21,6 +21,7 @@ The instance is the normalised one of ``structure.squared_frame``: c_ij = |p_i -
 from __future__ import annotations
 
 import time
+from concurrent.futures import ThreadPoolExecutor
 
 import numpy as np
 from lap import lapmod
@@ -147,9 +148,36 @@ def _lifted_best(
     return np.take_along_axis(idx, order, axis=1), np.take_along_axis(vals, order, axis=1)
 
 
-def _edge_costs(p: np.ndarray, q: np.ndarray, rows: np.ndarray, cols: np.ndarray) -> np.ndarray:
+def _brute_best(
+    points: np.ndarray, others: np.ndarray, dual: np.ndarray, k: int, metric: str
+) -> tuple[np.ndarray, np.ndarray]:
+    """``_lifted_best`` for any cdist metric, by exhaustive search in chunks of rows."""
+    n = len(points)
+    k = min(k, len(others))
+    idx = np.empty((n, k), dtype=np.int64)
+    vals = np.empty((n, k))
+    rows = max(1, 2_000_000 // max(len(others), 1))
+
+    def chunk(s: int) -> None:
+        c = cdist(points[s : s + rows], others, metric)
+        c -= dual[None, :]
+        part = np.argpartition(c, k - 1, axis=1)[:, :k] if k < c.shape[1] else np.argsort(c, axis=1)
+        pv = np.take_along_axis(c, part, axis=1)
+        order = np.argsort(pv, axis=1, kind="stable")
+        idx[s : s + rows] = np.take_along_axis(part, order, axis=1)
+        vals[s : s + rows] = np.take_along_axis(pv, order, axis=1)
+
+    with ThreadPoolExecutor(WORKERS) as pool:  # cdist and numpy release the GIL
+        list(pool.map(chunk, range(0, n, rows)))
+    return idx, vals
+
+
+def _edge_costs(
+    p: np.ndarray, q: np.ndarray, rows: np.ndarray, cols: np.ndarray, metric: str = "sqeuclidean"
+) -> np.ndarray:
     d = p[rows] - q[cols]
-    return np.einsum("ij,ij->i", d, d)
+    d2 = np.einsum("ij,ij->i", d, d)
+    return d2 if metric == "sqeuclidean" else np.sqrt(d2)
 
 
 def _block_edges(
@@ -181,29 +209,39 @@ def _block_matching(
     return x
 
 
-class SparseSquared:
-    """Exact min sum |p_i - q_x[i]|^2 for normalised (n, d) point sets, d in (2, 3).
+class SparseAssignment:
+    """Exact min sum c(p_i, q_x[i]) for (n, d) point sets, d in (2, 3), by the scheme above.
 
-    Built by the multiscale scheme of this module; ``x``, ``u``, ``v`` hold the optimal
-    assignment on the candidate graph and its duals. ``violated(...)`` rows can be fed
-    back with ``add_starts`` until a certificate over all pairs holds.
+    ``metric`` "sqeuclidean" (c = |p - q|^2: normalised sets, lifted KD-tree candidates
+    and pricing) or "euclidean" (c = |p - q|: candidates by exhaustive chunked search).
+    ``x``, ``u``, ``v`` hold the optimal assignment on the candidate graph and its duals;
+    starts whose duals some pair violates can be fed back with ``add_starts`` until a
+    certificate over all pairs holds.
     """
 
-    def __init__(self, p: np.ndarray, q: np.ndarray) -> None:
+    def __init__(self, p: np.ndarray, q: np.ndarray, metric: str = "sqeuclidean") -> None:
         self.p = np.ascontiguousarray(p, dtype=float)
         self.q = np.ascontiguousarray(q, dtype=float)
+        self.metric = metric
         self.n = len(p)
         self.levels: list[dict] = []
         self.rounds = 0
         self.x, self.u, self.v, self.keys = self._level(self.p, self.q)
-        self.kd_rounds = self._price_kd()
+        self.kd_rounds = self._price_kd() if metric == "sqeuclidean" else 0
+
+    def _best(
+        self, points: np.ndarray, others: np.ndarray, dual: np.ndarray, k: int
+    ) -> tuple[np.ndarray, np.ndarray]:
+        if self.metric == "sqeuclidean":
+            return _lifted_best(points, others, dual, k)
+        return _brute_best(points, others, dual, k, self.metric)
 
     def _level(
         self, p: np.ndarray, q: np.ndarray
     ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
         n = len(p)
         if n <= DENSE_MAX:
-            x, u, v = solve_dense(cdist(p, q, "sqeuclidean"))
+            x, u, v = solve_dense(cdist(p, q, self.metric))
             self.levels.append({"n": n, "method": "dense"})
             return x, u, v, np.arange(n) * n + x
         members_p, coarse_p = coarsen(p)
@@ -212,12 +250,12 @@ class SparseSquared:
         t0 = time.perf_counter()
         # spread: v_j = min_I |P_I - q_j|^2 - U_I, the c-transform of the coarse start duals
         # at the fine goals (exact at the coarse goals); then u = its c-transform, v again
-        v = _lifted_best(q, coarse_p, c_u, 1)[1][:, 0]
+        v = self._best(q, coarse_p, c_u, 1)[1][:, 0]
         k = K_CANDIDATES if n == self.n else K_COARSE
-        row_idx, row_val = _lifted_best(p, q, v, k)
+        row_idx, row_val = self._best(p, q, v, k)
         u = row_val[:, 0].copy()
         if COL_CANDIDATES or (n == self.n and TOP_COL):
-            col_idx, col_val = _lifted_best(q, p, u, k)
+            col_idx, col_val = self._best(q, p, u, k)
             v = col_val[:, 0].copy()
         else:
             col_idx = row_idx[:0]
@@ -250,18 +288,8 @@ class SparseSquared:
     def _solve(
         self, p: np.ndarray, q: np.ndarray, keys: np.ndarray, u: np.ndarray, v: np.ndarray
     ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-        """Optimum on the graph ``keys`` (i * n + j), from duals (u, v) feasible on it."""
-        n = len(p)
-        rows, cols = np.divmod(keys, n)
-        reduced = np.maximum(_edge_costs(p, q, rows, cols) - u[rows] - v[cols], 0.0)
-        indptr = np.searchsorted(rows, np.arange(n + 1))
-        x, _ = lapmod(n, reduced, indptr, cols, return_cost=False)
-        x = np.asarray(x, dtype=np.int64)
-        if not _contains(keys, np.arange(n) * n + x):
-            raise SparseSolveError("lapmod returned a pair outside the candidate graph")
-        cap = None if n == self.n else COARSE_BF_PASSES
-        du, dv, _ = matching_duals(rows, cols, reduced, x, eps=PRICE_TOL * 1e-3, max_passes=cap)
-        return x, u + du, v + dv
+        cap = None if len(p) == self.n else COARSE_BF_PASSES
+        return solve_on_graph(p, q, keys, u, v, self.metric, cap)
 
     def _price_kd(self) -> int:
         """Price every pair with the lifted KD-tree; bring violated pairs in and re-solve."""
@@ -277,13 +305,8 @@ class SparseSquared:
 
     def _grow(self, new_keys: np.ndarray) -> None:
         """Add candidate pairs (i * n + j) and re-solve from the current duals."""
-        n = self.n
         self.keys = _sorted_unique(np.concatenate([self.keys, new_keys]))
-        # duals feasible on the grown graph: u_i = min over the row's edges of c_ij - v_j
-        rows, cols = np.divmod(self.keys, n)
-        slack = _edge_costs(self.p, self.q, rows, cols) - self.v[cols]
-        u = np.full(n, np.inf)
-        np.minimum.at(u, rows, slack)
+        u = graph_row_duals(self.p, self.q, self.keys, self.v, self.metric)
         self.x, self.u, self.v = self._solve(self.p, self.q, self.keys, u, self.v)
         self.rounds += 1
 
@@ -291,10 +314,51 @@ class SparseSquared:
         """Bring in the k best goals (lowest c_ij - v_j, over all goals) of ``starts``; re-solve."""
         starts = np.asarray(starts, dtype=np.int64)
         n = self.n
-        c = cdist(self.p[starts], self.q, "sqeuclidean") - self.v[None, :]
+        c = cdist(self.p[starts], self.q, self.metric) - self.v[None, :]
         k = min(k, n)
         best = np.argpartition(c, k - 1, axis=1)[:, :k]
         self._grow(np.repeat(starts, k) * n + best.ravel())
+
+
+SparseSquared = SparseAssignment  # the squared-cost use, by its old name
+
+
+def graph_row_duals(
+    p: np.ndarray, q: np.ndarray, keys: np.ndarray, v: np.ndarray, metric: str
+) -> np.ndarray:
+    """u_i = min over the graph's pairs (i, j) of c_ij - v_j: feasible with v on the graph."""
+    n = len(p)
+    rows, cols = np.divmod(keys, n)
+    u = np.full(n, np.inf)
+    np.minimum.at(u, rows, _edge_costs(p, q, rows, cols, metric) - v[cols])
+    return u
+
+
+def solve_on_graph(
+    p: np.ndarray,
+    q: np.ndarray,
+    keys: np.ndarray,
+    u: np.ndarray,
+    v: np.ndarray,
+    metric: str,
+    max_passes: int | None = None,
+) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Optimum on the sparse graph ``keys`` (sorted i * n + j) and its duals.
+
+    (u, v) must be feasible on the graph; ``lap.lapmod`` solves the reduced costs (>= 0)
+    and Bellman–Ford turns them into duals tight on the answer (approximate if capped by
+    ``max_passes``). Raises SparseSolveError if lapmod answers outside the graph.
+    """
+    n = len(p)
+    rows, cols = np.divmod(keys, n)
+    reduced = np.maximum(_edge_costs(p, q, rows, cols, metric) - u[rows] - v[cols], 0.0)
+    indptr = np.searchsorted(rows, np.arange(n + 1))
+    x, _ = lapmod(n, reduced, indptr, cols, return_cost=False)
+    x = np.asarray(x, dtype=np.int64)
+    if not _contains(keys, np.arange(n) * n + x):
+        raise SparseSolveError("lapmod returned a pair outside the candidate graph")
+    du, dv, _ = matching_duals(rows, cols, reduced, x, eps=PRICE_TOL * 1e-3, max_passes=max_passes)
+    return x, u + du, v + dv
 
 
 def _sorted_unique(keys: np.ndarray) -> np.ndarray:
