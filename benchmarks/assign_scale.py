@@ -17,7 +17,9 @@ it equals dense to 1e-9 relative, the dense/fast ratio, the method and certifica
 The last line is one JSON object with every row. Figures from one run; nothing asserts.
 
 Usage: python benchmarks/assign_scale.py [--sizes 1000 2000 5000 10000 16000]
-       [--dense-max 5000] [--dense-cases plane_to_disk plane_to_plane grid_to_vertical]
+       [--dense-max 5000] [--dense-cases plane_to_disk plane_to_plane]
+(at the largest dense size only ``--dense-cases`` get a dense run: scipy takes minutes on
+the lattice cases there; every case gets one below it.)
 """
 
 from __future__ import annotations
@@ -146,7 +148,7 @@ def main() -> None:
     ap.add_argument(
         "--dense-cases",
         nargs="+",
-        default=["plane_to_disk", "plane_to_plane", "grid_to_vertical"],
+        default=["plane_to_disk", "plane_to_plane"],
         help="cases given a dense reference at the largest dense size (all get it below it)",
     )
     ap.add_argument("--cases", nargs="+", default=list(CASES))
@@ -188,6 +190,25 @@ def main() -> None:
             )
     base = rows[0]["fast"]["import_rss_mb"] if rows else 0.0
     print(f"(peak RSS includes about {base:.0f} MB of imports in each fresh process)")
+    top = [r["fast"] for r in rows if r["fast"]["n"] == max(args.sizes)]
+    if top:
+        print(
+            f"N = {top[0]['n']}: slowest fast solve {max(f['wall_s'] for f in top):.2f} s wall, "
+            f"{max(f['cpu_s'] for f in top):.2f} s CPU (target < 5 s with certificate); "
+            f"peak RSS {max(f['peak_rss_mb'] for f in top):.0f} MB (target < 2,000 MB); "
+            f"all certified: {all(f['certified'] for f in top)}"
+        )
+    dense_n = [r for r in rows if r["dense"] is not None]
+    if dense_n:
+        m = max(r["fast"]["n"] for r in dense_n)
+        big = [r for r in dense_n if r["fast"]["n"] == m]
+        wall = min(r["ratio"] for r in big)
+        cpu = min(r["dense"]["cpu_s"] / max(r["fast"]["cpu_s"], 1e-9) for r in big)
+        print(
+            f"N = {m}: dense scipy / fast, smallest ratio {wall:.0f}x wall, {cpu:.0f}x CPU "
+            f"(target >= 20x); costs equal to dense everywhere: "
+            f"{all(r['equal'] for r in dense_n)}"
+        )
     print(json.dumps({"assign_scale": rows}, default=float))
 
 

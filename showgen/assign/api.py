@@ -1,7 +1,21 @@
 """Who goes where: exact, certified assignment between two point sets.
 
 ``assign(start, goal, objective)`` picks the fastest exact method the instance allows and
-proves its answer optimal with a dual certificate checked over every pair.
+proves the answer with dual potentials checked over all N^2 pairs, in chunks, in the
+original coordinates (``certificate``):
+
+- squared (default): both sets centred and reduced to the coordinates they share (exact);
+  one shared axis (flat launch grid -> vertical display, and back) is a sort with a
+  closed-form dual; otherwise dense scipy up to ``DENSE_MAX`` drones, above it the
+  multiscale sparse solver (``multiscale``).
+- distance: dense scipy up to ``DENSE_MAX``, above it the multiscale solver with
+  exhaustive chunked candidate search (no normalisation: the distance optimum moves
+  when one set moves).
+- bottleneck: the longest flight by a threshold search with Hall-set proofs
+  (``bottleneck``), then the min sum d^2 among flights no longer, certified over the
+  allowed pairs. Above 5,000 drones the search has a bounded effort and may end with a
+  proven interval instead of a proof: then ``exact`` is False and the certificate's
+  ``bottleneck`` entry gives ``lower_bound_m`` (proven) and ``longest_m`` (achieved).
 """
 
 from __future__ import annotations
@@ -37,7 +51,11 @@ class Assignment:
     ``assignment[i]`` is the goal slot of start i; ``cost`` the objective's value (m^2 for
     squared, m for distance, the longest flight in m for bottleneck); ``longest_m`` the
     longest straight flight; ``method`` says how it was solved and whether that is exact;
-    ``certificate`` holds the optimality proof (see ``check_certificate``).
+    ``certificate`` holds the optimality proof: ``checked``, ``optimal``, ``max_violation``,
+    ``max_slack``, ``lower_bound``, ``gap_bound`` (proven, in the objective's units; for
+    bottleneck, of the sum d^2 within the longest flight), ``tolerance``, ``u``/``v`` (the
+    duals), solver facts (``rounds``, ...), and for bottleneck a ``bottleneck`` entry with
+    the threshold proof.
     """
 
     assignment: np.ndarray  # (N,) int: start i goes to goal assignment[i]

@@ -1,21 +1,26 @@
-"""Exact squared-cost assignment at scale: multiscale duals, sparse solve, pricing loop.
+"""Exact assignment at scale: multiscale duals, a sparse solve, pricing until certified.
 
-The instance is the normalised one of ``structure.squared_frame``: c_ij = |p_i - q_j|^2.
+For the squared cost the instance is the normalised one of ``structure.squared_frame``,
+c_ij = |p_i - q_j|^2; the distance cost (c = |p - q|) runs the same scheme with
+exhaustive chunked searches where the KD-tree trick below needs squares.
 
-1. Coarsen each set by averaging consecutive pairs along its Morton (Z-order) curve,
-   solve the half-size problem the same way (dense below ``DENSE_MAX``), and spread its
-   duals down: goal j, in the coarse goal J matched to the coarse start I, starts from
-   v_j = |P_I - q_j|^2 - U_I (first order in q_j - Q_J).
-2. u_i = min_j c_ij - v_j over all goals makes (u, v) feasible for every pair. Candidate
-   pairs are the ``K_CANDIDATES`` lowest reduced costs of each start and of each goal
-   — found exactly by a KD-tree on the goals lifted by one coordinate, sqrt(M - v_j), since
-   |(p, 0) - (q, sqrt(M - v))|^2 = c(p, q) - v + M — plus every pair between matched
-   coarse groups, which holds a perfect matching by construction.
-3. Check a perfect matching exists (Hopcroft–Karp), solve the sparse problem on the
-   reduced costs with ``lap.lapmod``, recover its duals by Bellman–Ford (``duals``).
-4. Price every pair with the same lifted KD-tree: starts and goals whose duals are violated
-   bring their best pairs in; solve again until no pair is violated. The result is exact:
-   its duals are feasible for all N^2 pairs.
+1. Coarsen each set by averaging consecutive pairs along its Morton (Z-order) curve and
+   solve the half-size problem the same way (dense at ``DENSE_MAX`` or fewer points).
+2. Spread its duals down as a c-transform: v_j = min_I c(P_I, q_j) - U_I over the coarse
+   starts, then u_i = min_j c_ij - v_j, then v_j = min_i c_ij - u_i (feasible for every
+   pair, every start and goal tight). Spreading the matched coarse start's dual instead
+   (v_j = c(P_I, q_j) - U_I) is off by the square of the partner's offset, several local
+   spacings on random sets: measured 450x the local cost scale, and lapmod 10x slower.
+3. Candidates: the lowest reduced costs of each start (``K_CANDIDATES``; ``K_COARSE`` on
+   coarse levels) and, at full size, of each goal, found exactly by a KD-tree on points
+   lifted by one coordinate: |(p, 0) - (q, sqrt(M - v))|^2 = c(p, q) - v + M; plus every
+   pair between matched coarse groups, whose block matching is an explicit perfect
+   matching inside the graph — checked, since ``lap.lapmod`` hangs or answers with
+   non-edges on graphs without one.
+4. ``lap.lapmod`` on the reduced costs (>= 0), duals by Bellman–Ford (``duals``).
+5. Price all pairs with the lifted KD-tree; starts with a violated pair bring their best
+   pairs in; solve again. ``showgen.assign.api`` then checks the certificate over all N^2
+   pairs in the original coordinates and feeds any violated starts back (``add_starts``).
 """
 
 from __future__ import annotations
