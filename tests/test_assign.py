@@ -239,3 +239,11 @@ if given is not None:
             assert res.cost == pytest.approx(
                 dense_optimum(start, goal, objective), rel=1e-9, abs=1e-9
             )
+
+
+def test_certificate_summary_drops_the_arrays() -> None:
+    rng = np.random.default_rng(25)
+    res = assign(rng.random((800, 3)), rng.random((800, 3)))
+    summary = res.certificate_summary()
+    assert "u" not in summary and "v" not in summary and summary["optimal"]
+    assert len(res.certificate["u"]) == 800 and summary["max_violation"] <= summary["tolerance"]

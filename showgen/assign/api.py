@@ -69,6 +69,11 @@ class Assignment:
     sum_squared_m2: float = math.nan  # sum of squared flight lengths
     sum_distance_m: float = math.nan  # sum of flight lengths
 
+    def certificate_summary(self) -> dict:
+        """The certificate without its per-drone arrays (the duals u, v) and solver levels:
+        the figures a report quotes."""
+        return {k: v for k, v in self.certificate.items() if k not in ("u", "v", "levels")}
+
 
 def _validate(start: np.ndarray, goal: np.ndarray, objective: str) -> tuple[np.ndarray, np.ndarray]:
     if objective not in OBJECTIVES:
