@@ -439,8 +439,14 @@ def choreograph(show: Show, displays: tuple[DisplayFormation, ...]) -> Choreogra
     if a_cost is not None:
         rec.update(assignment_cost=a_cost, longest_flight_m=a_long, solve_s=a_solve)
     plan.append((move, 0.0, here_colors, black, rec))
+    # the final descent at the autopilot's landing speed (ArduCopter lands the last 10 m at
+    # LAND_SPEED whatever the mission says), so that plan and flight agree on touchdown
+    land_limits = dataclasses.replace(
+        _timing_limits(show),
+        max_speed_v_ms=min(show.limits.max_speed_v_ms, show.mission.land_speed_ms),
+    )
     descent = _straight_move(
-        "landing", "landing", approach, landing_positions, _timing_limits(show), sample_s
+        "landing", "landing", approach, landing_positions, land_limits, sample_s
     )
     plan.append((descent, 0.0, black, black, fixed("landing", "approach", "ground", descent)))
     plan[-1][4]["assignment"] = land_assign.copy()

@@ -155,6 +155,7 @@ class MissionSettings:
     simplify_tolerance_m: float | None  # None = derived from the separation margin
     lights: Lights
     wp_accel_z_ms2: float = 1.0  # the autopilot's vertical acceleration (ArduPilot WPNAV_ACCEL_Z)
+    land_speed_ms: float = 0.5  # the autopilot's final descent (ArduCopter LAND_SPEED, below 10 m)
 
 
 @dataclass(frozen=True)
@@ -583,6 +584,7 @@ def _mission(root: _Node, firmware: str) -> MissionSettings:
             "capacity_items",
             "wp_accel_ms2",
             "wp_accel_z_ms2",
+            "land_speed_ms",
             "acceptance_radius_m",
             "end",
             "simplify_tolerance_m",
@@ -607,6 +609,7 @@ def _mission(root: _Node, firmware: str) -> MissionSettings:
         ),
         wp_accel_ms2=m.number("wp_accel_ms2", 2.5, gt=0.0, le=20.0),
         wp_accel_z_ms2=m.number("wp_accel_z_ms2", 1.0, gt=0.0, le=20.0),
+        land_speed_ms=m.number("land_speed_ms", 0.5, gt=0.0, le=10.0),
         acceptance_radius_m=m.number("acceptance_radius_m", 0.5, gt=0.0, le=10.0),
         end=m.choice("end", ("land", "rtl"), "land"),
         simplify_tolerance_m=None if tol is None else m.number("simplify_tolerance_m", gt=0.0),

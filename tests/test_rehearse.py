@@ -93,12 +93,6 @@ def test_wind_pushes_the_fleet_within_its_bound(flown, tmp_path):
     assert report["min_separation_m"] >= report["limits"]["min_separation_m"]
 
 
-@pytest.mark.xfail(
-    strict=True,
-    reason="mission builder: NAV_LAND is modelled at the show's descent speed; ArduCopter (and "
-    "sitl) descend at LAND_SPEED 0.5 m/s below LAND_ALT_LOW 10 m, so the landing runs ~4 m "
-    "behind the plan (every other segment is within 0.25 m). Remove this mark when fixed.",
-)
 def test_deviation_from_the_plan_within_tolerance(flown):
     _, report, code = flown
     for row in report["deviation_by_segment"]:
