@@ -15,6 +15,7 @@ made) and turned into ``MissionItem`` tuples once, for the best build of each dr
 
 from __future__ import annotations
 
+import dataclasses
 import datetime as dt
 import math
 from dataclasses import dataclass, field
@@ -86,8 +87,10 @@ def fleet_runs(show: Show, choreo: Choreography, sync_k: list[int]) -> Runs:
     n, k_count = p.shape[0], p.shape[1]
     bounds = [*sync_k, k_count - 1]
     if k_count > 1:
-        step = np.linalg.norm(np.diff(p, axis=1), axis=2) > STILL_M  # (N, K-1)
+        step_m = np.linalg.norm(np.diff(p, axis=1), axis=2)  # (N, K-1)
+        step = step_m > STILL_M
     else:
+        step_m = np.zeros((n, 0))
         step = np.zeros((n, 0), dtype=bool)
     rows: list[tuple[np.ndarray, ...]] = []
     n_sec = len(sync_k)
@@ -111,7 +114,7 @@ def fleet_runs(show: Show, choreo: Choreography, sync_k: list[int]) -> Runs:
     drone, section, k0, k1, kind = (np.concatenate([r[c] for r in rows]) for c in range(5))
     order = np.lexsort((k0, section, drone))
     runs = Runs(drone[order], section[order], k0[order], k1[order], kind[order], list(sync_k))
-    _mark_slow(show, t, p, runs)
+    _mark_slow(show, t, p, runs, step_m)
     return runs
 
 
@@ -224,38 +227,53 @@ def _split_last(p, d, r0, r1, kind, ground_z, k_count):
     return d2[order], a2[order], b2[order], k2[order]
 
 
-def _mark_slow(show: Show, t: np.ndarray, p: np.ndarray, runs: Runs) -> None:
-    """``items._is_slow`` for every fly run; slow runs get their hop keyframes."""
-    from .kinematics import axis_parts, min_track_speed
+def _mark_slow(show: Show, t: np.ndarray, p: np.ndarray, runs: Runs, step_m: np.ndarray) -> None:
+    """``items._is_slow`` for every fly run (``step_m``: each drone's keyframe-to-keyframe
+    distances, the norms ``_is_slow`` sums); slow runs get their hop keyframes."""
     from .kinematics import track_limit as track_limit_1
 
     px4 = show.mission.dialect == "px4"
     m = show.mission
     sample = float(t[1] - t[0]) if len(t) > 1 else 1.0
-    for r in np.flatnonzero(runs.kind == FLY_RUN):
-        i, k0, k1 = int(runs.drone[r]), int(runs.k0[r]), int(runs.k1[r])
-        path = p[i, k0 : k1 + 1]
-        chord = path[-1] - path[0]
-        n = math.hypot(*chord)
-        duration = float(t[k1] - t[k0])
-        if n <= 1e-6 or duration <= 0:
-            continue
-        length = float(np.linalg.norm(np.diff(path, axis=0), axis=1).sum())
-        h, z = axis_parts(chord / n)
-        v_min = min_track_speed(h, z, vertical_pacing=not px4)
-        if not length / duration < v_min:
-            continue
+    rows = np.flatnonzero(runs.kind == FLY_RUN)
+    if len(rows) == 0:
+        return
+    i, k0, k1 = runs.drone[rows], runs.k0[rows], runs.k1[rows]
+    chord = p[i, k1] - p[i, k0]
+    n = _hypot3(chord)
+    duration = t[k1] - t[k0]
+    ok = (n > 1e-6) & (duration > 0)
+    rows, i, k0, k1, chord, n, duration = (a[ok] for a in (rows, i, k0, k1, chord, n, duration))
+    d = chord / n[:, None]
+    h = _hypot2(d[:, 0], d[:, 1])
+    z = d[:, 2]
+    v_min = _min_track_speed(h, z, not px4)
+    # the path length as _is_slow sums it (numpy's pairwise sum of the same norms)
+    length = np.fromiter(
+        (
+            step_m[a, b:c].sum()
+            for a, b, c in zip(i.tolist(), k0.tolist(), k1.tolist(), strict=True)
+        ),
+        dtype=np.float64,
+        count=len(rows),
+    )
+    slow = length / duration < v_min
+    for j in np.flatnonzero(slow):
+        r = int(rows[j])
         runs.kind[r] = SLOW_RUN
         # items._hop_and_hold's hop keyframes
-        v_plan = length / duration
-        acc = track_limit_1(h, z, m.wp_accel_ms2, m.wp_accel_z_ms2, m.wp_accel_z_ms2)
-        d_min = (v_min / acc) / max(1.0 / v_plan - 1.0 / v_min, 1e-9)
+        v_plan = float(length[j] / duration[j])
+        vm = float(v_min[j])
+        acc = track_limit_1(
+            float(h[j]), float(z[j]), m.wp_accel_ms2, m.wp_accel_z_ms2, m.wp_accel_z_ms2
+        )
+        d_min = (vm / acc) / max(1.0 / v_plan - 1.0 / vm, 1e-9)
         hop_s = max(HOP_S[m.dialect], 1.5 * d_min / v_plan)
         step = max(1, round(hop_s / sample))
-        ks = list(range(k0, k1, step)) + [k1]
+        ks = list(range(int(k0[j]), int(k1[j]), step)) + [int(k1[j])]
         if len(ks) > 2 and ks[-1] - ks[-2] < step / 2:
             ks.pop(-2)
-        runs.hops[int(r)] = ks
+        runs.hops[r] = ks
 
 
 # ---------------------------------------------------------------- vertices (RDP)
@@ -1082,6 +1100,32 @@ class FleetResult:
         s, e = int(b.item_start[ln]), int(b.item_start[ln + 1])
         return _to_items(b.cols, s, e)
 
+    def columns(self) -> ItemColumns:
+        """Every drone's items (the best build of each) as ``fleetfly.ItemColumns``, with
+        the show-frame points of global items."""
+        n = len(self.which)
+        rows_parts, counts = [], np.zeros(n, dtype=np.int64)
+        for w, b in enumerate(self.builds):
+            drones = np.flatnonzero(self.which == w)
+            if len(drones) == 0:
+                continue
+            ln = self.lane[drones]
+            s, e = b.item_start[ln], b.item_start[ln + 1]
+            counts[drones] = e - s
+            rows_parts.append((w, drones, s, e - s))
+        start = np.concatenate([[0], np.cumsum(counts)])
+        total = int(start[-1])
+        out = [np.empty(total, dtype=a.dtype) for a in self.builds[0].cols[1:10]]
+        enu = np.empty((total, 3))
+        for w, drones, s, c in rows_parts:
+            src = _ranges(s, c)
+            dst = _ranges(start[drones], c)
+            cols = self.builds[w].cols
+            for o, a in zip(out, cols[1:10], strict=True):
+                o[dst] = a[src]
+            enu[dst] = cols[10][src]
+        return ItemColumns(start, *out, enu=enu)
+
     def count(self, i: int) -> int:
         b = self.builds[int(self.which[i])]
         return int(b.count[int(self.lane[i])])
@@ -1093,6 +1137,40 @@ class FleetResult:
         return b.path[1][s:e].copy(), b.path[2][s:e].copy()
 
 
+_ITEM_FIELDS = tuple(f.name for f in dataclasses.fields(MissionItem))
+_PLAIN_ITEM = (
+    _ITEM_FIELDS[:12]
+    == (
+        "seq",
+        "frame",
+        "command",
+        "current",
+        "autocontinue",
+        "param1",
+        "param2",
+        "param3",
+        "param4",
+        "x",
+        "y",
+        "z",
+    )
+    and not hasattr(MissionItem, "__slots__")
+    and not hasattr(MissionItem, "__post_init__")
+)
+
+
+def _make_item(*values, _names=_ITEM_FIELDS, _new=object.__new__, _cls=MissionItem):
+    """A MissionItem from its field values in order: the frozen dataclass's ``__init__``
+    sets 13 attributes one ``object.__setattr__`` at a time; this fills its ``__dict__`` at
+    once (the same object; a fleet of 16,000 drones makes nearly a million of them)."""
+    item = _new(_cls)
+    d = item.__dict__
+    d.update(zip(_names, values, strict=False))  # mission_type may be left out
+    if len(values) < len(_names):
+        d["mission_type"] = 0
+    return item
+
+
 def _to_items(cols: tuple[np.ndarray, ...], s: int, e: int) -> tuple[MissionItem, ...]:
     _, frame, command, p1, p2, p3, p4, x, y, z, _ = cols
     n = e - s
@@ -1100,7 +1178,7 @@ def _to_items(cols: tuple[np.ndarray, ...], s: int, e: int) -> tuple[MissionItem
     cur = [1] + [0] * (n - 1) if n else []
     return tuple(
         map(
-            MissionItem,
+            _make_item if _PLAIN_ITEM else MissionItem,
             seq,
             frame[s:e].tolist(),
             command[s:e].tolist(),

@@ -19,6 +19,7 @@ import datetime as dt
 import math
 from dataclasses import dataclass, field
 from itertools import chain
+from operator import attrgetter
 
 import numpy as np
 
@@ -69,7 +70,7 @@ class ItemColumns:
         flat = list(chain.from_iterable(missions))
 
         def col(name: str, dtype: type) -> np.ndarray:
-            return np.fromiter((getattr(it, name) for it in flat), dtype=dtype, count=len(flat))
+            return np.fromiter(map(attrgetter(name), flat), dtype=dtype, count=len(flat))
 
         return cls(
             start,

@@ -478,8 +478,17 @@ def planned_min_separation(choreo: Choreography) -> float:
         return math.inf
     best = math.inf
     for k in range(pos.shape[1]):
-        d, _ = cKDTree(pos[:, k]).query(pos[:, k], k=2)
-        best = min(best, float(d[:, 1].min()))
+        pts = pos[:, k]
+        if k > 0 and np.array_equal(pts, pos[:, k - 1]):
+            continue  # a hold: the same distances as the keyframe before
+        # sliding-midpoint trees build faster; neighbours beyond the best so far cannot
+        # lower it (the distances found are the same numbers either way)
+        tree = cKDTree(pts, balanced_tree=False, compact_nodes=False)
+        d, _ = tree.query(pts, k=2, distance_upper_bound=best)
+        near = d[:, 1]
+        near = near[np.isfinite(near)]
+        if len(near):
+            best = min(best, float(near.min()))
     return best
 
 
@@ -837,14 +846,16 @@ def _build_refined(show: Show, choreo: Choreography, i: int, tol: float, geo: _G
 MIN_DELAY_SPARE_S = MIN_DELAY_SLACK_S
 
 
-def _check_delay_spare(show: Show, missions: list[tuple[MissionItem, ...]]) -> None:
+def _check_delay_spare(show: Show, missions) -> None:
     """Fly every mission with the autopilot model; refuse if a drone would reach one of its
-    absolute NAV_DELAYs late or with less than MIN_DELAY_SPARE_S to spare."""
+    absolute NAV_DELAYs late or with less than MIN_DELAY_SPARE_S to spare. ``missions``:
+    every drone's items, or their ``fleetfly.ItemColumns``."""
     from .fleetfly import ItemColumns, fly_missions
 
-    if show.mission.dialect != "ardupilot" or not missions:
+    cols = missions if isinstance(missions, ItemColumns) else ItemColumns.from_items(missions)
+    if show.mission.dialect != "ardupilot" or cols.drones == 0:
         return  # PX4 missions carry no time-of-day delays
-    flight = fly_missions(show, ItemColumns.from_items(missions))
+    flight = fly_missions(show, cols)
     spare = flight.delay_spare_s
     short = np.flatnonzero(spare < MIN_DELAY_SPARE_S - 1e-6)
     if len(short):
@@ -891,7 +902,7 @@ def build_missions(show: Show, choreo: Choreography) -> tuple[DroneMission, ...]
             "storage holds more), raise mission.simplify_tolerance_m (keep it below the "
             "separation margin) or plan straight paths (choreography.planner: straight)"
         )
-    _check_delay_spare(show, [res.items(i) for i in range(n)])
+    _check_delay_spare(show, res.columns())
     out = []
     for i in range(n):
         net, sysid = network_of(i + 1, show.fleet.drones_per_network)
