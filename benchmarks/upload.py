@@ -208,6 +208,11 @@ def run_size(
         "median_drone_s": sorted(transfer)[len(transfer) // 2] if transfer else float("nan"),
         "datagrams": timings.datagrams_in + timings.datagrams_out,
     }
+    by_step: dict[str, int] = {}
+    for r in results:
+        for step, k in r.retries_by_step.items():
+            by_step[step] = by_step.get(step, 0) + k
+    out["retries_by_step"] = by_step  # type: ignore[assignment]
     failed = [r for r in results if not r.verified]
     for r in failed[:5]:
         print(f"  drone {r.drone_id}: {r.reason}")
@@ -260,6 +265,8 @@ def main() -> int:
             f"median drone {r['median_drone_s']:.2f} s; {r['retries']} retries; "
             f"{r['datagrams']:.0f} datagrams"
         )
+        if r["retries_by_step"]:
+            print(f"        retries by step: {r['retries_by_step']}")
     if len(rows) > 1:
         a, b = rows[0], rows[-1]
         print(

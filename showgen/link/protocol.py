@@ -62,6 +62,8 @@ _DECODED_IDS = frozenset(
 # An upload's item -> next request time is a round trip only if it is shorter than the
 # vehicle's own re-request period (ArduPilot: 1 s); longer ones are not sampled.
 _UPLOAD_SAMPLE_MAX_S = 0.8
+_READ_BATCH = 256  # datagrams read per selector wake-up at most (others' turn comes after)
+_DATAGRAM_MAX = 2048  # a MAVLink 2 packet is at most 280 bytes; a datagram may hold several
 _SOCKET_BUFFER_BYTES = 4 * 1024 * 1024  # bursts from hundreds of vehicles must not overflow
 
 
@@ -132,6 +134,10 @@ class TransferStats:
     received: int = 0
     acked: bool = True  # False: the final MISSION_ACK never came (the read-back decides)
     notes: list[str] = field(default_factory=list)
+    retries_by_step: dict[str, int] = field(default_factory=dict)
+
+    def count_retry(self, step: str) -> None:
+        self.retries_by_step[step] = self.retries_by_step.get(step, 0) + 1
 
 
 class Inbox:
@@ -319,6 +325,7 @@ class Vehicle:
             tries += 1
             sent_at = None  # Karn: no round-trip sample from a re-sent item
             self.stats.retries += 1
+            self.stats.count_retry("MISSION_COUNT" if last_sent is None else "upload item")
             if last_sent is None:
                 self.send(count_msg)
             else:
@@ -504,6 +511,7 @@ class Vehicle:
         while attempt <= self.retries(policy):
             if attempt:
                 self.stats.retries += 1
+                self.stats.count_retry("MISSION_REQUEST_LIST")
             attempt += 1
             self.send(request)
             sent_at = loop.time()
@@ -554,6 +562,7 @@ class Vehicle:
             while not got and attempt <= self.retries(policy):
                 if attempt:
                     self.stats.retries += 1
+                    self.stats.count_retry("read-back item")
                 attempt += 1
                 self.send(request)
                 sent_at = loop.time()
@@ -594,8 +603,12 @@ class Vehicle:
                 )
 
 
-class NetworkLink(asyncio.DatagramProtocol):
-    """One network's socket: decodes every datagram, routes messages by source system id."""
+class NetworkLink:
+    """One network's socket: decodes every datagram, routes messages by source system id.
+
+    The socket is read by the event loop's selector directly (``add_reader``), draining every
+    waiting datagram per wake-up: a fleet's telemetry arrives in thousands of datagrams a
+    second, and asyncio's datagram transport would take one loop iteration for each."""
 
     def __init__(
         self, network: int, connection: Connection, codec: Codec, sysids: tuple[int, ...]
@@ -605,7 +618,8 @@ class NetworkLink(asyncio.DatagramProtocol):
         self.codec = codec
         self.vehicles: dict[int, Vehicle] = {s: Vehicle(self, s) for s in sysids}
         self.active: set[Vehicle] = set()
-        self.transport: asyncio.DatagramTransport | None = None
+        self.sock: socket.socket | None = None
+        self.send_errors = 0  # datagrams the kernel would not take (full buffer, no route)
         self.remote: tuple[Any, ...] | None = None
         self.stray = 0  # messages from system ids this network does not hold
         self.datagrams_in = 0
@@ -666,18 +680,33 @@ class NetworkLink(asyncio.DatagramProtocol):
                 f"network {self.network}: cannot open {conn}: {exc.strerror or exc}"
                 + (" (is another ground station listening there?)" if conn.mode == "udpin" else "")
             ) from None
-        await loop.create_datagram_endpoint(lambda: self, sock=sock)
+        self.sock = sock
+        self._loop = loop
+        loop.add_reader(sock.fileno(), self._readable)
         self._heartbeat_task = loop.create_task(self._heartbeats())
 
     def close(self) -> None:
         if self._heartbeat_task is not None:
             self._heartbeat_task.cancel()
-        if self.transport is not None:
-            self.transport.close()
+        if self.sock is not None:
+            self._loop.remove_reader(self.sock.fileno())
+            self.sock.close()
+            self.sock = None
 
-    # asyncio.DatagramProtocol
-    def connection_made(self, transport: asyncio.BaseTransport) -> None:
-        self.transport = transport  # type: ignore[assignment]
+    def _readable(self) -> None:
+        sock = self.sock
+        if sock is None:
+            return
+        for _ in range(_READ_BATCH):
+            try:
+                data, addr = sock.recvfrom(_DATAGRAM_MAX)
+            except (BlockingIOError, InterruptedError):
+                return
+            except OSError:
+                # ICMP port unreachable from a vehicle that went away (reported on the next
+                # read on some systems): the protocol's timeouts handle it
+                continue
+            self.datagram_received(data, addr)
 
     def datagram_received(self, data: bytes, addr: tuple[Any, ...]) -> None:
         self.datagrams_in += 1
@@ -724,16 +753,21 @@ class NetworkLink(asyncio.DatagramProtocol):
             v.address = addr
             v.on_message(msg, msg.get_type())
 
-    def error_received(self, exc: Exception) -> None:
-        # ICMP port unreachable from a vehicle that went away: the protocol timeouts handle it.
-        pass
-
     def send(self, vehicle: Vehicle, msg: Any) -> None:
         addr = self.remote if self.remote is not None else vehicle.address
-        if addr is None or self.transport is None:
+        if addr is None or self.sock is None:
             return
-        self.transport.sendto(self.codec.encode(msg), addr)
-        self.datagrams_out += 1
+        self._sendto(self.codec.encode(msg), addr)
+
+    def _sendto(self, data: bytes, addr: tuple[Any, ...]) -> None:
+        assert self.sock is not None
+        try:
+            self.sock.sendto(data, addr)
+            self.datagrams_out += 1
+        except OSError:
+            # a full send buffer or an unreachable address: the datagram is lost, as on any
+            # radio link, and the protocol's retries cover it
+            self.send_errors += 1
 
     async def _heartbeats(self) -> None:
         """A ground-station HEARTBEAT each second: to the far end of a udpout link (so it learns
@@ -742,11 +776,11 @@ class NetworkLink(asyncio.DatagramProtocol):
             mavlink.MAV_TYPE_GCS, mavlink.MAV_AUTOPILOT_INVALID, 0, 0, mavlink.MAV_STATE_ACTIVE, 3
         )
         while True:
-            if self.transport is not None:
+            if self.sock is not None:
                 if self.remote is not None:
-                    self.transport.sendto(self.codec.encode(hb), self.remote)
+                    self._sendto(self.codec.encode(hb), self.remote)
                 else:
                     for v in list(self.active):
                         if v.address is not None:
-                            self.transport.sendto(self.codec.encode(hb), v.address)
+                            self._sendto(self.codec.encode(hb), v.address)
             await asyncio.sleep(1.0)

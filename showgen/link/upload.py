@@ -53,6 +53,7 @@ class DroneResult:
     invalid_sequence: int = 0
     fence_items: int | None = None
     notes: list[str] = field(default_factory=list)
+    retries_by_step: dict[str, int] = field(default_factory=dict)
 
     @property
     def verified(self) -> bool:
@@ -72,6 +73,7 @@ class DroneResult:
             "retries": self.retries,
             "restarts": self.restarts,
             "invalid_sequence": self.invalid_sequence,
+            "retries_by_step": dict(self.retries_by_step),
             "notes": list(self.notes),
         }
 
@@ -178,6 +180,7 @@ async def _run_drone(
             res.restarts = st.restarts
             res.invalid_sequence = st.invalid_sequence
             res.notes = list(st.notes)
+            res.retries_by_step = dict(st.retries_by_step)
     return res
 
 
