@@ -5,8 +5,10 @@
 Launch grid -> takeoff -> disk -> ring -> rectangle (vertical display planes) -> landing,
 through the real stages: choreograph (assignment, paths, timing), validate, missions
 (build, reconstruct as flown, validate again) and export to a temporary folder. Prints per
-stage the wall time and the peak resident memory so far; the last line is one JSON object
-with n, total_s, peak_rss_mb and per-stage seconds.
+stage the wall time, the CPU time of this process (user + system: what the stage costs,
+whatever else loads the machine) and the peak resident memory so far; the last line is one
+JSON object with n, total_s, total_cpu_s, peak_rss_mb, per-stage seconds (wall and CPU)
+and the load average before and after.
 """
 
 from __future__ import annotations
@@ -14,6 +16,7 @@ from __future__ import annotations
 import dataclasses
 import json
 import math
+import os
 import resource
 import sys
 import tempfile
@@ -156,14 +159,29 @@ def synthetic_show(n: int):
 def main() -> None:
     n = int(sys.argv[1]) if len(sys.argv) > 1 else 1000
     stages: dict[str, float] = {}
+    cpu: dict[str, float] = {}
     memory: dict[str, float] = {}
+    load_before = os.getloadavg()[0]
+
+    def cpu_s() -> float:
+        # this process and the workers it waited for (a stage may fork)
+        me, kids = (
+            resource.getrusage(resource.RUSAGE_SELF),
+            resource.getrusage(resource.RUSAGE_CHILDREN),
+        )
+        return me.ru_utime + me.ru_stime + kids.ru_utime + kids.ru_stime
 
     def timed(name, fn, *args):
-        t0 = time.perf_counter()
+        t0, c0 = time.perf_counter(), cpu_s()
         out = fn(*args)
         stages[name] = round(time.perf_counter() - t0, 3)
+        cpu[name] = round(cpu_s() - c0, 3)
         memory[name] = round(peak_rss_mb(), 1)
-        print(f"{name:>22}: {stages[name]:8.2f} s   peak RSS {memory[name]:8.1f} MB", flush=True)
+        print(
+            f"{name:>22}: {stages[name]:8.2f} s  (CPU {cpu[name]:7.2f} s)   "
+            f"peak RSS {memory[name]:8.1f} MB",
+            flush=True,
+        )
         return out
 
     show, displays = timed("synthetic formations", synthetic_show, n)
@@ -187,9 +205,12 @@ def main() -> None:
 
     timed("export", export)
     total = round(sum(v for k, v in stages.items() if k != "synthetic formations"), 3)
+    total_cpu = round(sum(v for k, v in cpu.items() if k != "synthetic formations"), 3)
     assign_s = {tr.name: round(tr.solve_s, 3) for tr in choreo.transitions}
     print(
-        f"n={n}: total {total:.1f} s (formations excluded), peak RSS {peak_rss_mb():.0f} MB, "
+        f"n={n}: total {total:.1f} s, CPU {total_cpu:.1f} s (formations excluded), peak RSS "
+        f"{peak_rss_mb():.0f} MB, load average {load_before:.1f} -> {os.getloadavg()[0]:.1f} "
+        f"on {os.cpu_count()} cores, "
         f"min separation planned {check.min_separation_m:.2f} m, as flown "
         f"{check_flown.min_separation_m:.2f} m, violations {len(check.violations)} / "
         f"{len(check_flown.violations)}"
@@ -199,8 +220,12 @@ def main() -> None:
             {
                 "n": n,
                 "total_s": total,
+                "total_cpu_s": total_cpu,
                 "peak_rss_mb": round(peak_rss_mb(), 1),
                 "stages_s": stages,
+                "stages_cpu_s": cpu,
+                "load_avg": [round(load_before, 2), round(os.getloadavg()[0], 2)],
+                "cores": os.cpu_count(),
                 "assign_s": assign_s,
                 "min_separation_m": round(check.min_separation_m, 3),
                 "min_separation_flown_m": round(check_flown.min_separation_m, 3),
