@@ -539,6 +539,60 @@ def _quantize(show: Show, choreo: Choreography) -> _Geo:
     return _Geo(hx, hy, h_amsl, home_enu, qx, qy, qz, qe)
 
 
+class _LazyField:
+    """One of _Geo's (N, K) keyframe fields, computed on first use of each entry."""
+
+    def __init__(self, geo: _LazyGeo, name: str) -> None:
+        self.geo, self.name = geo, name
+
+    def __getitem__(self, idx: tuple) -> np.ndarray:
+        rows, cols = np.broadcast_arrays(*(np.asarray(a, dtype=np.int64) for a in idx))
+        self.geo.ensure(rows, cols)
+        return getattr(self.geo, "_" + self.name)[rows, cols]
+
+
+class _LazyGeo:
+    """``_quantize``'s result, keyframe fields computed only where a mission names them
+    (a drone's items name a few dozen of its hundreds of keyframes). pymap3d works value by
+    value, so an entry is the same number whichever batch it was computed in."""
+
+    def __init__(self, show: Show, choreo: Choreography) -> None:
+        site = show.site
+        self.site = site
+        launch = np.asarray(choreo.launch_positions, dtype=np.float64)
+        lat, lon, alt = geodesy.enu_to_geodetic(site, launch)
+        self.hx, self.hy = geodesy.to_e7(lat), geodesy.to_e7(lon)
+        self.home_amsl = alt.astype(np.float32).astype(np.float64)
+        self.home_enu = geodesy.geodetic_to_enu(
+            site, geodesy.from_e7(self.hx), geodesy.from_e7(self.hy), self.home_amsl
+        )
+        self.pos = choreo.trajectories.positions
+        n, k, _ = self.pos.shape
+        # zero-filled: the pages of entries never computed are never touched
+        self._qx = np.zeros((n, k), dtype=np.int64)
+        self._qy = np.zeros((n, k), dtype=np.int64)
+        self._qz = np.zeros((n, k))
+        self._qe = np.zeros((n, k, 3))
+        self._done = np.zeros((n, k), dtype=bool)
+        self.qx, self.qy = _LazyField(self, "qx"), _LazyField(self, "qy")
+        self.qz, self.qe = _LazyField(self, "qz"), _LazyField(self, "qe")
+
+    def ensure(self, rows: np.ndarray, cols: np.ndarray) -> None:
+        need = ~self._done[rows, cols]
+        if not need.any():
+            return
+        k_count = self._done.shape[1]
+        flat = np.unique(rows[need] * k_count + cols[need])
+        r, c = np.divmod(flat, k_count)
+        lat, lon, alt = geodesy.enu_to_geodetic(self.site, self.pos[r, c])
+        qx, qy = geodesy.to_e7(lat), geodesy.to_e7(lon)
+        h = self.home_amsl[r]
+        qz = (alt - h).astype(np.float32).astype(np.float64)
+        qe = geodesy.geodetic_to_enu(self.site, geodesy.from_e7(qx), geodesy.from_e7(qy), h + qz)
+        self._qx[r, c], self._qy[r, c], self._qz[r, c], self._qe[r, c] = qx, qy, qz, qe
+        self._done[r, c] = True
+
+
 def _build_drone(
     show: Show,
     choreo: Choreography,
@@ -880,7 +934,7 @@ def build_missions(show: Show, choreo: Choreography) -> tuple[DroneMission, ...]
 
     _check_inputs(show, choreo)
     tol = simplify_tolerance(show, choreo)
-    geo = _quantize(show, choreo)
+    geo = _LazyGeo(show, choreo)
     n = choreo.trajectories.positions.shape[0]
     res = build_fleet(show, choreo, tol, geo, _sync_keyframes(choreo))
     capacity = show.mission.capacity_items
