@@ -145,7 +145,8 @@ def _lifted_best(
     o_t = np.hstack([(others @ vec) * root, np.sqrt(np.maximum(top - resid, 0.0))[:, None]])
     p_t = np.hstack([((points + lin / 2.0) @ vec) / root, np.zeros((len(points), 1))])
     k = min(k, len(others))
-    _, idx = cKDTree(o_t).query(p_t, k=k, workers=WORKERS)
+    # big leaves: the lifted queries sit far from the surface (measured 0.67 -> 0.42 s)
+    _, idx = cKDTree(o_t, leafsize=64).query(p_t, k=k, workers=WORKERS)
     idx = idx.reshape(len(points), k).astype(np.int64)
     diff = points[:, None, :] - others[idx]
     vals = np.einsum("ijk,ijk->ij", diff, diff) - dual[idx]
@@ -301,11 +302,12 @@ class SparseAssignment:
         n, k = self.n, K_CANDIDATES
         for rnd in range(KD_PRICING_ROUNDS):
             # a violated pair (i, j) shows in start i's minimum: one query finds them all
-            row_idx, row_val = _lifted_best(self.p, self.q, self.v, k)
+            row_val = _lifted_best(self.p, self.q, self.v, 1)[1]
             bad_rows = np.nonzero(row_val[:, 0] < self.u - PRICE_TOL)[0]
             if len(bad_rows) == 0:
                 return rnd
-            self._grow(np.repeat(bad_rows, k) * n + row_idx[bad_rows].ravel())
+            row_idx = _lifted_best(self.p[bad_rows], self.q, self.v, k)[0]
+            self._grow(np.repeat(bad_rows, k) * n + row_idx.ravel())
         return KD_PRICING_ROUNDS
 
     def _grow(self, new_keys: np.ndarray) -> None:
