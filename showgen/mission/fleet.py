@@ -1126,6 +1126,29 @@ class FleetResult:
             enu[dst] = cols[10][src]
         return ItemColumns(start, *out, enu=enu)
 
+    def paths(self) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """Every drone's timed path (the best build of each): (start (N + 1,), t, points)."""
+        n = len(self.which)
+        counts = np.zeros(n, dtype=np.int64)
+        parts = []
+        for w, b in enumerate(self.builds):
+            drones = np.flatnonzero(self.which == w)
+            if len(drones) == 0:
+                continue
+            ln = self.lane[drones]
+            s, e = b.path_start[ln], b.path_start[ln + 1]
+            counts[drones] = e - s
+            parts.append((w, drones, s, e - s))
+        start = np.concatenate([[0], np.cumsum(counts)])
+        t_out = np.empty(int(start[-1]))
+        p_out = np.empty((int(start[-1]), 3))
+        for w, drones, s, c in parts:
+            src = _ranges(s, c)
+            dst = _ranges(start[drones], c)
+            t_out[dst] = self.builds[w].path[1][src]
+            p_out[dst] = self.builds[w].path[2][src]
+        return start, t_out, p_out
+
     def count(self, i: int) -> int:
         b = self.builds[int(self.which[i])]
         return int(b.count[int(self.lane[i])])
@@ -1169,6 +1192,13 @@ def _make_item(*values, _names=_ITEM_FIELDS, _new=object.__new__, _cls=MissionIt
     if len(values) < len(_names):
         d["mission_type"] = 0
     return item
+
+
+def items_of(cols: ItemColumns, d: int) -> tuple[MissionItem, ...]:
+    """Drone d's items from fleet columns (seq from 0, the first one current)."""
+    s, e = int(cols.start[d]), int(cols.start[d + 1])
+    c = (None, cols.frame, cols.command, cols.param1, cols.param2, cols.param3, cols.param4)
+    return _to_items((*c, cols.x, cols.y, cols.z, None), s, e)
 
 
 def _to_items(cols: tuple[np.ndarray, ...], s: int, e: int) -> tuple[MissionItem, ...]:

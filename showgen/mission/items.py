@@ -53,7 +53,7 @@ from scipy.spatial import cKDTree
 
 from ..config import Show
 from ..errors import ShowgenError
-from ..model import Choreography, DroneMission, MissionItem
+from ..model import Choreography, DroneMission, MissionItem, Trajectories
 from . import geodesy
 from .kinematics import (
     AXIS_EPS,
@@ -900,50 +900,112 @@ def _build_refined(show: Show, choreo: Choreography, i: int, tol: float, geo: _G
 MIN_DELAY_SPARE_S = MIN_DELAY_SLACK_S
 
 
+def _delay_spares(show: Show, cols) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """(drone, item seq, seconds to spare) of every absolute NAV_DELAY the autopilot model
+    reaches (``fleetfly.ItemColumns`` of the missions); none on PX4."""
+    from .fleetfly import fly_missions
+
+    if show.mission.dialect != "ardupilot" or cols.drones == 0:
+        return np.zeros(0, np.int64), np.zeros(0, np.int64), np.zeros(0)
+    flight = fly_missions(show, cols)
+    return flight.delay_lane, flight.delay_seq, flight.delay_spare_s
+
+
 def _check_delay_spare(show: Show, missions) -> None:
     """Fly every mission with the autopilot model; refuse if a drone would reach one of its
     absolute NAV_DELAYs late or with less than MIN_DELAY_SPARE_S to spare. ``missions``:
     every drone's items, or their ``fleetfly.ItemColumns``."""
-    from .fleetfly import ItemColumns, fly_missions
+    from .fleetfly import ItemColumns
 
     cols = missions if isinstance(missions, ItemColumns) else ItemColumns.from_items(missions)
-    if show.mission.dialect != "ardupilot" or cols.drones == 0:
-        return  # PX4 missions carry no time-of-day delays
-    flight = fly_missions(show, cols)
-    spare = flight.delay_spare_s
+    _refuse_short_delays(*_delay_spares(show, cols))
+
+
+def _refuse_short_delays(lane: np.ndarray, seq: np.ndarray, spare: np.ndarray) -> None:
     short = np.flatnonzero(spare < MIN_DELAY_SPARE_S - 1e-6)
     if len(short):
         k = int(short[np.argmin(spare[short])])
-        i, seq, s = int(flight.delay_lane[k]), int(flight.delay_seq[k]), float(spare[k])
+        i, sq, s = int(lane[k]), int(seq[k]), float(spare[k])
         raise ShowgenError(
             f"drone {i + 1}: the autopilot model reaches its absolute NAV_DELAY (item seq "
-            f"{seq}) with {s:.2f} s to spare, {MIN_DELAY_SPARE_S - s:.2f} s short of the "
+            f"{sq}) with {s:.2f} s to spare, {MIN_DELAY_SPARE_S - s:.2f} s short of the "
             f"{MIN_DELAY_SPARE_S:g} s needed (a missed time of day waits a whole day, the "
             "drone hovering in the show); this is a mission-builder bug: report it with the "
             "show, or plan slower moves (choreography limits) to give the drone more slack"
         )
 
 
+#: Below this many drones the fleet is built in one process (a fork costs more than it saves).
+PARALLEL_MIN_DRONES = 2000
+
+
+@dataclass
+class _Part:
+    """The missions of drones first..first+n-1, as columns (what a worker sends back)."""
+
+    first: int
+    cols: object  # fleetfly.ItemColumns, with the show-frame points of global items
+    path_start: np.ndarray
+    path_t: np.ndarray
+    path_p: np.ndarray
+    rtl_away: np.ndarray  # drone indices (whole fleet)
+    delays: tuple[np.ndarray, np.ndarray, np.ndarray]  # (drone, seq, spare), whole fleet
+
+
+def _sub_choreography(choreo: Choreography, a: int, b: int) -> Choreography:
+    traj = choreo.trajectories
+    return Choreography(
+        launch_positions=choreo.launch_positions[a:b],
+        landing_positions=choreo.landing_positions[a:b],
+        transitions=choreo.transitions,
+        trajectories=Trajectories(
+            t=traj.t, positions=traj.positions[a:b], colors=traj.colors[a:b], segments=traj.segments
+        ),
+    )
+
+
+def _build_part(payload: tuple, rng: tuple[int, int]) -> _Part:
+    """Drones rng[0]..rng[1]-1 built as a fleet of their own (every rule is per drone)."""
+    from .fleet import build_fleet
+
+    show, choreo, tol, sync_k = payload
+    a, b = rng
+    sub = (
+        _sub_choreography(choreo, a, b)
+        if (a, b) != (0, choreo.launch_positions.shape[0])
+        else choreo
+    )
+    res = build_fleet(show, sub, tol, _LazyGeo(show, sub), sync_k)
+    cols = res.columns()
+    path_start, path_t, path_p = res.paths()
+    lane, seq, spare = _delay_spares(show, cols)
+    return _Part(a, cols, path_start, path_t, path_p, res.rtl_away + a, (lane + a, seq, spare))
+
+
 def build_missions(show: Show, choreo: Choreography) -> tuple[DroneMission, ...]:
     """One timed mission per drone, in drone order (drone id = index + 1).
 
     Built for the whole fleet at once (``fleet.build_fleet``): the very items the per-drone
-    builder (``_build_refined``, kept as the reference) makes, thousands of times faster.
+    builder (``_build_refined``, kept as the reference) makes, thousands of times faster;
+    a large fleet is split between the machine's cores (``showgen.parallel``).
     """
-    from .fleet import build_fleet  # fleet imports this module's neighbours
+    from ..parallel import fork_map, split, workers
+    from .fleet import items_of
 
     _check_inputs(show, choreo)
     tol = simplify_tolerance(show, choreo)
-    geo = _LazyGeo(show, choreo)
     n = choreo.trajectories.positions.shape[0]
-    res = build_fleet(show, choreo, tol, geo, _sync_keyframes(choreo))
+    parts_n = workers() if n >= PARALLEL_MIN_DRONES else 1
+    payload = (show, choreo, tol, _sync_keyframes(choreo))
+    parts = fork_map(_build_part, payload, split(n, parts_n))
     capacity = show.mission.capacity_items
-    counts = np.array([res.count(i) for i in range(n)], dtype=np.int64)
+    counts = np.concatenate([np.diff(p.cols.start) for p in parts])
     over = np.flatnonzero(counts > capacity)
-    bad = sorted({*res.rtl_away.tolist(), *over.tolist()})
+    rtl_away = np.concatenate([p.rtl_away for p in parts])
+    bad = sorted({*rtl_away.tolist(), *over.tolist()})
     if bad:
         i = int(bad[0])
-        if i in set(res.rtl_away.tolist()):
+        if i in set(rtl_away.tolist()):
             raise ShowgenError(
                 f"drone {i + 1} lands away from its launch slot, but mission.end: rtl "
                 "returns to the launch slot; use mission.end: land or "
@@ -956,21 +1018,23 @@ def build_missions(show: Show, choreo: Choreography) -> tuple[DroneMission, ...]
             "storage holds more), raise mission.simplify_tolerance_m (keep it below the "
             "separation margin) or plan straight paths (choreography.planner: straight)"
         )
-    _check_delay_spare(show, res.columns())
+    _refuse_short_delays(*(np.concatenate([p.delays[c] for p in parts]) for c in range(3)))
     out = []
-    for i in range(n):
-        net, sysid = network_of(i + 1, show.fleet.drones_per_network)
-        path_t, path_p = res.path(i)
-        out.append(
-            DroneMission(
-                drone_id=i + 1,
-                network=net,
-                sysid=sysid,
-                waypoints_t=path_t,
-                waypoints=path_p,
-                items=res.items(i),
+    for part in parts:
+        for d in range(part.cols.drones):
+            i = part.first + d
+            net, sysid = network_of(i + 1, show.fleet.drones_per_network)
+            ps, pe = int(part.path_start[d]), int(part.path_start[d + 1])
+            out.append(
+                DroneMission(
+                    drone_id=i + 1,
+                    network=net,
+                    sysid=sysid,
+                    waypoints_t=part.path_t[ps:pe].copy(),
+                    waypoints=part.path_p[ps:pe].copy(),
+                    items=items_of(part.cols, d),
+                )
             )
-        )
     return tuple(out)
 
 

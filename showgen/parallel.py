@@ -1,0 +1,62 @@
+"""Run independent pieces of a stage on the machine's cores (forked worker processes).
+
+``fork_map(fn, payload, args)`` returns ``[fn(payload, a) for a in args]``, computed by up to
+``workers()`` forked processes that inherit ``payload`` (a whole choreography, say) instead of
+receiving it pickled; only ``args`` and the results cross the process boundary. It runs in
+this process instead when there is one core, one piece, or other threads alive (a fork copies
+their locks in whatever state they are), or when ``SHOWGEN_WORKERS=1``.
+"""
+
+from __future__ import annotations
+
+import multiprocessing
+import os
+import threading
+from collections.abc import Callable, Sequence
+from typing import Any
+
+_PAYLOAD: Any = None
+
+
+def workers() -> int:
+    """Worker processes to use: ``SHOWGEN_WORKERS`` if set, else the cores this process may run on."""
+    env = os.environ.get("SHOWGEN_WORKERS", "").strip()
+    if env:
+        try:
+            return max(1, int(env))
+        except ValueError:
+            pass
+    try:
+        return max(1, len(os.sched_getaffinity(0)))
+    except AttributeError:  # not on Linux
+        return max(1, os.cpu_count() or 1)
+
+
+def _run(task: tuple[Callable[[Any, Any], Any], Any]) -> Any:
+    fn, arg = task
+    return fn(_PAYLOAD, arg)
+
+
+def fork_map(fn: Callable[[Any, Any], Any], payload: Any, args: Sequence[Any]) -> list[Any]:
+    """``[fn(payload, a) for a in args]``, in forked workers when that can help (module doc)."""
+    global _PAYLOAD
+    n = min(workers(), len(args))
+    if (
+        n <= 1
+        or threading.active_count() > 1
+        or "fork" not in multiprocessing.get_all_start_methods()
+    ):
+        return [fn(payload, a) for a in args]
+    _PAYLOAD = payload
+    try:
+        with multiprocessing.get_context("fork").Pool(n) as pool:
+            return pool.map(_run, [(fn, a) for a in args], chunksize=1)
+    finally:
+        _PAYLOAD = None
+
+
+def split(n: int, parts: int) -> list[tuple[int, int]]:
+    """``parts`` contiguous ranges (start, stop) covering 0..n, as even as possible."""
+    parts = max(1, min(parts, n)) if n else 1
+    bounds = [round(i * n / parts) for i in range(parts + 1)]
+    return [(a, b) for a, b in zip(bounds[:-1], bounds[1:], strict=True) if b > a]
