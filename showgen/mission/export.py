@@ -17,6 +17,7 @@ from .. import fsio
 from ..config import Show
 from ..errors import ShowgenError
 from ..model import DroneMission, MissionItem
+from ..parallel import fork_map, split, workers
 from . import geodesy
 from .manifest import (
     MANIFEST_NAME,
@@ -35,6 +36,8 @@ from .wpl import ItemTexts
 FENCE_FILE = "fence.plan"
 #: Missions formatted at a time (their texts are held in memory until written).
 WRITE_CHUNK = 256
+#: From this many missions the files are written by forked workers (showgen.parallel).
+PARALLEL_MIN_MISSIONS = 2000
 
 
 #: Folders of a staged write in progress -> an open descriptor of the folder.
@@ -175,10 +178,35 @@ def _write_mission_set(folder: Path, show: Show, missions: tuple[DroneMission, .
     )
 
     launches = launch_points(show, missions)
+    payload = (folder, show, missions, launches, polygons)
+    parts = 1 if len(missions) < PARALLEL_MIN_MISSIONS else workers()
+    drones = [
+        e for part in fork_map(_write_drones, payload, split(len(missions), parts)) for e in part
+    ]
+    manifest = Manifest(
+        version=MANIFEST_VERSION,
+        show=show.name,
+        start_utc=show.timing.start_utc,
+        dialect=dialect,
+        drones_per_network=show.fleet.drones_per_network,
+        origin=origin,
+        networks=networks_of(len(missions), show.fleet.drones_per_network),
+        drones=tuple(drones),
+        fence=fence,
+    )
+    atomic_write_text(folder / MANIFEST_NAME, format_manifest(manifest))
+
+
+def _write_drones(payload: tuple, rng: tuple[int, int]) -> list[DroneEntry]:
+    """Write the files of missions rng[0]..rng[1]-1; their manifest entries."""
+    folder, show, missions, launches, polygons = payload
+    dialect = show.mission.dialect
+    speed = show.limits.max_speed_h_ms
     drones = []
-    for c0 in range(0, len(missions), WRITE_CHUNK):
-        chunk = missions[c0 : c0 + WRITE_CHUNK]
-        homes = launches[c0 : c0 + WRITE_CHUNK]
+    for c0 in range(rng[0], rng[1], WRITE_CHUNK):
+        c1 = min(c0 + WRITE_CHUNK, rng[1])
+        chunk = missions[c0:c1]
+        homes = launches[c0:c1]
         item_texts = ItemTexts.of([m.items for m in chunk])
         wpl_texts = item_texts.waypoints()
         plan_texts = format_plans_of(
@@ -208,18 +236,7 @@ def _write_mission_set(folder: Path, show: Show, missions: tuple[DroneMission, .
                     sha256=sha,
                 )
             )
-    manifest = Manifest(
-        version=MANIFEST_VERSION,
-        show=show.name,
-        start_utc=show.timing.start_utc,
-        dialect=dialect,
-        drones_per_network=show.fleet.drones_per_network,
-        origin=origin,
-        networks=networks_of(len(missions), show.fleet.drones_per_network),
-        drones=tuple(drones),
-        fence=fence,
-    )
-    atomic_write_text(folder / MANIFEST_NAME, format_manifest(manifest))
+    return drones
 
 
 def read_fence(folder: Path, manifest: Manifest) -> tuple[MissionItem, ...]:
