@@ -28,7 +28,7 @@ import numpy as np
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
 
-from showgen import choreograph, mission, validate  # noqa: E402
+from showgen import choreograph, mission, parallel, validate  # noqa: E402
 from showgen.config import Display, load_show  # noqa: E402
 from showgen.fsio import staged_folder  # noqa: E402
 from showgen.model import DisplayFormation, Formation  # noqa: E402
@@ -36,6 +36,11 @@ from showgen.model import DisplayFormation, Formation  # noqa: E402
 
 def peak_rss_mb() -> float:
     return resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024.0
+
+
+def peak_rss_workers_mb() -> float:
+    """The largest peak of the forked workers (showgen.parallel), 0 without any."""
+    return resource.getrusage(resource.RUSAGE_CHILDREN).ru_maxrss / 1024.0
 
 
 def hex_disk(n: int, spacing: float) -> np.ndarray:
@@ -198,18 +203,25 @@ def main() -> None:
     flown = timed("reconstruct as flown", mission.reconstruct_trajectories, show, missions, choreo)
     check_flown = timed("validate as flown", validate.validate, flown, show.limits)
 
+    tmp = tempfile.TemporaryDirectory(prefix="showgen-scale-")
+
     def export() -> None:
-        with tempfile.TemporaryDirectory() as tmp:
-            with staged_folder(Path(tmp) / show.name) as stage:
-                mission.write_mission_set(stage, show, missions)
+        # what `showgen build` does: write into a staging folder, sync it, swap it in
+        with staged_folder(Path(tmp.name) / show.name) as stage:
+            mission.write_mission_set(stage, show, missions)
 
     timed("export", export)
+    written_mb = sum(f.stat().st_size for f in (Path(tmp.name) / show.name).iterdir()) / 1e6
+    tmp.cleanup()  # deleting thousands of files is not part of a build
+    print(f"{'':>22}  {written_mb:.0f} MB written", flush=True)
     total = round(sum(v for k, v in stages.items() if k != "synthetic formations"), 3)
     total_cpu = round(sum(v for k, v in cpu.items() if k != "synthetic formations"), 3)
     assign_s = {tr.name: round(tr.solve_s, 3) for tr in choreo.transitions}
     print(
         f"n={n}: total {total:.1f} s, CPU {total_cpu:.1f} s (formations excluded), peak RSS "
-        f"{peak_rss_mb():.0f} MB, load average {load_before:.1f} -> {os.getloadavg()[0]:.1f} "
+        f"{peak_rss_mb():.0f} MB (workers {peak_rss_workers_mb():.0f} MB each at most, "
+        f"{parallel.workers()} of them), load average {load_before:.1f} -> "
+        f"{os.getloadavg()[0]:.1f} "
         f"on {os.cpu_count()} cores, "
         f"min separation planned {check.min_separation_m:.2f} m, as flown "
         f"{check_flown.min_separation_m:.2f} m, violations {len(check.violations)} / "
@@ -222,6 +234,9 @@ def main() -> None:
                 "total_s": total,
                 "total_cpu_s": total_cpu,
                 "peak_rss_mb": round(peak_rss_mb(), 1),
+                "peak_rss_workers_mb": round(peak_rss_workers_mb(), 1),
+                "workers": parallel.workers(),
+                "export_mb": round(written_mb, 1),
                 "stages_s": stages,
                 "stages_cpu_s": cpu,
                 "load_avg": [round(load_before, 2), round(os.getloadavg()[0], 2)],
