@@ -137,11 +137,17 @@ def _closest_approach(
 _EMPTY = (np.zeros(0, np.int64), np.zeros(0, np.int64), np.zeros(0), np.zeros(0))
 
 
-def _interval_pairs(traj: Trajectories, radius_m: float, exempt_ground: bool = True):
+def _interval_pairs(
+    traj: Trajectories,
+    radius_m: float,
+    exempt_ground: bool = True,
+    intervals: tuple[int, int] | None = None,
+):
     """Per keyframe interval: (i, j, t_s, distance_m) of the pairs closer than ``radius_m``.
 
     Exact closest approach for linear motion between keyframes; candidates from a KD-tree
     on the interval's midpoints within radius + the interval's largest displacement.
+    ``intervals``: only intervals k0..k1-1 (default all).
     """
     p = traj.positions
     t = np.asarray(traj.t, dtype=np.float64)
@@ -159,7 +165,8 @@ def _interval_pairs(traj: Trajectories, radius_m: float, exempt_ground: bool = T
         return
     ground = _Ground(traj) if exempt_ground else None
     seg_of_interval = ground.seg_of_interval if ground is not None else None
-    for k in range(k_count - 1):
+    k_lo, k_hi = intervals if intervals is not None else (0, k_count - 1)
+    for k in range(k_lo, k_hi):
         a = np.asarray(p[:, k], dtype=np.float64)
         d = np.asarray(p[:, k + 1], dtype=np.float64) - a
         step2 = np.einsum("ij,ij->i", d, d)
@@ -227,16 +234,45 @@ def _search_radius(traj: Trajectories, limit_m: float) -> float:
     return float(min(cap, max(limit_m, best * (1.0 + 1e-9) + 1e-9)))
 
 
+#: From this many drone-keyframes the separation scan is shared between forked workers.
+PARALLEL_MIN_VALUES = 500_000
+
+
 def _scan_separation(
     traj: Trajectories, radius_m: float, limit_m: float
 ) -> tuple[tuple[float, int, int, float] | None, tuple[np.ndarray, ...]]:
     """The closest approach below ``radius_m`` (d, i, j, t) and every pair's worst breach of
-    ``limit_m`` (i, j, t, d arrays, one row per pair), in memory bounded by the breaches."""
+    ``limit_m`` (i, j, t, d arrays, one row per pair), in memory bounded by the breaches.
+
+    A large show's keyframe intervals are split between the cores (``showgen.parallel``):
+    the earliest closest approach and each pair's earliest worst breach win, as in one pass.
+    """
+    from .parallel import fork_map, split, workers
+
+    n, k_count = traj.positions.shape[0], traj.positions.shape[1]
+    parts = workers() if n * k_count >= PARALLEL_MIN_VALUES and k_count > 2 else 1
+    ranges = split(k_count - 1, parts) if k_count > 1 else [(0, 0)]
+    results = fork_map(_scan_part, (traj, radius_m, limit_m), ranges)
+    best: tuple[float, int, int, float] | None = None
+    acc: list[tuple[np.ndarray, ...]] = []
+    for b, breaches in results:
+        if b is not None and (best is None or b[0] < best[0]):
+            best = b
+        if len(breaches[0]):
+            acc.append(breaches)
+    return best, (_compact(acc, n) if acc else _EMPTY)
+
+
+def _scan_part(
+    payload: tuple[Trajectories, float, float], intervals: tuple[int, int]
+) -> tuple[tuple[float, int, int, float] | None, tuple[np.ndarray, ...]]:
+    """_scan_separation over keyframe intervals k0..k1-1."""
+    traj, radius_m, limit_m = payload
     n = traj.positions.shape[0]
     best: tuple[float, int, int, float] | None = None
     acc: list[tuple[np.ndarray, ...]] = []
     rows = 0
-    for i, j, ts, ds in _interval_pairs(traj, radius_m):
+    for i, j, ts, ds in _interval_pairs(traj, radius_m, intervals=intervals):
         w = int(np.argmin(ds))
         if best is None or ds[w] < best[0]:
             best = (float(ds[w]), int(i[w]), int(j[w]), float(ts[w]))
