@@ -232,6 +232,27 @@ def fly_mission(
     return path
 
 
+#: From this many drones the fleet is flown by forked workers, a share of the drones each.
+PARALLEL_MIN_DRONES = 2000
+
+
+def _fly_part(payload: tuple, rng: tuple[int, int]) -> np.ndarray:
+    """Positions (b - a, K, 3) of drones a..b-1 flown from their items."""
+    show, missions, homes, t = payload
+    a, b = rng
+    flight = fly_missions(
+        show,
+        ItemColumns.from_items([m.items for m in missions[a:b]]),
+        None if homes is None else homes[a:b],
+    )
+    out = np.empty((b - a, len(t), 3))
+    step = max(1, SAMPLE_VALUES // max(len(t), 1))
+    for i0 in range(0, b - a, step):
+        lanes = np.arange(i0, min(i0 + step, b - a))
+        out[lanes] = flight.positions(t, lanes)
+    return out
+
+
 def reconstruct_trajectories(
     show: Show, missions: tuple[DroneMission, ...], choreo: Choreography
 ) -> Trajectories:
@@ -260,10 +281,14 @@ def reconstruct_trajectories(
                 alt.astype(np.float32).astype(np.float64),
             ]
         )
-    flight = fly_missions(show, ItemColumns.from_items([m.items for m in missions]), homes)
+    from ..parallel import fork_map, split, workers
+
+    parts = workers() if n >= PARALLEL_MIN_DRONES else 1
     out = np.empty((n, len(traj.t), 3))
-    step = max(1, SAMPLE_VALUES // max(len(traj.t), 1))
-    for i0 in range(0, n, step):
-        lanes = np.arange(i0, min(i0 + step, n))
-        out[lanes] = flight.positions(traj.t, lanes)
+    for (a, b), pos in zip(
+        split(n, parts),
+        fork_map(_fly_part, (show, missions, homes, traj.t), split(n, parts)),
+        strict=True,
+    ):
+        out[a:b] = pos
     return Trajectories(t=traj.t, positions=out, colors=traj.colors, segments=traj.segments)
