@@ -457,6 +457,21 @@ class _Items:
         order = np.lexsort((rows, lanes))
         return tuple(a[order] for a in [parts[0], *parts[2:]])
 
+    def delays(self) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """(drone, item seq, seconds to spare) of every absolute NAV_DELAY the best builds'
+        flights reach (what ``items._delay_spares`` computes, from the flights already flown)."""
+        parts = []
+        for w, b in enumerate(self.builds):
+            if b.delays is None:
+                continue
+            lane, seq, spare = b.delays
+            drone = b.ids[lane]
+            mine = (self.which[drone] == w) & (self.lane[drone] == lane)
+            parts.append((drone[mine], seq[mine], spare[mine]))
+        if not parts:
+            return np.zeros(0, np.int64), np.zeros(0, np.int64), np.zeros(0)
+        return tuple(np.concatenate([p[c] for p in parts]) for c in range(3))  # type: ignore[return-value]
+
     def paths(self) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         lanes = np.concatenate([c[0] for c in self.path])
         rows = np.concatenate([c[1] for c in self.path])
@@ -832,6 +847,8 @@ class Build:
     vert_run: np.ndarray  # (V,) run row of each vertex (sorted by row, then keyframe)
     vert_k: np.ndarray
     count: np.ndarray  # items per drone
+    #: the absolute NAV_DELAYs its flight reaches: (lane, item seq, seconds to spare)
+    delays: tuple[np.ndarray, np.ndarray, np.ndarray] | None = None
 
 
 def build_lanes(
@@ -1021,6 +1038,7 @@ def _deviation(show: Show, choreo: Choreography, geo, b: Build) -> np.ndarray:
             [geodesy.to_e7(lat) / 1e7, geodesy.to_e7(lon) / 1e7, geo.home_amsl[b.ids]]
         )
     flight = fly_missions(show, cols, homes)
+    b.delays = (flight.delay_lane, flight.delay_seq, flight.delay_spare_s)
     traj = choreo.trajectories
     out = np.empty((len(b.ids), len(traj.t)))
     step = max(1, 2_000_000 // max(len(traj.t), 1))
@@ -1125,6 +1143,21 @@ class FleetResult:
                 o[dst] = a[src]
             enu[dst] = cols[10][src]
         return ItemColumns(start, *out, enu=enu)
+
+    def delays(self) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """(drone, item seq, seconds to spare) of every absolute NAV_DELAY the best builds'
+        flights reach (what ``items._delay_spares`` computes, from the flights already flown)."""
+        parts = []
+        for w, b in enumerate(self.builds):
+            if b.delays is None:
+                continue
+            lane, seq, spare = b.delays
+            drone = b.ids[lane]
+            mine = (self.which[drone] == w) & (self.lane[drone] == lane)
+            parts.append((drone[mine], seq[mine], spare[mine]))
+        if not parts:
+            return np.zeros(0, np.int64), np.zeros(0, np.int64), np.zeros(0)
+        return tuple(np.concatenate([p[c] for p in parts]) for c in range(3))  # type: ignore[return-value]
 
     def paths(self) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """Every drone's timed path (the best build of each): (start (N + 1,), t, points)."""

@@ -476,8 +476,16 @@ def planned_min_separation(choreo: Choreography) -> float:
     pos = choreo.trajectories.positions
     if pos.shape[0] < 2:
         return math.inf
+    from ..parallel import fork_map, split, workers
+
+    parts = workers() if pos.shape[0] * pos.shape[1] >= 500_000 else 1
+    return min(fork_map(_min_separation_part, pos, split(pos.shape[1], parts)))
+
+
+def _min_separation_part(pos: np.ndarray, rng: tuple[int, int]) -> float:
+    """planned_min_separation over keyframes rng[0]..rng[1]-1."""
     best = math.inf
-    for k in range(pos.shape[1]):
+    for k in range(*rng):
         pts = pos[:, k]
         if k > 0 and np.array_equal(pts, pos[:, k - 1]):
             continue  # a hold: the same distances as the keyframe before
@@ -978,7 +986,10 @@ def _build_part(payload: tuple, rng: tuple[int, int]) -> _Part:
     res = build_fleet(show, sub, tol, _LazyGeo(show, sub), sync_k)
     cols = res.columns()
     path_start, path_t, path_p = res.paths()
-    lane, seq, spare = _delay_spares(show, cols)
+    if show.mission.dialect == "ardupilot":
+        lane, seq, spare = res.delays()  # the refinement flew every build already
+    else:
+        lane, seq, spare = _delay_spares(show, cols)
     return _Part(a, cols, path_start, path_t, path_p, res.rtl_away + a, (lane + a, seq, spare))
 
 
