@@ -40,6 +40,7 @@ DENSE_MAX = 32  # levels at most this size are solved dense
 K_CANDIDATES = 12  # lowest reduced costs kept per start and per goal
 KD_PRICING_ROUNDS = 5  # lifted KD-tree pricing rounds before the full certificate
 COARSE_BF_PASSES = 150  # Bellman–Ford passes on coarse levels (their duals only seed)
+K_COARSE_DISTANCE = 16  # distance duals spread less well: measured 10.5 -> 5.9 s at 5k
 K_COARSE = 8  # the same on the coarser levels, which only seed duals
 PRICE_TOL = 1e-12  # violations below this (normalised units, costs ~1) are rounding
 COL_CANDIDATES = False  # goal-side candidates on coarse levels too
@@ -257,7 +258,8 @@ class SparseAssignment:
         # spread: v_j = min_I |P_I - q_j|^2 - U_I, the c-transform of the coarse start duals
         # at the fine goals (exact at the coarse goals); then u = its c-transform, v again
         v = self._best(q, coarse_p, c_u, 1)[1][:, 0]
-        k = K_CANDIDATES if n == self.n else K_COARSE
+        coarse_k = K_COARSE if self.metric == "sqeuclidean" else K_COARSE_DISTANCE
+        k = K_CANDIDATES if n == self.n else coarse_k
         row_idx, row_val = self._best(p, q, v, k)
         u = row_val[:, 0].copy()
         if COL_CANDIDATES or (n == self.n and TOP_COL):
