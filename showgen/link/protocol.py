@@ -419,6 +419,9 @@ class Vehicle:
                     # ArduPilot's answer to an item it did not request (our re-send crossed
                     # its next request): recoverable, the vehicle requests again.
                     self.stats.invalid_sequence += 1
+                    if tries > 0 and self.link_loss() < 0.02:
+                        # it had the item and nothing is being lost: we re-sent too soon
+                        self.link.spurious_resend(wait)
                     nacked = True
                     continue
                 name = mission_result_name(result)
@@ -583,6 +586,9 @@ class Vehicle:
                             received[seq] = message_to_item(msg)
                             got = True
                             break
+                        if msg.seq in received:
+                            # a late answer to a request we already re-sent and got: too soon
+                            self.link.spurious_resend(policy.item_wait_s(attempt - 2))
                         continue  # out of sequence: dropped, as the spec says
                     if mtype == "MISSION_ACK":
                         name = self._refusal(msg, strikes)
@@ -629,6 +635,8 @@ class NetworkLink:
         self.decoded_ids: frozenset[int] = _DECODED_IDS
         self._srtt: float | None = None
         self._rttvar = 0.0
+        self._floor_s = 0.0  # raised by needless re-sends, decays with fast round trips
+        self.spurious = 0
         self._heartbeat_task: asyncio.Task[None] | None = None
 
     # ---- round trips -----------------------------------------------------------------------
@@ -641,6 +649,8 @@ class NetworkLink:
         else:
             self._rttvar = 0.75 * self._rttvar + 0.25 * abs(self._srtt - rtt_s)
             self._srtt = 0.875 * self._srtt + 0.125 * rtt_s
+        if self._floor_s > 0.0 and rtt_s < self._floor_s / 4:
+            self._floor_s *= 0.98
 
     def rto(self) -> float:
         """Retransmission timeout from the measured round trips (RFC 6298), at most 10 s."""
@@ -649,9 +659,16 @@ class NetworkLink:
         return min(10.0, self._srtt + 4 * self._rttvar)
 
     def timeout(self, spec_s: float) -> float:
-        """The spec's timeout, stretched when round trips on this network take longer: a
-        loaded fleet or link must not be flooded with re-sends it cannot answer in time."""
-        return max(spec_s, self.rto())
+        """The spec's timeout, stretched when round trips on this network take longer (or a
+        re-send turned out needless): a loaded fleet must not be flooded with re-sends it
+        cannot answer in time."""
+        return max(spec_s, self.rto(), self._floor_s)
+
+    def spurious_resend(self, wait_s: float) -> None:
+        """A re-send after ``wait_s`` was answered by the original's late answer: wait at
+        least twice as long from now on (at most 2 s), easing off as fast answers come."""
+        self.spurious += 1
+        self._floor_s = min(2.0, max(self._floor_s, 2.0 * wait_s))
 
     async def open(self) -> None:
         loop = asyncio.get_running_loop()
