@@ -34,6 +34,7 @@ def test_leg_profile_lanes_equal_the_scalar_profile():
         got = [(ds[i, j], va[i, j], vb[i, j]) for j in range(4) if ds[i, j] > 0]
         assert got == [tuple(p) for p in pieces]
         assert (t, e) == (total[i], exit_v[i])
+    assert L.leg_time(u, v, length, acc, b_end).tolist() == total.tolist()
 
 
 def test_speed_solve_lanes_stop_on_brentqs_float():

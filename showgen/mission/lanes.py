@@ -103,7 +103,64 @@ def leg_profile(
 def leg_time(
     u: np.ndarray, v: np.ndarray, length: np.ndarray, accel: np.ndarray, b_end_sq: np.ndarray
 ) -> np.ndarray:
-    return leg_profile(u, v, length, accel, b_end_sq)[3]
+    """``leg_profile``'s time only (the speed solver's inner loop): the same operations on
+    the same values, without the pieces, so the same floats in about half the time."""
+    u, v, big_l, accel, b_end_sq = np.broadcast_arrays(
+        _f(u), _f(v), _f(length), _f(accel), _f(b_end_sq)
+    )
+    with np.errstate(divide="ignore", invalid="ignore", over="ignore"):
+        a2 = 2.0 * accel
+        u2 = u * u
+        v2 = v * v
+        pos = a2 > 0
+        s_f = np.abs(v2 - u2) / a2
+        if not pos.all():
+            s_f[~pos] = 0.0
+        slope_f = np.where(v2 > u2, a2, -a2)
+        top = b_end_sq + a2 * big_l
+        s_mid = np.where(s_f < big_l, s_f, big_l)
+        am = a2 * s_mid
+        rest = top - am
+        g0 = u2 - top
+        g1 = (u2 + slope_f * s_mid) - rest
+        mid_pos = s_mid > 0.0
+        has1 = mid_pos & (g0 * g1 < 0.0)
+        p1 = s_mid * g0 / (g0 - g1)
+        lt = s_mid < big_l
+        has2 = mid_pos & lt
+        h0 = v2 - rest
+        h1 = v2 - b_end_sq
+        has3 = lt & (h0 * h1 < 0.0)
+        p3 = s_mid + (big_l - s_mid) * h0 / (h0 - h1)
+
+        def speed(s: np.ndarray) -> np.ndarray:
+            f = np.where(s >= s_f, v2, u2 + slope_f * s)
+            b = top - a2 * s
+            m = np.where(f < b, f, b)
+            m[~(m > 0.0)] = 0.0
+            return np.sqrt(m)
+
+        zero = np.zeros_like(big_l)
+        prev_s, prev_v = zero, speed(zero)
+        total = zero.copy()
+        for pt, valid in ((p1, has1), (s_mid, has2), (p3, has3), (big_l, None)):
+            sp = speed(pt)
+            ds = pt - prev_s
+            den = prev_v + sp
+            dt = 2.0 * ds / den
+            dt[~(den > 0.0)] = np.inf
+            use = ds > _TINY
+            if valid is not None:
+                use &= valid
+                prev_s = np.where(valid, pt, prev_s)
+                prev_v = np.where(valid, sp, prev_v)
+            total = np.where(use, total + dt, total)
+        drop = u2 > top
+        if drop.any():
+            vb = np.sqrt(np.where(b_end_sq > 0.0, b_end_sq, 0.0))
+            t_even = 2.0 * big_l / (u + vb)
+            total = np.where(drop & (big_l > 1e-12), t_even, np.where(drop, 0.0, total))
+    return total
 
 
 def _brentq(
