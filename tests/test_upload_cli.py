@@ -12,6 +12,7 @@ import time
 from pathlib import Path
 
 import pytest
+import yaml
 from upload_kit import free_port_block
 
 from showgen.cli import main
@@ -98,12 +99,10 @@ def test_missing_vehicle_exits_1_naming_it(built_show: Path, tmp_path: Path) -> 
     fleet_yaml = tmp_path / "fleet.yaml"
     proc = _start_fleet(short_path, fleet_yaml)
     try:
-        text = fleet_yaml.read_text()
         last = manifest["drones"][-1]
-        text = text.replace(
-            f"- {last['sysid'] - 1}\n", f"- {last['sysid'] - 1}\n  - {last['sysid']}\n"
-        )
-        fleet_yaml.write_text(text)
+        doc = yaml.safe_load(fleet_yaml.read_text())
+        doc["networks"][0]["sysids"].append(last["sysid"])
+        fleet_yaml.write_text(yaml.safe_dump(doc))
         run = _upload(
             str(built_show),
             "--fleet",
