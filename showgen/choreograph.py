@@ -388,7 +388,7 @@ def choreograph(show: Show, displays: tuple[DisplayFormation, ...]) -> Choreogra
         move = _plan_move(name, here, goal, show, ch.objective)
         move.details["assignment_method"] = a.method
         if a.certificate:
-            move.details["assignment_certificate"] = a.certificate
+            move.details["assignment_certificate"] = a.certificate_summary()
         colors = _slot_colors(form.colors, form.lit, a.assignment)
         hold = _hold_s(show, disp_index, form.name)
         plan.append(
