@@ -37,22 +37,36 @@ def _run(task: tuple[Callable[[Any, Any], Any], Any]) -> Any:
     return fn(_PAYLOAD, arg)
 
 
-def fork_map(fn: Callable[[Any, Any], Any], payload: Any, args: Sequence[Any]) -> list[Any]:
-    """``[fn(payload, a) for a in args]``, in forked workers when that can help (module doc)."""
+def fork_map(
+    fn: Callable[[Any, Any], Any],
+    payload: Any,
+    args: Sequence[Any],
+    then: Callable[[Any], Any] | None = None,
+) -> list[Any]:
+    """``[fn(payload, a) for a in args]``, in forked workers when that can help (module doc).
+
+    ``then``: applied here to each result as it arrives, in order, while the workers go on
+    with the next pieces (the list holds its returns instead).
+    """
     global _PAYLOAD
     n = min(workers(), len(args))
+    after = then if then is not None else _same
     if (
         n <= 1
         or threading.active_count() > 1
         or "fork" not in multiprocessing.get_all_start_methods()
     ):
-        return [fn(payload, a) for a in args]
+        return [after(fn(payload, a)) for a in args]
     _PAYLOAD = payload
     try:
         with multiprocessing.get_context("fork").Pool(n) as pool:
-            return pool.map(_run, [(fn, a) for a in args], chunksize=1)
+            return [after(r) for r in pool.imap(_run, [(fn, a) for a in args], chunksize=1)]
     finally:
         _PAYLOAD = None
+
+
+def _same(result: Any) -> Any:
+    return result
 
 
 def split(n: int, parts: int) -> list[tuple[int, int]]:

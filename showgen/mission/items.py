@@ -945,6 +945,8 @@ def _refuse_short_delays(lane: np.ndarray, seq: np.ndarray, spare: np.ndarray) -
 
 #: Below this many drones the fleet is built in one process (a fork costs more than it saves).
 PARALLEL_MIN_DRONES = 2000
+#: Pieces of the fleet per worker process.
+PIECES_PER_WORKER = 3
 
 
 @dataclass
@@ -1001,14 +1003,16 @@ def build_missions(show: Show, choreo: Choreography) -> tuple[DroneMission, ...]
     a large fleet is split between the machine's cores (``showgen.parallel``).
     """
     from ..parallel import fork_map, split, workers
-    from .fleet import items_of
 
     _check_inputs(show, choreo)
     tol = simplify_tolerance(show, choreo)
     n = choreo.trajectories.positions.shape[0]
-    parts_n = workers() if n >= PARALLEL_MIN_DRONES else 1
+    # more pieces than workers: the items of a finished piece are made here while the
+    # workers build the next ones
+    parts_n = PIECES_PER_WORKER * workers() if n >= PARALLEL_MIN_DRONES else 1
     payload = (show, choreo, tol, _sync_keyframes(choreo))
-    parts = fork_map(_build_part, payload, split(n, parts_n))
+    made = fork_map(_build_part, payload, split(n, parts_n), then=_with_items)
+    parts = [p for p, _ in made]
     capacity = show.mission.capacity_items
     counts = np.concatenate([np.diff(p.cols.start) for p in parts])
     over = np.flatnonzero(counts > capacity)
@@ -1031,7 +1035,7 @@ def build_missions(show: Show, choreo: Choreography) -> tuple[DroneMission, ...]
         )
     _refuse_short_delays(*(np.concatenate([p.delays[c] for p in parts]) for c in range(3)))
     out = []
-    for part in parts:
+    for part, items in made:
         for d in range(part.cols.drones):
             i = part.first + d
             net, sysid = network_of(i + 1, show.fleet.drones_per_network)
@@ -1043,10 +1047,16 @@ def build_missions(show: Show, choreo: Choreography) -> tuple[DroneMission, ...]
                     sysid=sysid,
                     waypoints_t=part.path_t[ps:pe].copy(),
                     waypoints=part.path_p[ps:pe].copy(),
-                    items=items_of(part.cols, d),
+                    items=items[d],
                 )
             )
     return tuple(out)
+
+
+def _with_items(part: _Part) -> tuple[_Part, list[tuple[MissionItem, ...]]]:
+    from .fleet import items_of
+
+    return part, [items_of(part.cols, d) for d in range(part.cols.drones)]
 
 
 def build_missions_per_drone(show: Show, choreo: Choreography) -> tuple[DroneMission, ...]:
