@@ -465,6 +465,8 @@ def format_plans_of(
     closing = "\n" + _IND * 2 + "]"
     pre_items, rest = text.split(items_at)
     pre_home, post = rest.split(home_at)
+    from .wpl import _texts
+
     t = texts
     js = t.json_floats()  # p1..p4, z as JSON numbers (null for NaN)
     frame, x, y, z_raw = t.frame, t.x, t.y, t.z
@@ -488,12 +490,12 @@ def format_plans_of(
     jump = (np.arange(m_rows) - body0[mission_of] + 1).tolist()
     xs = np.where(glob, np.asarray(x, dtype=np.int64) / 1e7, np.asarray(x, dtype=np.float64))
     ys = np.where(glob, np.asarray(y, dtype=np.int64) / 1e7, np.asarray(y, dtype=np.float64))
-    xs_t = list(map(float.__repr__, xs.tolist()))
-    ys_t = list(map(float.__repr__, ys.tolist()))
+    xs_t = _texts(xs.tolist())
+    ys_t = _texts(ys.tolist())
     auto = ["true" if a else "false" for a in t.autocontinue]
-    cmd_t = list(map(str, map(int, t.command)))
-    fr_t = list(map(str, fr_np.tolist()))
-    jump_t = list(map(str, jump))
+    cmd_t = _texts(list(map(int, t.command)))
+    fr_t = _texts(fr_np.tolist())
+    jump_t = _texts(jump)
     mode_t = np.where(np.isin(fr_np, (3, 6)), "1", "2").tolist()
     texts_g = zip(
         js[4],

@@ -180,9 +180,7 @@ class ItemTexts:
         self.start = start
         # float32 values as the shortest text that reads back to them (NaN as nan)
         self.floats = [
-            list(
-                map(repr, np.asarray(c, dtype=np.float64).astype(np.float32).astype(float).tolist())
-            )
+            _texts(np.asarray(c, dtype=np.float64).astype(np.float32).astype(float).tolist())
             for c in (p1, p2, p3, p4, self.z)
         ]
 
@@ -210,10 +208,10 @@ class ItemTexts:
     def waypoints(self) -> list[str]:
         """``format_waypoints`` of every mission."""
         ints = [
-            list(map(str, map(int, c))) for c in (self.seq, self.current, self.frame, self.command)
+            _texts(list(map(int, c))) for c in (self.seq, self.current, self.frame, self.command)
         ]
         degrees = [_degrees_e7_many(c) for c in (self.x, self.y)]
-        auto = list(map(str, map(int, self.autocontinue)))
+        auto = _texts(list(map(int, self.autocontinue)))
         f = self.floats
         lines = list(map("\t".join, zip(*ints, *f[:4], *degrees, f[4], auto, strict=True)))
         head = WPL_HEADER + "\n"
@@ -222,6 +220,23 @@ class ItemTexts:
             head + "\n".join(lines[a:b]) + "\n" if b > a else head
             for a, b in zip(s[:-1], s[1:], strict=True)
         ]
+
+
+def _texts(values: list) -> list[str]:
+    """``repr`` of each value (ints and floats: ``str`` is ``repr``), each distinct value
+    converted once: a fleet's items repeat a few thousand values (0.0, 0.5, seq numbers...)."""
+    memo: dict = {}
+    get = memo.get
+    out = []
+    append = out.append
+    for v in values:
+        t = get(v)
+        if t is None:
+            t = repr(v)
+            if v != 0 or type(v) is int:  # 0.0 and -0.0 are one key but two texts
+                memo[v] = t
+        append(t)
+    return out
 
 
 def _degrees_e7_many(values) -> list[str]:
