@@ -351,3 +351,36 @@ def test_keyed_ground_drops_badly_signed_packets() -> None:
     bad = bytearray(packet(Codec(src_system=4)))
     bad[12] ^= 0xFF  # payload corrupted: CRC fails
     assert ground.decode_packet(bytes(bad)) is None
+
+
+def test_ardupilot_home_checked_against_the_launch_slot() -> None:
+    items = make_items(5, 10)
+    home = items[0]
+    # ArduPilot reads back the home it set from GPS: 0.8 m north and 2 m up of the slot
+    moved = dataclasses.replace(home, x=home.x + 72, z=home.z + 2.0)
+    held = (moved, *items[1:])
+    assert "item 0 field x" in compare_items(items, held, 0)  # exact by default
+    notes: list[str] = []
+    assert compare_items(items, held, 0, home_tolerance_m=1.5, notes=notes) is None
+    assert notes and "0.80 m from the launch slot" in notes[0] and "+2.0 m up" in notes[0]
+    far = (dataclasses.replace(home, x=home.x + 300), *items[1:])  # 3.3 m: the next slot over
+    diff = compare_items(items, far, 0, home_tolerance_m=1.5)
+    assert diff is not None and "3.33 m from its launch slot" in diff and "right slot" in diff
+    wrong_cmd = (dataclasses.replace(moved, command=22), *items[1:])
+    assert "item 0 (home): field command" in compare_items(
+        items, wrong_cmd, 0, home_tolerance_m=1.5
+    )
+    # only item 0 of a mission gets the tolerance
+    later = list(items)
+    later[3] = dataclasses.replace(items[3], x=items[3].x + 1)
+    assert "item 3 field x" in compare_items(items, tuple(later), 0, home_tolerance_m=1.5)
+
+
+def test_home_tolerance_from_the_launch_spacing(mission_set: Path, tmp_path: Path) -> None:
+    from showgen.link.cli import home_tolerance_m
+    from showgen.mission import read_manifest
+
+    # upload_kit's slots lie about 0.6 m apart: half of it, at least 0.5 m
+    assert home_tolerance_m(read_manifest(mission_set)) == pytest.approx(0.5)
+    fleet = write_fleet(tmp_path / "f.yaml", [(0, "udpin:127.0.0.1:14550", [1, 2, 3, 4])])
+    assert prepare_upload(mission_set, fleet).jobs[0].home_tolerance_m == pytest.approx(0.5)

@@ -12,6 +12,7 @@ import datetime as dt
 import sys
 from dataclasses import dataclass
 from pathlib import Path
+from typing import Any
 
 from ..errors import ShowgenError
 from ..fsio import atomic_write_json
@@ -73,6 +74,24 @@ def _id_ranges(ids: list[int]) -> str:
     return ",".join(parts)
 
 
+def home_tolerance_m(manifest: Any) -> float:
+    """How far an ArduPilot vehicle's home may lie from its launch slot and still count as
+    that slot: half the closest spacing of two launch slots, within 0.5..5 m."""
+    import numpy as np
+    import pymap3d
+    from scipy.spatial import cKDTree
+
+    o = manifest.origin
+    lat = np.array([d.launch.lat_deg for d in manifest.drones])
+    lon = np.array([d.launch.lon_deg for d in manifest.drones])
+    alt = np.array([d.launch.alt_amsl_m for d in manifest.drones])
+    if len(lat) < 2:
+        return 5.0
+    e, n, _u = pymap3d.geodetic2enu(lat, lon, alt, o.lat_deg, o.lon_deg, o.alt_amsl_m)
+    dist, _ = cKDTree(np.column_stack([e, n])).query(np.column_stack([e, n]), k=2)
+    return float(np.clip(0.5 * dist[:, 1].min(), 0.5, 5.0))
+
+
 def prepare_upload(
     missions: str | Path,
     fleet_path: str | Path | None,
@@ -117,6 +136,7 @@ def prepare_upload(
                 "set one in show.yaml and rebuild, or drop --fence"
             )
         fence_items = read_fence(folder, manifest)
+    home_tol = home_tolerance_m(manifest) if manifest.dialect == "ardupilot" else None
     jobs = []
     for d in entries:
         path = folder / d.files["waypoints"]
@@ -125,7 +145,7 @@ def prepare_upload(
             raise ShowgenError(
                 f"{path}: {len(items)} items, the manifest says {d.items}; rebuild the mission set"
             )
-        jobs.append(DroneJob(d.id, d.network, d.sysid, items, fence_items))
+        jobs.append(DroneJob(d.id, d.network, d.sysid, items, fence_items, home_tol))
     return UploadPlan(
         folder, manifest.show, tuple(jobs), fleet, None if fence_items is None else len(fence_items)
     )

@@ -32,6 +32,10 @@ class DroneJob:
     sysid: int
     items: tuple[MissionItem, ...]
     fence: tuple[MissionItem, ...] | None = None
+    # ArduPilot answers a read-back of seq 0 with the home it holds now (set from GPS), not
+    # what was uploaded: that item's position is then checked to within this many metres
+    # of the file's launch slot (None: exact, like every other field).
+    home_tolerance_m: float | None = None
 
 
 @dataclass
@@ -90,18 +94,67 @@ class UploadTimings:
 
 
 def compare_items(
-    expected: tuple[MissionItem, ...], actual: tuple[MissionItem, ...], mission_type: int
+    expected: tuple[MissionItem, ...],
+    actual: tuple[MissionItem, ...],
+    mission_type: int,
+    home_tolerance_m: float | None = None,
+    notes: list[str] | None = None,
 ) -> str | None:
-    """None if the vehicle holds exactly ``expected``; else the first difference in words."""
+    """None if the vehicle holds exactly ``expected``; else the first difference in words.
+
+    Every field is compared float32-exact (NaN equal to NaN), ``current`` excepted. With
+    ``home_tolerance_m``, item 0 of a mission (ArduPilot's home) may differ in x, y, z by up to
+    that distance (horizontal; 10 m vertical) — the vehicle reports its own home there; how far
+    it is from the launch slot goes to ``notes``, and farther is a failure (wrong slot?).
+    """
     kind = MISSION_TYPE_NAMES.get(mission_type, str(mission_type))
     if len(actual) != len(expected):
         return f"{kind} read-back holds {len(actual)} items, the file {len(expected)}"
     for want, got in zip(expected, actual, strict=True):
         # What we send carries mission_type on the wire; the file's items may leave it 0.
-        diff = first_difference(_as_type(want, mission_type), got)
+        want = _as_type(want, mission_type)
+        if home_tolerance_m is not None and want.seq == 0 and mission_type == MISSION_TYPE_MISSION:
+            problem = _home_difference(want, got, home_tolerance_m, notes)
+            if problem is not None:
+                return f"{kind} read-back differs at item 0 (home): {problem}"
+            continue
+        diff = first_difference(want, got)
         if diff is not None:
             name, a, b = diff
             return f"{kind} read-back differs at item {want.seq} field {name}: file {a!r}, vehicle {b!r}"
+    return None
+
+
+_HOME_VERTICAL_TOLERANCE_M = 10.0  # GPS altitude at arming is coarser than its position
+
+
+def _home_difference(
+    want: MissionItem, got: MissionItem, tolerance_m: float, notes: list[str] | None
+) -> str | None:
+    from dataclasses import replace
+
+    import pymap3d
+
+    diff = first_difference(replace(want, x=got.x, y=got.y, z=got.z), got)
+    if diff is not None:
+        name, a, b = diff
+        return f"field {name}: file {a!r}, vehicle {b!r}"
+    if first_difference(want, got) is None:
+        return None
+    e, n, u = pymap3d.geodetic2enu(
+        got.x / 1e7, got.y / 1e7, got.z, want.x / 1e7, want.y / 1e7, want.z
+    )
+    horizontal = float((e * e + n * n) ** 0.5)
+    if horizontal > tolerance_m or abs(float(u)) > _HOME_VERTICAL_TOLERANCE_M:
+        return (
+            f"the vehicle's home is {horizontal:.2f} m from its launch slot ({float(u):+.1f} m up); "
+            f"more than {tolerance_m:.2f} m: is the drone on the right slot?"
+        )
+    if notes is not None:
+        notes.append(
+            f"home (seq 0) as the vehicle holds it: {horizontal:.2f} m from the launch slot, "
+            f"{float(u):+.1f} m up"
+        )
     return None
 
 
@@ -157,7 +210,9 @@ async def _run_drone(
                 await vehicle.upload(items, mission_type, policy)
                 acked = vehicle.stats.acked
                 held = await vehicle.download(mission_type, policy)
-                diff = compare_items(items, held, mission_type)
+                diff = compare_items(
+                    items, held, mission_type, job.home_tolerance_m, vehicle.stats.notes
+                )
                 if diff is not None:
                     res.failure = "readback_differs"
                     res.reason = diff
