@@ -1,11 +1,17 @@
 """The ground side of the MAVLink mission protocol, for many vehicles on one socket per network.
 
-One ``NetworkLink`` owns a UDP socket (asyncio datagram endpoint) and a pymavlink codec; it
-routes every decoded message to the ``Vehicle`` of its source system id and answers each
+One ``NetworkLink`` owns a UDP socket (read by the event loop's selector) and a pymavlink
+codec; it routes every message to the ``Vehicle`` of its source system id and answers each
 vehicle at the address that system id was last heard from. A ``Vehicle`` runs the mission
-protocol (upload, download) as a coroutine with the devguide's timeouts and retries:
+protocol (upload, download) as a coroutine with the devguide's timeouts and retries,
 https://mavlink.io/en/services/mission.html ("Timeouts and Retries": 1500 ms default,
-250 ms for mission items, 5 retries).
+250 ms for mission items, 5 retries), which are the floor; they stretch with the measured
+round trip (RFC 6298) and back off on a fleet too slow to answer, and the retries grow with
+the loss measured from the vehicle's packet sequence numbers.
+
+ArduPilot's ways are expected: MAV_MISSION_INVALID_SEQUENCE for an item it did not request
+is recoverable; MAV_MISSION_ERROR for an item outside an upload means the final ACK was
+lost (the read-back then decides) or the vehicle forgot the upload (a reboot: start again).
 """
 
 from __future__ import annotations
@@ -74,7 +80,7 @@ class RetryPolicy:
     ``retries`` is the devguide's 5 on a clean link. On a lossy one (the loss measured from
     the gaps in the vehicle's MAVLink packet sequence numbers) a step gets as many retries as
     make its failure less likely than ``step_failure`` (at most ``max_retries``): 30 % loss
-    each way needs about 20, and 5 would fail one step in 55. A vehicle that answers nothing
+    each way needs 20, where 5 would fail one step in 57. A vehicle that answers nothing
     on a clean link still fails after 5.
     ``restarts``: after a step used up its retries, the whole transfer starts again (keeping
     what a download already holds) — only if the failed attempt made progress.
