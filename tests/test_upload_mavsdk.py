@@ -140,3 +140,27 @@ def test_cli_upload_to_mavsdk_vehicles_with_one_dead(
     out = capsys.readouterr().out
     assert code == 0 and "3 of 3 drones verified" in out
     assert all(len(v.received) == 2 for v in vehicles)
+
+
+def test_udpout_to_a_listening_mavsdk_vehicle() -> None:
+    """udpout: we send first (our GCS heartbeat tells the vehicle where we are)."""
+    (port,) = free_udp_ports(1)
+    cfg = Configuration.create_with_component_type(ComponentType.AUTOPILOT)
+    vehicle = Mavsdk(cfg)
+    try:
+        assert int(vehicle.add_any_connection(f"udpin://127.0.0.1:{port}")) == 0
+        server = MissionRawServer(vehicle.server_component())
+        received: list[object] = []
+        server.subscribe_incoming_mission(lambda _r, plan, _ud: received.append(plan))
+        fleet = FleetConfig(
+            "mem", (FleetNetwork(0, Connection("udpout", "127.0.0.1", port), (1,)),)
+        )
+        items = make_items(1, 30)
+        (result,) = upload_jobs([DroneJob(1, 0, 1, items)], fleet, heartbeat_timeout_s=10.0)
+        assert result.verified, result.reason
+        assert received and all(
+            _same(w, g)
+            for w, g in zip(items, received[-1].mission_items, strict=True)  # type: ignore[attr-defined]
+        )
+    finally:
+        vehicle.destroy()
