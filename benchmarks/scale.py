@@ -13,10 +13,12 @@ and the load average before and after.
 
 from __future__ import annotations
 
+import argparse
 import dataclasses
 import json
 import math
 import os
+import pickle
 import resource
 import sys
 import tempfile
@@ -162,7 +164,19 @@ def synthetic_show(n: int):
 
 
 def main() -> None:
-    n = int(sys.argv[1]) if len(sys.argv) > 1 else 1000
+    ap = argparse.ArgumentParser(description="plan a synthetic N-drone show, stage by stage")
+    ap.add_argument("n", type=int, nargs="?", default=1000)
+    ap.add_argument(
+        "--save-choreography", metavar="PICKLE", help="keep the planned choreography in a file"
+    )
+    ap.add_argument(
+        "--choreography",
+        metavar="PICKLE",
+        help="load the choreography a --save-choreography run kept, instead of planning it "
+        "(to time the later stages alone; the JSON says so)",
+    )
+    args = ap.parse_args()
+    n = args.n
     stages: dict[str, float] = {}
     cpu: dict[str, float] = {}
     memory: dict[str, float] = {}
@@ -190,7 +204,16 @@ def main() -> None:
         return out
 
     show, displays = timed("synthetic formations", synthetic_show, n)
-    choreo = timed("choreography", choreograph.choreograph, show, displays)
+    if args.choreography:
+        with open(args.choreography, "rb") as f:
+            choreo = timed("choreography (loaded)", pickle.load, f)
+        if choreo.trajectories.positions.shape[0] != n:
+            raise SystemExit(f"{args.choreography} holds another fleet size; plan it again")
+    else:
+        choreo = timed("choreography", choreograph.choreograph, show, displays)
+    if args.save_choreography:
+        with open(args.save_choreography, "wb") as f:
+            pickle.dump(choreo, f, protocol=pickle.HIGHEST_PROTOCOL)
     for tr in choreo.transitions:
         cert = tr.details.get("assignment_certificate", {})
         print(
@@ -231,6 +254,7 @@ def main() -> None:
         json.dumps(
             {
                 "n": n,
+                "choreography_from": args.choreography or "planned",
                 "total_s": total,
                 "total_cpu_s": total_cpu,
                 "peak_rss_mb": round(peak_rss_mb(), 1),
