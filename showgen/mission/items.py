@@ -992,6 +992,7 @@ def _build_part(payload: tuple, rng: tuple[int, int]) -> _Part:
         lane, seq, spare = res.delays()  # the refinement flew every build already
     else:
         lane, seq, spare = _delay_spares(show, cols)
+    cols.enu = None  # the items' show-frame points stay here: only the checks read them
     return _Part(a, cols, path_start, path_t, path_p, res.rtl_away + a, (lane + a, seq, spare))
 
 
