@@ -128,6 +128,51 @@ def test_multiscale_equals_dense(case: str) -> None:
         assert res.method.startswith("multiscale")
 
 
+def layered_grid(side: int, layers: int = 2) -> np.ndarray:
+    """A launch grid at takeoff height, grid neighbours on different layers (2 m apart)."""
+    g = launch_grid(side, side)
+    r, c = np.divmod(np.arange(side * side), side)
+    g[:, 2] = 5.0 + 2.0 * ((r + c) % layers)
+    return g
+
+
+@pytest.mark.parametrize("case", ["takeoff_layers", "landing_layers", "three_layers_odd"])
+def test_coinciding_points_equal_dense(case: str) -> None:
+    """Seen from a vertical display plane, a launch column's drones on one takeoff layer
+    coincide: groups of identical starts (or goals, for the landing) in the shared
+    coordinates; grouped candidates must keep the optimum exact."""
+    rng = np.random.default_rng(12)
+    if case == "takeoff_layers":
+        start, goal = layered_grid(40), disk_in_plane(1600, rng)
+    elif case == "landing_layers":
+        start, goal = jittered_grid_plane(1600, rng), layered_grid(40)
+    else:
+        start = layered_grid(39, 3)[:1501]
+        goal = np.c_[rng.uniform(0, 80, 1501), np.zeros(1501), rng.uniform(40, 90, 1501)]
+    res = assign(start, goal, "squared")
+    assert is_permutation(res.assignment)
+    assert res.method.startswith("multiscale") and res.certificate["optimal"], res.method
+    assert ("goals to starts" in res.method) == (case == "landing_layers")
+    ref = dense_optimum(start, goal, "squared")
+    assert res.cost == pytest.approx(ref, rel=1e-10, abs=1e-8)
+
+
+def test_point_groups_collect_coinciding_points_and_give_up_when_too_big() -> None:
+    from showgen.assign.multiscale import point_groups
+
+    x = np.repeat(np.arange(50, dtype=float)[:, None], 3, axis=1)
+    x = np.vstack([np.repeat(x, 4, axis=0), [[100.0, 0.0, 0.0]]])  # 50 groups of 4, 1 alone
+    groups = point_groups(x)
+    assert sorted(groups.counts.tolist()) == [1] + [4] * 50
+    assert (groups.points[groups.of] == x).all()
+    one_big = np.vstack([np.zeros((900, 2)), np.arange(100.0)[:, None] * [1.0, 1.0] + 1])
+    assert len(point_groups(one_big).counts) == 101  # ranking 4,500 goals for 1 group: fine
+    # one group of 1,000 and 100 pairs: 101 groups x 5,007 ranked > 200 x 1,200: each alone
+    pairs = np.repeat(np.arange(1.0, 101.0)[:, None] * [1.0, 0.0], 2, axis=0)
+    alone = point_groups(np.vstack([np.zeros((1000, 2)), pairs]))
+    assert len(alone.counts) == 1200 and (alone.counts == 1).all()
+
+
 def dense_bottleneck_reference(start: np.ndarray, goal: np.ndarray) -> tuple[float, float]:
     """Longest flight by bisection over all pair lengths, then min sum d^2 within it."""
     from scipy.sparse import csr_matrix

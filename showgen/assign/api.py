@@ -34,6 +34,7 @@ from showgen.assign.multiscale import (
     K_CANDIDATES,
     SparseAssignment,
     graph_row_duals,
+    point_groups,
     solve_on_graph,
 )
 from showgen.assign.structure import sort_assignment, squared_frame
@@ -131,16 +132,28 @@ def _solve_squared(
                 f"dense scipy linear_sum_assignment (exact) in {frame.rank}-D shared coordinates"
             )
         else:
-            solver = SparseAssignment(frame.p, frame.q)
+            # coinciding points get grouped candidates on the start side: put the side with
+            # more of them there (the transposed instance has the same optimum, duals swapped)
+            swap = len(point_groups(frame.q).counts) < len(point_groups(frame.p).counts)
+            if swap:
+                solver = SparseAssignment(frame.q, frame.p)
+                s_pts, g_pts = goal, start
+            else:
+                solver = SparseAssignment(frame.p, frame.q)
+                s_pts, g_pts = start, goal
             checks = 0
             while True:
-                u, v = frame.original_duals(solver.u, solver.v)
-                cert, violated = certify(start, goal, solver.x, u, v, "squared")
+                u, v = frame.original_duals(
+                    *((solver.v, solver.u) if swap else (solver.u, solver.v))
+                )
+                cert, violated = certify(
+                    s_pts, g_pts, solver.x, *((v, u) if swap else (u, v)), "squared"
+                )
                 checks += 1
                 if cert["optimal"] or len(violated) == 0 or checks >= MAX_PRICING_ROUNDS:
                     break
                 solver.add_starts(violated)
-            a = solver.x
+            a = np.argsort(solver.x) if swap else solver.x
             cert = {
                 **cert,
                 "rounds": solver.rounds + 1,  # sparse solves at full size
@@ -150,8 +163,9 @@ def _solve_squared(
                 "levels": solver.levels,
             }
             method = (
-                f"multiscale sparse lap.lapmod in {frame.rank}-D shared coordinates, "
-                f"certified over all pairs (exact), {solver.rounds + 1} sparse solve(s)"
+                f"multiscale sparse lap.lapmod in {frame.rank}-D shared coordinates"
+                f"{', goals to starts' if swap else ''}, certified over all pairs (exact), "
+                f"{solver.rounds + 1} sparse solve(s)"
             )
         if cert["optimal"] or attempt == 1:
             return a, u, v, method, cert

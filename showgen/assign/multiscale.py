@@ -26,7 +26,9 @@ exhaustive chunked searches where the KD-tree trick below needs squares.
 from __future__ import annotations
 
 import time
+from collections.abc import Callable
 from concurrent.futures import ThreadPoolExecutor
+from dataclasses import dataclass
 
 import numpy as np
 from lap import lapmod
@@ -46,6 +48,10 @@ PRICE_TOL = 1e-12  # violations below this (normalised units, costs ~1) are roun
 COL_CANDIDATES = False  # goal-side candidates on coarse levels too
 TOP_COL = True  # goal-side candidates on the full-size level
 WORKERS = 2  # KD-tree query threads (the machine has 2 cores)
+GROUP_TOL = 1e-9  # starts this close (normalised units) count as one point for candidates
+GROUP_RANK_BUDGET = 200  # ranked goals held for grouping, per start (else no grouping)
+GROUP_SHARED = 4  # ranked goals every member of a group pairs with
+GROUP_REACH = 5  # a group of m ranks 5 (m - 1) + k goals (16,000: 3 -> 4 sparse solves, 5 -> 2)
 
 
 class SparseSolveError(RuntimeError):
@@ -216,6 +222,88 @@ def _block_matching(
     return x
 
 
+@dataclass(frozen=True)
+class PointGroups:
+    """Starts that coincide (a launch column's drones at one takeoff layer, seen from a
+    vertical display plane): one query point per group.
+
+    Identical starts get identical candidate lists, so k candidates each give a group of m
+    only k goals where its optimum needs m: the group ranks ``GROUP_REACH * (m - 1) + k``
+    goals instead (exactly k for a start alone). Grouping only chooses candidates; the
+    certificate still checks every pair.
+    """
+
+    points: np.ndarray  # (S, d) one point per group
+    of: np.ndarray  # (n,) group of each start
+    counts: np.ndarray  # (S,) members per group
+    members: np.ndarray  # (n,) starts ordered by group
+    offsets: np.ndarray  # (S + 1,) group s's members are members[offsets[s]:offsets[s + 1]]
+
+    def widths(self, groups: np.ndarray, k: int, n: int) -> np.ndarray:
+        """Goals ranked for each of ``groups`` (at most n)."""
+        return np.minimum(GROUP_REACH * (self.counts[groups] - 1) + k, n)
+
+
+def point_groups(x: np.ndarray, k: int = K_CANDIDATES) -> PointGroups:
+    """Group coinciding points (within ``GROUP_TOL``); every point alone when ranking the
+    groups' goals would hold more than ``GROUP_RANK_BUDGET`` entries per point."""
+    n = len(x)
+    _, first, of, counts = np.unique(
+        np.round(x / GROUP_TOL), axis=0, return_index=True, return_inverse=True, return_counts=True
+    )
+    of = of.ravel()
+    many = counts > 1
+    ranked = int(many.sum()) * int(GROUP_REACH * (counts.max(initial=1) - 1) + k)
+    if not many.any() or ranked > GROUP_RANK_BUDGET * n:
+        of, first, counts = np.arange(n), np.arange(n), np.ones(n, dtype=np.int64)
+    members = np.argsort(of, kind="stable")
+    offsets = np.concatenate([[0], np.cumsum(counts)])
+    return PointGroups(x[first], of, counts, members, offsets)
+
+
+def _member_pairs(
+    groups: PointGroups, sel: np.ndarray, best: np.ndarray, widths: np.ndarray, n: int
+) -> np.ndarray:
+    """Keys i * n + j for the groups ``sel`` and their ranked goals ``best`` (one row each,
+    ``widths`` of it used): every member pairs with the first ``GROUP_SHARED`` goals and
+    with every m-th goal after its own rank — identical rows with identical pairs stall
+    ``lap.lapmod`` (measured at 5,000 with every member on every ranked goal: 3.2 s a
+    solve, 0.1 s so)."""
+    counts = groups.counts[sel]
+    rows_of_group = np.repeat(np.arange(len(sel)), counts)
+    within = np.arange(len(rows_of_group)) - np.repeat(np.cumsum(counts) - counts, counts)
+    starts = groups.members[groups.offsets[sel][rows_of_group] + within]
+    per_member = widths[rows_of_group]
+    r = np.repeat(rows_of_group, per_member)
+    pos = np.arange(len(r)) - np.repeat(np.cumsum(per_member) - per_member, per_member)
+    rank = np.repeat(within, per_member)
+    keep = (pos < GROUP_SHARED) | (pos % np.repeat(counts[rows_of_group], per_member) == rank)
+    return np.repeat(starts, per_member)[keep] * n + best[r[keep], pos[keep]]
+
+
+def _group_pairs(
+    groups: PointGroups,
+    sel: np.ndarray,
+    k: int,
+    n: int,
+    best: Callable[[np.ndarray, int], tuple[np.ndarray, np.ndarray]],
+) -> tuple[np.ndarray, np.ndarray]:
+    """Candidate keys for the members of the groups ``sel`` and each group's lowest value.
+
+    ``best(points, w)`` ranks the w lowest values for each point: (indices, values), sorted.
+    Lone starts and real groups are ranked apart, each as wide as it needs.
+    """
+    widths = groups.widths(sel, k, n)
+    keys: list[np.ndarray] = []
+    lowest = np.empty(len(sel))
+    for part in (groups.counts[sel] == 1, groups.counts[sel] > 1):
+        if part.any():
+            idx, val = best(groups.points[sel[part]], int(widths[part].max()))
+            keys.append(_member_pairs(groups, sel[part], idx, widths[part], n))
+            lowest[part] = val[:, 0]
+    return np.concatenate(keys), lowest
+
+
 class SparseAssignment:
     """Exact min sum c(p_i, q_x[i]) for (n, d) point sets, d in (2, 3), by the scheme above.
 
@@ -233,6 +321,7 @@ class SparseAssignment:
         self.n = len(p)
         self.levels: list[dict] = []
         self.rounds = 0
+        self.groups = point_groups(self.p)
         self.x, self.u, self.v, self.keys = self._level(self.p, self.q)
         self.kd_rounds = self._price_kd() if metric == "sqeuclidean" else 0
 
@@ -260,24 +349,24 @@ class SparseAssignment:
         v = self._best(q, coarse_p, c_u, 1)[1][:, 0]
         coarse_k = K_COARSE if self.metric == "sqeuclidean" else K_COARSE_DISTANCE
         k = K_CANDIDATES if n == self.n else coarse_k
-        row_idx, row_val = self._best(p, q, v, k)
-        u = row_val[:, 0].copy()
-        if COL_CANDIDATES or (n == self.n and TOP_COL):
-            col_idx, col_val = self._best(q, p, u, k)
-            v = col_val[:, 0].copy()
-        else:
-            col_idx = row_idx[:0]
-        br, bc = _block_edges(members_p, members_q, c_match)
-        arange = np.arange(n)
-        keys = _sorted_unique(
-            np.concatenate(
-                [
-                    br * n + bc,
-                    np.repeat(arange, k) * n + row_idx.ravel(),
-                    col_idx.ravel() * n + np.repeat(arange[: len(col_idx)], k),
-                ]
-            )
+        groups = self.groups if n == self.n else point_groups(p, k)
+        row_keys, lowest = _group_pairs(
+            groups, np.arange(len(groups.counts)), k, n, lambda pts, w: self._best(pts, q, v, w)
         )
+        u = lowest[groups.of]
+        arange = np.arange(n)
+        parts = [row_keys]
+        if COL_CANDIDATES or (n == self.n and TOP_COL):
+            col_idx, col_val = self._best(q, groups.points, lowest, k)
+            v = col_val[:, 0].copy()
+            # goal j pairs with one member of each of its best groups: the (j mod m)-th,
+            # so a group's goals spread over its members
+            pick = groups.members[
+                groups.offsets[col_idx] + arange[:, None] % groups.counts[col_idx]
+            ]
+            parts.append(pick.ravel() * n + np.repeat(arange, col_idx.shape[1]))
+        br, bc = _block_edges(members_p, members_q, c_match)
+        keys = _sorted_unique(np.concatenate([br * n + bc, *parts]))
         proof = _block_matching(members_p, members_q, c_match)
         if not _contains(keys, arange * n + proof):
             raise SparseSolveError("candidate graph lost its perfect matching")
@@ -308,8 +397,11 @@ class SparseAssignment:
             bad_rows = np.nonzero(row_val[:, 0] < self.u - PRICE_TOL)[0]
             if len(bad_rows) == 0:
                 return rnd
-            row_idx = _lifted_best(self.p[bad_rows], self.q, self.v, k)[0]
-            self._grow(np.repeat(bad_rows, k) * n + row_idx.ravel())
+            sel = np.unique(self.groups.of[bad_rows])
+            keys, _ = _group_pairs(
+                self.groups, sel, k, n, lambda pts, w: _lifted_best(pts, self.q, self.v, w)
+            )
+            self._grow(keys)
         return KD_PRICING_ROUNDS
 
     def _grow(self, new_keys: np.ndarray) -> None:
@@ -320,13 +412,17 @@ class SparseAssignment:
         self.rounds += 1
 
     def add_starts(self, starts: np.ndarray, k: int = K_CANDIDATES) -> None:
-        """Bring in the k best goals (lowest c_ij - v_j, over all goals) of ``starts``; re-solve."""
-        starts = np.asarray(starts, dtype=np.int64)
-        n = self.n
-        c = cdist(self.p[starts], self.q, self.metric) - self.v[None, :]
-        k = min(k, n)
-        best = np.argpartition(c, k - 1, axis=1)[:, :k]
-        self._grow(np.repeat(starts, k) * n + best.ravel())
+        """Bring in the k best goals (lowest c_ij - v_j, over all goals) of ``starts`` (of
+        their groups: m - 1 + k for each member); re-solve."""
+        sel = np.unique(self.groups.of[np.asarray(starts, dtype=np.int64)])
+        keys, _ = _group_pairs(
+            self.groups,
+            sel,
+            k,
+            self.n,
+            lambda pts, w: _brute_best(pts, self.q, self.v, w, self.metric),
+        )
+        self._grow(keys)
 
 
 SparseSquared = SparseAssignment  # the squared-cost use, by its old name
