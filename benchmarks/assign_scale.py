@@ -7,7 +7,12 @@ Instances like the show's (metres, show frame):
 - ``grid_to_horizontal``: launch grid -> horizontal display (hex disk, 2 m) at 100 m;
 - ``plane_to_disk``: 1 m jittered grid -> uniform random disk, same vertical plane;
 - ``plane_to_plane``: display -> display in one vertical plane (hex annulus -> jittered
-  2:1 rectangle), the typical transition.
+  2:1 rectangle), the typical transition;
+- ``layers_to_vertical``: the show's first transition, from the takeoff layers (launch grid
+  at 5 and 7 m, a checkerboard) to a vertical display: seen from the plane, each launch
+  column's drones on one layer coincide (groups of ~sqrt(N)/2 identical starts);
+- ``vertical_to_layers``: the landing approach, a vertical display (2:1 rectangle) to
+  above the launch slots on the same two layers (identical goals).
 
 Each solve runs in a fresh process (so its peak RSS is its own; the import baseline is
 printed). Dense reference: scipy ``linear_sum_assignment`` on the centred instance (each
@@ -38,7 +43,14 @@ import numpy as np
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
-CASES = ("grid_to_vertical", "grid_to_horizontal", "plane_to_disk", "plane_to_plane")
+CASES = (
+    "grid_to_vertical",
+    "grid_to_horizontal",
+    "plane_to_disk",
+    "plane_to_plane",
+    "layers_to_vertical",
+    "vertical_to_layers",
+)
 
 
 def launch_grid(n: int, spacing_m: float = 2.0) -> np.ndarray:
@@ -86,6 +98,16 @@ def instance(case: str, n: int, seed: int = 0) -> tuple[np.ndarray, np.ndarray]:
         start = np.c_[a[:, 0] + 50.0, np.full(n, 60.0), a[:, 1] + 120.0]
         goal = np.c_[b[:, 0], np.full(n, 60.0), b[:, 1] + 80.0]
         return start, goal
+    if case in ("layers_to_vertical", "vertical_to_layers"):
+        grid = launch_grid(n)
+        cols = int(np.ceil(np.sqrt(n)))
+        grid[:, 2] = 5.0 + 2.0 * ((np.arange(n) % cols + np.arange(n) // cols) % 2)
+        if case == "layers_to_vertical":
+            d = hex_points(n, 1.5)
+            return grid, np.c_[d[:, 0] + 40.0, np.full(n, 60.0), d[:, 1] + 100.0]
+        w = int(np.ceil(np.sqrt(2 * n)))
+        i = np.arange(n)
+        return np.c_[(i % w) * 1.5, np.full(n, 60.0), (i // w) * 1.5 + 20.0], grid
     raise ValueError(case)
 
 

@@ -5,10 +5,12 @@
 Launch grid -> takeoff -> disk -> ring -> rectangle (vertical display planes) -> landing,
 through the real stages: choreograph (assignment, paths, timing), validate, missions
 (build, reconstruct as flown, validate again) and export to a temporary folder. Prints per
-stage the wall time, the CPU time of this process (user + system: what the stage costs,
-whatever else loads the machine) and the peak resident memory so far; the last line is one
-JSON object with n, total_s, total_cpu_s, peak_rss_mb, per-stage seconds (wall and CPU)
-and the load average before and after.
+stage the wall time, the CPU time of this process and its workers (user + system: what the
+stage costs, whatever else loads the machine), the peak resident memory of this process
+so far and the peak of this process and its forked workers together (PSS, sampled every
+50 ms: shared pages counted once); the last line is one JSON object with n, total_s,
+total_cpu_s, peak_rss_mb, peak_pss_with_workers_mb, per-stage seconds (wall and CPU) and
+memory, and the load average before and after.
 """
 
 from __future__ import annotations
@@ -22,6 +24,7 @@ import pickle
 import resource
 import sys
 import tempfile
+import threading
 import time
 from pathlib import Path
 
@@ -38,6 +41,49 @@ from showgen.model import DisplayFormation, Formation  # noqa: E402
 
 def peak_rss_mb() -> float:
     return resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024.0
+
+
+class TreeMemory:
+    """Peak proportional set size (PSS) of this process and its children together, sampled
+    every 50 ms from /proc: forked workers share their parent's pages, so adding RSS
+    figures would count those pages twice. 0 where /proc has no smaps_rollup."""
+
+    def __init__(self) -> None:
+        self.peak_mb = 0.0
+        self._stop = threading.Event()
+        self._thread = threading.Thread(target=self._run, daemon=True)
+        self._thread.start()
+
+    @staticmethod
+    def _pss_kb(pid: int | str) -> int:
+        try:
+            with open(f"/proc/{pid}/smaps_rollup") as f:
+                for line in f:
+                    if line.startswith("Pss:"):
+                        return int(line.split()[1])
+        except OSError:
+            pass
+        return 0
+
+    def sample(self) -> float:
+        kids: list[str] = []
+        for children in Path("/proc/self/task").glob("*/children"):
+            try:
+                kids += children.read_text().split()
+            except OSError:
+                pass
+        mb = (self._pss_kb("self") + sum(self._pss_kb(k) for k in kids)) / 1024.0
+        self.peak_mb = max(self.peak_mb, mb)
+        return mb
+
+    def _run(self) -> None:
+        while not self._stop.wait(0.05):
+            self.sample()
+
+    def stop(self) -> float:
+        self._stop.set()
+        self._thread.join()
+        return self.peak_mb
 
 
 def peak_rss_workers_mb() -> float:
@@ -91,7 +137,10 @@ def synthetic_show(n: int):
     base = load_show(ROOT / "tests" / "shows" / "small.yaml")
     side = int(math.ceil(math.sqrt(n)))
     min_sep = 1.0
-    spacing = 1.42  # sqrt(2) x min separation
+    # 1.6 x min separation, the default show's ratio (2.4 m at 1.5 m): straight moves keep
+    # >= 1.13 m (CAPT: spacing / sqrt 2), room for the missions' flown deviation (at
+    # sqrt 2 x, 1.42 m, the flown paths came 3 cm under the limit)
+    spacing = 1.6
     shapes = {
         "disk": vertical(hex_disk(n, spacing), 20.0),
         "rings": vertical(rings(n, spacing), 20.0),
@@ -181,6 +230,8 @@ def main() -> None:
     cpu: dict[str, float] = {}
     memory: dict[str, float] = {}
     load_before = os.getloadavg()[0]
+    tree = TreeMemory()
+    tree_memory: dict[str, float] = {}
 
     def cpu_s() -> float:
         # this process and the workers it waited for (a stage may fork)
@@ -196,9 +247,11 @@ def main() -> None:
         stages[name] = round(time.perf_counter() - t0, 3)
         cpu[name] = round(cpu_s() - c0, 3)
         memory[name] = round(peak_rss_mb(), 1)
+        tree.sample()
+        tree_memory[name] = round(tree.peak_mb, 1)
         print(
             f"{name:>22}: {stages[name]:8.2f} s  (CPU {cpu[name]:7.2f} s)   "
-            f"peak RSS {memory[name]:8.1f} MB",
+            f"peak RSS {memory[name]:8.1f} MB, with workers (PSS) {tree_memory[name]:8.1f} MB",
             flush=True,
         )
         return out
@@ -240,10 +293,12 @@ def main() -> None:
     total = round(sum(v for k, v in stages.items() if k != "synthetic formations"), 3)
     total_cpu = round(sum(v for k, v in cpu.items() if k != "synthetic formations"), 3)
     assign_s = {tr.name: round(tr.solve_s, 3) for tr in choreo.transitions}
+    tree_peak_mb = tree.stop()
     print(
         f"n={n}: total {total:.1f} s, CPU {total_cpu:.1f} s (formations excluded), peak RSS "
         f"{peak_rss_mb():.0f} MB (workers {peak_rss_workers_mb():.0f} MB each at most, "
-        f"{parallel.workers()} of them), load average {load_before:.1f} -> "
+        f"{parallel.workers()} of them; all together at most {tree_peak_mb:.0f} MB PSS), "
+        f"load average {load_before:.1f} -> "
         f"{os.getloadavg()[0]:.1f} "
         f"on {os.cpu_count()} cores, "
         f"min separation planned {check.min_separation_m:.2f} m, as flown "
@@ -259,6 +314,9 @@ def main() -> None:
                 "total_cpu_s": total_cpu,
                 "peak_rss_mb": round(peak_rss_mb(), 1),
                 "peak_rss_workers_mb": round(peak_rss_workers_mb(), 1),
+                "peak_pss_with_workers_mb": round(tree_peak_mb, 1),
+                "stages_peak_rss_mb": memory,
+                "stages_peak_pss_with_workers_mb": tree_memory,
                 "workers": parallel.workers(),
                 "export_mb": round(written_mb, 1),
                 "stages_s": stages,
