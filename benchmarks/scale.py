@@ -22,9 +22,9 @@ import math
 import os
 import pickle
 import resource
+import subprocess
 import sys
 import tempfile
-import threading
 import time
 from pathlib import Path
 
@@ -43,47 +43,64 @@ def peak_rss_mb() -> float:
     return resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024.0
 
 
+_SAMPLER = r"""
+import os, select, sys
+parent, me = sys.argv[1], str(os.getpid())
+def pss_kb(pid):
+    try:
+        with open(f"/proc/{pid}/smaps_rollup") as f:
+            for line in f:
+                if line.startswith("Pss:"):
+                    return int(line.split()[1])
+    except OSError:
+        pass
+    return 0
+def tree(pid):
+    out = [pid]
+    try:
+        for task in os.listdir(f"/proc/{pid}/task"):
+            with open(f"/proc/{pid}/task/{task}/children") as f:
+                out += [k for c in f.read().split() if c != me for k in tree(c)]
+    except OSError:
+        pass
+    return out
+peak = 0
+while True:
+    peak = max(peak, sum(pss_kb(p) for p in tree(parent)))
+    ready, _, _ = select.select([sys.stdin], [], [], 0.05)
+    if ready:
+        line = sys.stdin.readline()
+        print(peak, flush=True)
+        if not line:
+            break
+"""
+
+
 class TreeMemory:
-    """Peak proportional set size (PSS) of this process and its children together, sampled
-    every 50 ms from /proc: forked workers share their parent's pages, so adding RSS
+    """Peak proportional set size (PSS) of this process and its workers together, sampled
+    every 50 ms from /proc by a separate process (a thread here would stop
+    ``showgen.parallel`` from forking): workers share their parent's pages, so adding RSS
     figures would count those pages twice. 0 where /proc has no smaps_rollup."""
 
     def __init__(self) -> None:
-        self.peak_mb = 0.0
-        self._stop = threading.Event()
-        self._thread = threading.Thread(target=self._run, daemon=True)
-        self._thread.start()
+        self._proc = subprocess.Popen(
+            [sys.executable, "-c", _SAMPLER, str(os.getpid())],
+            stdin=subprocess.PIPE,
+            stdout=subprocess.PIPE,
+            text=True,
+        )
 
-    @staticmethod
-    def _pss_kb(pid: int | str) -> int:
-        try:
-            with open(f"/proc/{pid}/smaps_rollup") as f:
-                for line in f:
-                    if line.startswith("Pss:"):
-                        return int(line.split()[1])
-        except OSError:
-            pass
-        return 0
-
-    def sample(self) -> float:
-        kids: list[str] = []
-        for children in Path("/proc/self/task").glob("*/children"):
-            try:
-                kids += children.read_text().split()
-            except OSError:
-                pass
-        mb = (self._pss_kb("self") + sum(self._pss_kb(k) for k in kids)) / 1024.0
-        self.peak_mb = max(self.peak_mb, mb)
-        return mb
-
-    def _run(self) -> None:
-        while not self._stop.wait(0.05):
-            self.sample()
+    def peak_mb(self) -> float:
+        """The peak so far."""
+        assert self._proc.stdin is not None and self._proc.stdout is not None
+        self._proc.stdin.write("\n")
+        self._proc.stdin.flush()
+        return int(self._proc.stdout.readline()) / 1024.0
 
     def stop(self) -> float:
-        self._stop.set()
-        self._thread.join()
-        return self.peak_mb
+        """The peak of the whole run; ends the sampler."""
+        out, _ = self._proc.communicate(timeout=10)
+        return int(out.split()[-1]) / 1024.0
 
 
 def peak_rss_workers_mb() -> float:
@@ -247,8 +264,7 @@ def main() -> None:
         stages[name] = round(time.perf_counter() - t0, 3)
         cpu[name] = round(cpu_s() - c0, 3)
         memory[name] = round(peak_rss_mb(), 1)
-        tree.sample()
-        tree_memory[name] = round(tree.peak_mb, 1)
+        tree_memory[name] = round(tree.peak_mb(), 1)
         print(
             f"{name:>22}: {stages[name]:8.2f} s  (CPU {cpu[name]:7.2f} s)   "
             f"peak RSS {memory[name]:8.1f} MB, with workers (PSS) {tree_memory[name]:8.1f} MB",
