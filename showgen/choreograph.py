@@ -417,9 +417,11 @@ def choreograph(show: Show, displays: tuple[DisplayFormation, ...]) -> Choreogra
         a_cost = a_long = a_solve = None
         objective = "fixed"
         method = "own launch slot"
+        certificate: dict = {}
     else:
         approach_slots = lifted
         la = assign(here, approach_slots, ch.objective)
+        certificate = la.certificate_summary()
         land_assign = np.asarray(la.assignment, dtype=np.int64)
         a_cost, a_long, a_solve, objective, method = (
             float(la.cost),
@@ -433,6 +435,8 @@ def choreograph(show: Show, displays: tuple[DisplayFormation, ...]) -> Choreogra
     name = f"{here_name}->approach"
     move = _plan_move(name, here, approach, show, objective)
     move.details["assignment_method"] = method
+    if certificate:
+        move.details["assignment_certificate"] = certificate
     rec = fixed(name, here_name, "approach", move)
     rec["assignment"] = land_assign
     rec["objective"] = objective

@@ -133,6 +133,8 @@ def test_nearest_free_landing_uses_every_slot_once(tmp_path) -> None:
     assert key(land) == key(ch.launch_positions)
     approach = next(t for t in ch.transitions if t.to_name == "approach")
     assert approach.objective == "squared"
+    cert = approach.details["assignment_certificate"]  # proven like every display's
+    assert cert["checked"] and cert["optimal"] and "u" not in cert
 
 
 def test_fewer_drones_than_slots_and_mismatched_displays(tmp_path) -> None:
