@@ -7,7 +7,9 @@ original coordinates (``certificate``):
 - squared (default): both sets centred and reduced to the coordinates they share (exact);
   one shared axis (flat launch grid -> vertical display, and back) is a sort with a
   closed-form dual; otherwise dense scipy up to ``DENSE_MAX`` drones, above it the
-  multiscale sparse solver (``multiscale``).
+  multiscale sparse solver (``multiscale``), with coinciding points (the takeoff layers
+  seen from a display plane) grouped on its start side — solving goals to starts when the
+  goals coincide more (the landing approach).
 - distance: dense scipy up to ``DENSE_MAX``, above it the multiscale solver with
   exhaustive chunked candidate search (no normalisation: the distance optimum moves
   when one set moves).
