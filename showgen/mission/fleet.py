@@ -457,21 +457,6 @@ class _Items:
         order = np.lexsort((rows, lanes))
         return tuple(a[order] for a in [parts[0], *parts[2:]])
 
-    def delays(self) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-        """(drone, item seq, seconds to spare) of every absolute NAV_DELAY the best builds'
-        flights reach (what ``items._delay_spares`` computes, from the flights already flown)."""
-        parts = []
-        for w, b in enumerate(self.builds):
-            if b.delays is None:
-                continue
-            lane, seq, spare = b.delays
-            drone = b.ids[lane]
-            mine = (self.which[drone] == w) & (self.lane[drone] == lane)
-            parts.append((drone[mine], seq[mine], spare[mine]))
-        if not parts:
-            return np.zeros(0, np.int64), np.zeros(0, np.int64), np.zeros(0)
-        return tuple(np.concatenate([p[c] for p in parts]) for c in range(3))  # type: ignore[return-value]
-
     def paths(self) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         lanes = np.concatenate([c[0] for c in self.path])
         rows = np.concatenate([c[1] for c in self.path])
