@@ -12,26 +12,12 @@ import numpy as np
 import pytest
 from mavsdk import ComponentType, Configuration, Mavsdk
 from mavsdk.plugins.mission_raw_server.mission_raw_server import MissionRawServer
-from upload_kit import free_udp_ports, make_items, write_fleet, write_mission_set
+from upload_kit import ITEM_FIELDS, free_udp_ports, make_items, write_fleet, write_mission_set
 
 from showgen.cli import main
 from showgen.link import DroneJob, FleetConfig, FleetNetwork, upload_jobs
 from showgen.link.fleet import Connection
 from showgen.model import MissionItem
-
-FIELDS = (
-    "seq",
-    "frame",
-    "command",
-    "autocontinue",
-    "param1",
-    "param2",
-    "param3",
-    "param4",
-    "x",
-    "y",
-    "z",
-)
 
 
 class MavsdkVehicle:
@@ -64,7 +50,7 @@ def mavsdk_fleet() -> Iterator[tuple[int, list[MavsdkVehicle]]]:
 
 
 def _same(want: MissionItem, got: object) -> bool:
-    for name in FIELDS:
+    for name in ITEM_FIELDS:
         a, b = getattr(want, name), getattr(got, name)
         if isinstance(a, float):
             fa, fb = np.float32(a), np.float32(b)

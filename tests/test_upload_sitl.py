@@ -15,26 +15,12 @@ from typing import Any
 
 import numpy as np
 import pytest
-from upload_kit import free_port_block, make_items, write_mission_set
+from upload_kit import ITEM_FIELDS, free_port_block, make_items, write_mission_set
 
 from showgen.cli import main
 from showgen.link import DroneResult, RetryPolicy, prepare_upload, upload_jobs
 from showgen.model import MissionItem
 from sitl import FaultKind, Fleet
-
-FIELDS = (
-    "seq",
-    "frame",
-    "command",
-    "autocontinue",
-    "param1",
-    "param2",
-    "param3",
-    "param4",
-    "x",
-    "y",
-    "z",
-)
 
 
 def holds(vehicle: Any, items: tuple[MissionItem, ...], mission_type: int = 0) -> bool:
@@ -43,7 +29,7 @@ def holds(vehicle: Any, items: tuple[MissionItem, ...], mission_type: int = 0) -
     if len(stored) != len(items):
         return False
     for want, got in zip(items, stored, strict=True):
-        for name in FIELDS:
+        for name in ITEM_FIELDS:
             a, b = getattr(want, name), getattr(got, name)
             if isinstance(a, float):
                 fa, fb = np.float32(a), np.float32(b)

@@ -29,6 +29,21 @@ from showgen.mission.qgcplan import FencePolygon, fence_items, format_plan, plan
 from showgen.mission.wpl import format_waypoints
 from showgen.model import MissionItem
 
+# the fields of a mission item that a vehicle keeps as uploaded (``current`` is its state)
+ITEM_FIELDS = (
+    "seq",
+    "frame",
+    "command",
+    "autocontinue",
+    "param1",
+    "param2",
+    "param3",
+    "param4",
+    "x",
+    "y",
+    "z",
+)
+
 ORIGIN = GeoPoint(30.7503, 103.9306, 500.0)
 FENCE = (
     FencePolygon(
