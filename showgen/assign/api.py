@@ -136,12 +136,13 @@ def _solve_squared(
         else:
             # coinciding points get grouped candidates on the start side: put the side with
             # more of them there (the transposed instance has the same optimum, duals swapped)
-            swap = len(point_groups(frame.q).counts) < len(point_groups(frame.p).counts)
+            start_groups, goal_groups = point_groups(frame.p), point_groups(frame.q)
+            swap = len(goal_groups.counts) < len(start_groups.counts)
             if swap:
-                solver = SparseAssignment(frame.q, frame.p)
+                solver = SparseAssignment(frame.q, frame.p, groups=goal_groups)
                 s_pts, g_pts = goal, start
             else:
-                solver = SparseAssignment(frame.p, frame.q)
+                solver = SparseAssignment(frame.p, frame.q, groups=start_groups)
                 s_pts, g_pts = start, goal
             checks = 0
             while True:

@@ -314,14 +314,20 @@ class SparseAssignment:
     certificate over all pairs holds.
     """
 
-    def __init__(self, p: np.ndarray, q: np.ndarray, metric: str = "sqeuclidean") -> None:
+    def __init__(
+        self,
+        p: np.ndarray,
+        q: np.ndarray,
+        metric: str = "sqeuclidean",
+        groups: PointGroups | None = None,
+    ) -> None:
         self.p = np.ascontiguousarray(p, dtype=float)
         self.q = np.ascontiguousarray(q, dtype=float)
         self.metric = metric
         self.n = len(p)
         self.levels: list[dict] = []
         self.rounds = 0
-        self.groups = point_groups(self.p)
+        self.groups = point_groups(self.p) if groups is None else groups  # of p, if given
         self.x, self.u, self.v, self.keys = self._level(self.p, self.q)
         self.kd_rounds = self._price_kd() if metric == "sqeuclidean" else 0
 
