@@ -1,0 +1,573 @@
+"""Mission items as the autopilot stores them and returns them on read-back.
+
+An autopilot does not keep a MISSION_ITEM_INT as it arrived: it converts it to its own
+storage and back when a ground station reads the mission. ``canonical_item(item, dialect)``
+is that round trip, ``compare_stored`` compares a read-back with it field by field (only the
+fields the autopilot keeps, at its precision), and ``dropped_fields`` lists what a mission
+relies on that the autopilot will not keep, for the mission builder to warn about.
+
+ArduPilot (Copter 4.5), following ``AP_Mission::mavlink_int_to_mission_cmd`` (upload),
+``AP_Mission::write_cmd_to_storage`` / ``read_cmd_from_storage`` (the 15-byte packed record:
+a 16-bit ``p1`` and 12 bytes of content, a ``Location`` with altitude in whole centimetres
+in 24 bits) and ``AP_Mission::mission_cmd_to_mavlink_int`` (download; param1..4 start at 0,
+frame at 0, autocontinue 1), with ``MissionItemProtocol_Waypoints::get_item``:
+
+- seq 0 is home: read back as NAV_WAYPOINT, frame 0, the vehicle's own home
+  (``read_cmd_from_storage`` index 0 returns ``AP::ahrs().get_home()``); nothing of the
+  uploaded item 0 is returned.
+- commands with a location (``AP_Mission::stored_in_location``: NAV_WAYPOINT, LOITER_*,
+  NAV_LAND, NAV_TAKEOFF, CONTINUE_AND_CHANGE_ALT, SPLINE_WAYPOINT, GUIDED_ENABLE,
+  DO_SET_HOME, DO_LAND_START, DO_GO_AROUND, DO_SET_ROI, VTOL_*, PAYLOAD_PLACE): x and y
+  kept exactly (int32 1e-7 degrees); z kept as ``int(float32(z) * 100f)`` centimetres
+  (truncated toward zero) and returned as ``cm * 0.01f``; frame returned 3 (relative) for
+  frames 3 and 6, 10 (terrain) for 10 and 11, else 0 (frames 0, 2, 5).
+- commands without one: frame 0, x = y = 0, z = 0 on read-back.
+- autocontinue is not stored: always 1 on read-back. ``current`` is the vehicle's state.
+- per command (Copter build): NAV_WAYPOINT keeps only param1, the hold, as uint16 whole
+  seconds (param2 acceptance radius, param3 pass radius, param4 yaw: dropped); NAV_TAKEOFF
+  param1 (uint16); NAV_LAND param1 (uint16), param4 only its sign (returned -1 or 1);
+  NAV_RETURN_TO_LAUNCH nothing; NAV_DELAY param1 float seconds, param2..4 hour, minute,
+  second as int8; DO_CHANGE_SPEED param1 uint8 speed type, param2 float m/s, param3 float
+  throttle (param4 dropped); DO_SET_SERVO param1 uint8 channel, param2 uint16 PWM;
+  DO_SEND_SCRIPT_MESSAGE param1 uint16, param2..4 float; CONDITION_DELAY / DISTANCE param1
+  float; CONDITION_YAW float, float, int8, uint8; DO_JUMP uint16 target, int16 repeat;
+  the others as their ``Mission_Command`` content fields (see ``_AP_PARAMS``).
+- fence items (``MissionItemProtocol_Fence::get_item_as_mission_item``): x, y exact, param1
+  the vertex count (uint8) or the circle radius (float), frame 0, z 0, autocontinue 0.
+
+PX4, following ``MavlinkMissionManager::parse_mavlink_mission_item`` and
+``format_mavlink_mission_item`` (src/modules/mavlink/mavlink_mission.cpp), read with
+MISSION_REQUEST_INT (int mode):
+
+- global frames (0, 3, 5, 6) come back as 5 (absolute) or 6 (relative); x, y exact
+  (``round(lat * 1e7)`` of ``x * 1e-7``), z float exact; MAV_FRAME_MISSION items keep
+  param1..4, x, y, z exactly (DO_JUMP: param1, param2 as integers); autocontinue is kept.
+- NAV_WAYPOINT keeps param1 (hold, float seconds), param2 (acceptance radius) and param4
+  (yaw, wrapped to 0..360 degrees); param3 is dropped. NAV_TAKEOFF keeps param4 (yaw) only;
+  NAV_LAND param2 (precision land) and param4 (yaw); LOITER_TIME param1..4; LOITER_UNLIM
+  param3, param4.
+- DO_SET_SERVO is not accepted by PX4's mission (MAV_MISSION_UNSUPPORTED).
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Callable, Sequence
+from dataclasses import dataclass, replace
+
+import numpy as np
+
+from ..errors import ShowgenError
+from ..model import MissionItem
+
+DIALECTS = ("ardupilot", "px4")
+MISSION = 0
+FENCE = 1
+
+_F = np.float32
+_ALL_FIELDS = (
+    "seq",
+    "frame",
+    "command",
+    "autocontinue",
+    "param1",
+    "param2",
+    "param3",
+    "param4",
+    "x",
+    "y",
+    "z",
+    "mission_type",
+)
+_FLOATS = frozenset({"param1", "param2", "param3", "param4", "z"})
+COMMAND_NAMES = {
+    16: "NAV_WAYPOINT",
+    17: "NAV_LOITER_UNLIM",
+    18: "NAV_LOITER_TURNS",
+    19: "NAV_LOITER_TIME",
+    20: "NAV_RETURN_TO_LAUNCH",
+    21: "NAV_LAND",
+    22: "NAV_TAKEOFF",
+    93: "NAV_DELAY",
+    112: "CONDITION_DELAY",
+    114: "CONDITION_DISTANCE",
+    115: "CONDITION_YAW",
+    177: "DO_JUMP",
+    178: "DO_CHANGE_SPEED",
+    179: "DO_SET_HOME",
+    181: "DO_SET_RELAY",
+    183: "DO_SET_SERVO",
+    189: "DO_LAND_START",
+    201: "DO_SET_ROI",
+    217: "DO_SEND_SCRIPT_MESSAGE",
+    5001: "NAV_FENCE_RETURN_POINT",
+    5002: "NAV_FENCE_POLYGON_VERTEX_INCLUSION",
+    5003: "NAV_FENCE_POLYGON_VERTEX_EXCLUSION",
+    5004: "NAV_FENCE_CIRCLE_INCLUSION",
+    5005: "NAV_FENCE_CIRCLE_EXCLUSION",
+}
+
+
+class NotStorable(ShowgenError):
+    """The autopilot would refuse this item on upload; ``result`` is the MAV_MISSION_RESULT."""
+
+    def __init__(self, message: str, result: str) -> None:
+        super().__init__(message)
+        self.result = result
+
+
+def command_name(command: int) -> str:
+    return COMMAND_NAMES.get(int(command), f"command {int(command)}")
+
+
+# ---- C conversions as ArduPilot's SITL build does them (x86: truncate to int32, keep the
+# low bits); NaN converts to 0 (undefined in C; a NaN never reaches these fields on upload,
+# sanity_check_params refuses it)
+
+
+def _f32(v: float) -> float:
+    return float(_F(v))
+
+
+def _trunc_i32(v: float) -> int:
+    f = _f32(v)
+    if math.isnan(f) or math.isinf(f):
+        return 0
+    t = int(f)  # toward zero
+    return ((t + 2**31) % 2**32) - 2**31
+
+
+def _u16(v: float) -> float:
+    return float(_trunc_i32(v) & 0xFFFF)
+
+
+def _i16(v: float) -> float:
+    return float(((_trunc_i32(v) + 2**15) % 2**16) - 2**15)
+
+
+def _u8(v: float) -> float:
+    return float(_trunc_i32(v) & 0xFF)
+
+
+def _i8(v: float) -> float:
+    return float(((_trunc_i32(v) + 2**7) % 2**8) - 2**7)
+
+
+def _fl(v: float) -> float:
+    return _f32(v)
+
+
+def _zero(_v: float) -> float:
+    return 0.0
+
+
+def _sign_ccw(v: float) -> float:
+    """NAV_LAND param4: only ``loiter_ccw = is_negative(param4)`` is kept (not when NaN)."""
+    f = _f32(v)
+    return -1.0 if (not math.isnan(f) and f < 0) else 1.0
+
+
+_Conv = Callable[[float], float]
+# ArduPilot Copter: per command, what param1..param4 come back as (mavlink_int_to_mission_cmd
+# then mission_cmd_to_mavlink_int); None: the command is not stored.
+_AP_PARAMS: dict[int, tuple[_Conv, _Conv, _Conv, _Conv]] = {
+    16: (_u16, _zero, _zero, _zero),  # NAV_WAYPOINT: cmd.p1 = hold seconds
+    17: (
+        _zero,
+        _zero,
+        lambda v: math.copysign(
+            float(_trunc_i32(abs(_f32(v))) & 0xFFFF), -1.0 if _f32(v) < 0 else 1.0
+        ),
+        _zero,
+    ),  # noqa: E501  LOITER_UNLIM radius
+    19: (
+        _u16,
+        _zero,
+        lambda v: -1.0 if _f32(v) < 0 else 1.0,
+        lambda v: 1.0 if _f32(v) > 0 else 0.0,
+    ),  # noqa: E501  LOITER_TIME
+    20: (_zero, _zero, _zero, _zero),  # RTL
+    21: (_u16, _zero, _zero, _sign_ccw),  # NAV_LAND
+    22: (_u16, _zero, _zero, _zero),  # NAV_TAKEOFF
+    30: (_u16, _zero, _zero, _zero),  # CONTINUE_AND_CHANGE_ALT
+    82: (_u16, _zero, _zero, _zero),  # SPLINE_WAYPOINT
+    92: (_u16, _zero, _zero, _zero),  # GUIDED_ENABLE
+    93: (_fl, _i8, _i8, _i8),  # NAV_DELAY: seconds float, hour/min/sec int8
+    112: (_fl, _zero, _zero, _zero),  # CONDITION_DELAY
+    114: (_fl, _zero, _zero, _zero),  # CONDITION_DISTANCE
+    115: (_fl, _fl, _i8, _u8),  # CONDITION_YAW
+    177: (_u16, _i16, _zero, _zero),  # DO_JUMP
+    178: (_u8, _fl, _fl, _zero),  # DO_CHANGE_SPEED
+    179: (_u16, _zero, _zero, _zero),  # DO_SET_HOME
+    181: (_u8, _u8, _zero, _zero),  # DO_SET_RELAY
+    182: (_u8, _i16, _fl, _zero),  # DO_REPEAT_RELAY
+    183: (_u8, _u16, _zero, _zero),  # DO_SET_SERVO
+    184: (_u8, _u16, _i16, _fl),  # DO_REPEAT_SERVO
+    189: (_zero, _zero, _zero, _zero),  # DO_LAND_START
+    191: (_zero, _zero, _zero, _zero),  # DO_GO_AROUND
+    193: (_u16, _zero, _zero, _zero),  # DO_PAUSE_CONTINUE
+    201: (_u16, _zero, _zero, _zero),  # DO_SET_ROI
+    205: (_fl, _fl, _fl, _zero),  # DO_MOUNT_CONTROL
+    206: (_fl, _zero, _u8, _zero),  # DO_SET_CAM_TRIGG_DIST
+    207: (_u16, _zero, _zero, _zero),  # DO_FENCE_ENABLE
+    208: (_u16, _zero, _zero, _zero),  # DO_PARACHUTE
+    210: (_u16, _zero, _zero, _zero),  # DO_INVERTED_FLIGHT
+    211: (_u8, _u8, _zero, _zero),  # DO_GRIPPER
+    212: (_u16, _zero, _zero, _zero),  # DO_AUTOTUNE_ENABLE
+    213: (_fl, _fl, _u8, _zero),  # NAV_SET_YAW_SPEED
+    215: (_u16, _zero, _zero, _zero),  # DO_SET_RESUME_REPEAT_DIST
+    216: (_u16, _zero, _zero, _zero),  # DO_SPRAYER
+    217: (_u16, _fl, _fl, _fl),  # DO_SEND_SCRIPT_MESSAGE
+    218: (lambda v: float(_trunc_i32(v) & 0xFFFF), _u8, _zero, _zero),  # DO_AUX_FUNCTION
+    222: (_u16, _fl, _fl, _fl),  # DO_GUIDED_LIMITS
+    600: (_u16, _zero, _zero, _zero),  # JUMP_TAG
+    601: (_u16, _i16, _zero, _zero),  # DO_JUMP_TAG
+    42600: (_u8, _u8, _fl, _fl),  # DO_WINCH
+}
+# AP_Mission::stored_in_location
+_AP_LOCATION = frozenset({16, 17, 18, 19, 21, 22, 30, 31, 82, 92, 179, 189, 191, 201, 84, 85, 223})
+# AP_Mission::sanity_check_params: the commands whose param4 may be NaN
+_AP_NAN_P4 = frozenset({16, 21, 22, 84})
+_LOCATION_ALT_MAX_M = 83000.0
+_RELATIVE = {3, 6}
+_TERRAIN = {10, 11}
+_ABSOLUTE = {0, 2, 5}
+
+# PX4: MAV_FRAME_MISSION commands it accepts, and per global command the params it keeps
+_PX4_MISSION_FRAME = frozenset(
+    {177, 201, 42600, 211, 178, 179, 189, 2003, 203, 204, 205, 1000, 2000, 2001, 2500, 2501,
+     200, 206, 260, 214, 530, 534, 3000, 93, 20, 195, 197, 112, 114, 187}
+)  # fmt: skip
+_PX4_KEEP: dict[int, tuple[bool, bool, bool, bool]] = {
+    16: (True, True, False, True),
+    17: (False, False, True, True),
+    19: (True, True, True, True),
+    21: (False, True, False, True),
+    22: (False, False, False, True),
+    31: (True, True, False, True),
+    84: (False, False, False, True),
+    85: (False, False, False, True),
+    5000: (False, False, False, False),
+    5001: (False, False, False, False),
+    5002: (True, False, False, False),
+    5003: (True, False, False, False),
+    5004: (True, False, False, False),
+    5005: (True, False, False, False),
+    5100: (False, False, False, False),
+}
+_PX4_YAW_P4 = frozenset({16, 17, 21, 22, 84, 85})
+
+
+@dataclass(frozen=True)
+class Stored:
+    """An item as the autopilot returns it, and which of its fields it keeps."""
+
+    item: MissionItem
+    kept: tuple[str, ...]  # fields that carry what was uploaded (compared on read-back)
+    yaw_fields: tuple[str, ...] = ()  # compared modulo 360 degrees (PX4 wraps yaw)
+
+
+def _ap_check(item: MissionItem) -> None:
+    cmd = int(item.command)
+    for i, name in enumerate(("param1", "param2", "param3", "param4"), start=1):
+        v = _f32(getattr(item, name))
+        if math.isinf(v) or (math.isnan(v) and not (i == 4 and cmd in _AP_NAN_P4)):
+            raise NotStorable(
+                f"item {item.seq} ({command_name(cmd)}): {name} is {v}; ArduPilot refuses it",
+                f"MAV_MISSION_INVALID_PARAM{i}",
+            )
+    if cmd in _AP_LOCATION:
+        if not -900_000_000 <= int(item.x) <= 900_000_000:
+            raise NotStorable(
+                f"item {item.seq}: latitude {item.x} out of range", "MAV_MISSION_INVALID_PARAM5_X"
+            )
+        if not -1_800_000_000 <= int(item.y) <= 1_800_000_000:
+            raise NotStorable(
+                f"item {item.seq}: longitude {item.y} out of range", "MAV_MISSION_INVALID_PARAM6_Y"
+            )
+        z = _f32(item.z)
+        if math.isnan(z) or abs(z) >= _LOCATION_ALT_MAX_M:
+            raise NotStorable(
+                f"item {item.seq}: altitude {z} m out of ArduPilot's range",
+                "MAV_MISSION_INVALID_PARAM7",
+            )
+        if int(item.frame) not in _RELATIVE | _TERRAIN | _ABSOLUTE:
+            raise NotStorable(
+                f"item {item.seq} ({command_name(cmd)}): frame {item.frame} is not one "
+                "ArduPilot stores a location in",
+                "MAV_MISSION_UNSUPPORTED_FRAME",
+            )
+
+
+def ardupilot_altitude(z: float) -> float:
+    """The altitude ArduPilot returns for ``z`` metres: whole centimetres (truncated toward
+    zero, 24-bit), times 0.01 in float32 (``Location::alt`` and ``alt * 0.01f``)."""
+    cm = int(_F(z) * _F(100.0))  # float32 product, C conversion truncates
+    cm = ((cm + 2**23) % 2**24) - 2**23
+    return float(_F(cm) * _F(0.01))
+
+
+def _ardupilot(item: MissionItem, home: MissionItem | None) -> Stored:
+    cmd = int(item.command)
+    mt = int(item.mission_type)
+    if mt == FENCE:
+        return _ardupilot_fence(item)
+    if mt != MISSION:
+        return Stored(item, _ALL_FIELDS)
+    if int(item.seq) == 0:
+        # home: the vehicle's own (AP_Mission::read_cmd_from_storage index 0)
+        h = home if home is not None else item
+        out = MissionItem(0, 0, 16, 0, 1, 0.0, 0.0, 0.0, 0.0, int(h.x), int(h.y), _f32(h.z), mt)
+        return Stored(out, ("seq", "command", "mission_type"))
+    if cmd in (0, 1):
+        raise NotStorable(f"item {item.seq}: command {cmd} is reserved", "MAV_MISSION_INVALID")
+    convs = _AP_PARAMS.get(cmd)
+    if convs is None and cmd not in (18, 31):
+        raise NotStorable(
+            f"item {item.seq}: {command_name(cmd)} is not a command ArduPilot's mission stores "
+            "(or not one showgen models)",
+            "MAV_MISSION_UNSUPPORTED",
+        )
+    _ap_check(item)
+    if cmd == 18:
+        params = _loiter_turns(item)
+    elif cmd == 31:
+        r = float(_trunc_i32(abs(_f32(item.param2))) & 0xFFFF)
+        params = (
+            0.0,
+            -r if _f32(item.param2) < 0 else r,
+            0.0,
+            1.0 if _f32(item.param4) > 0 else 0.0,
+        )
+    else:
+        assert convs is not None
+        params = tuple(
+            c(getattr(item, n))
+            for c, n in zip(convs, ("param1", "param2", "param3", "param4"), strict=True)
+        )
+    kept = ["seq", "command", "mission_type", "frame"]
+    for name, conv in zip(
+        ("param1", "param2", "param3", "param4"), convs or (None,) * 4, strict=True
+    ):
+        if conv is not _zero:
+            kept.append(name)
+    if cmd in _AP_LOCATION:
+        frame = int(item.frame)
+        out_frame = 3 if frame in _RELATIVE else (10 if frame in _TERRAIN else 0)
+        x, y, z = int(item.x), int(item.y), ardupilot_altitude(item.z)
+        kept += ["x", "y", "z"]
+    else:
+        out_frame, x, y, z = 0, 0, 0, 0.0
+    p1, p2, p3, p4 = params
+    out = MissionItem(int(item.seq), out_frame, cmd, 0, 1, p1, p2, p3, p4, x, y, z, mt)
+    return Stored(out, tuple(kept))
+
+
+def _loiter_turns(item: MissionItem) -> tuple[float, float, float, float]:
+    """NAV_LOITER_TURNS as AP_Mission packs it: turns (x256 below 1) low byte, radius (/10
+    above 255 m) high byte, ccw and xtrack bits."""
+    p1 = _f32(item.param1)
+    bits = 0
+    if 0 < p1 < 1:
+        p1 = _f32(p1 * 256.0)
+        bits |= 2
+    turns = min(255.0, float(_trunc_i32(p1) & 0xFFFF)) if p1 >= 0 else float(_trunc_i32(p1) & 0xFF)
+    r = abs(_f32(item.param3))
+    if r <= 255:
+        radius = float(int(r))
+    else:
+        radius = float(min(255, int(_f32(r * 0.1))))
+        bits |= 1
+    out1 = float(int(turns) & 0xFF)
+    out3 = radius
+    if _f32(item.param3) < 0:
+        out3 = -out3
+    if bits & 1:
+        out3 *= 10
+    if bits & 2:
+        out1 = _f32(out1 / 256.0)
+    return (out1, 0.0, out3, 1.0 if _f32(item.param4) > 0 else 0.0)
+
+
+def _ardupilot_fence(item: MissionItem) -> Stored:
+    cmd = int(item.command)
+    if cmd in (5001,):
+        p1 = 0.0
+        kept = ("seq", "command", "mission_type", "x", "y")
+    elif cmd in (5002, 5003):
+        p1 = _u8(item.param1)
+        kept = ("seq", "command", "mission_type", "x", "y", "param1")
+    elif cmd in (5004, 5005):
+        p1 = _f32(item.param1)
+        kept = ("seq", "command", "mission_type", "x", "y", "param1")
+    else:
+        raise NotStorable(f"fence item {item.seq}: {command_name(cmd)}", "MAV_MISSION_UNSUPPORTED")
+    out = MissionItem(
+        int(item.seq), 0, cmd, 0, 0, p1, 0.0, 0.0, 0.0, int(item.x), int(item.y), 0.0, FENCE
+    )
+    return Stored(out, kept)
+
+
+def _px4(item: MissionItem) -> Stored:
+    cmd = int(item.command)
+    frame = int(item.frame)
+    base = ["seq", "command", "mission_type", "frame", "autocontinue"]
+    if frame == 2:
+        if cmd not in _PX4_MISSION_FRAME:
+            raise NotStorable(
+                f"item {item.seq}: PX4 does not accept {command_name(cmd)} in a mission",
+                "MAV_MISSION_UNSUPPORTED",
+            )
+        p = [_f32(item.param1), _f32(item.param2), _f32(item.param3), _f32(item.param4)]
+        if cmd == 177:
+            p[0], p[1] = float(_trunc_i32(p[0]) & 0xFFFF), float(_trunc_i32(p[1]) & 0xFFFF)
+        out = replace(item, frame=2, current=0, param1=p[0], param2=p[1], param3=p[2], param4=p[3])
+        return Stored(out, tuple(base + ["param1", "param2", "param3", "param4", "x", "y", "z"]))
+    if frame not in (0, 3, 5, 6):
+        raise NotStorable(
+            f"item {item.seq}: PX4 does not accept frame {frame}", "MAV_MISSION_UNSUPPORTED_FRAME"
+        )
+    keep = _PX4_KEEP.get(cmd)
+    if keep is None:
+        raise NotStorable(
+            f"item {item.seq}: PX4 does not accept {command_name(cmd)} with a position",
+            "MAV_MISSION_UNSUPPORTED",
+        )
+    params = []
+    kept = base + ["x", "y", "z"]
+    yaw: tuple[str, ...] = ()
+    for i, (name, k) in enumerate(zip(("param1", "param2", "param3", "param4"), keep, strict=True)):
+        v = _f32(getattr(item, name)) if k else 0.0
+        if k and name == "param4" and cmd in _PX4_YAW_P4:
+            v = v % 360.0 if math.isfinite(v) else v
+            yaw = ("param4",)
+        if k and cmd in (5002, 5003) and i == 0:
+            v = float(int(_f32(v) + 0.5) & 0xFFFF)
+        params.append(v)
+        if k:
+            kept.append(name)
+    out_frame = 6 if frame in (3, 6) else 5
+    out = replace(
+        item,
+        frame=out_frame,
+        current=0,
+        param1=params[0],
+        param2=params[1],
+        param3=params[2],
+        param4=params[3],
+        z=_f32(item.z),
+    )
+    return Stored(out, tuple(kept), yaw)
+
+
+def canonical_item(item: MissionItem, dialect: str, home: MissionItem | None = None) -> Stored:
+    """``item`` as ``dialect``'s autopilot stores and returns it; ``home``: the vehicle's home
+    as ArduPilot returns it at seq 0 (default: the item itself). Raises NotStorable for an
+    item the autopilot would refuse."""
+    if dialect == "ardupilot":
+        return _ardupilot(item, home)
+    if dialect == "px4":
+        return _px4(item)
+    raise ShowgenError(f"dialect {dialect!r} must be one of {', '.join(DIALECTS)}")
+
+
+def _differs(a: float, b: float, yaw: bool = False) -> bool:
+    fa, fb = _F(a), _F(b)
+    if math.isnan(fa) or math.isnan(fb):
+        return not (math.isnan(fa) and math.isnan(fb))
+    if yaw:
+        d = abs((float(fa) - float(fb) + 180.0) % 360.0 - 180.0)
+        return d > 1e-3
+    return bool(fa != fb)
+
+
+@dataclass(frozen=True)
+class FieldDifference:
+    seq: int
+    command: int
+    field: str
+    sent: float | int
+    expected: float | int  # what the autopilot should return for what was sent
+    read: float | int
+
+    def describe(self) -> str:
+        what = f"item {self.seq} ({command_name(self.command)}) field {self.field}"
+        if self.expected != self.sent and not (
+            isinstance(self.sent, float) and math.isnan(self.sent)
+        ):
+            return f"{what}: sent {self.sent!r} (stored as {self.expected!r}), read {self.read!r}"
+        return f"{what}: sent {self.sent!r}, read {self.read!r}"
+
+
+def compare_stored(sent: MissionItem, read: MissionItem, stored: Stored) -> FieldDifference | None:
+    """The first field the autopilot keeps in which ``read`` differs from what it should hold
+    for ``sent``; None if they agree. Fields it drops are not compared."""
+    want = stored.item
+    for name in stored.kept:
+        a, b = getattr(want, name), getattr(read, name)
+        if name in _FLOATS:
+            if _differs(a, b, name in stored.yaw_fields):
+                return FieldDifference(
+                    int(sent.seq), int(sent.command), name, float(_F(getattr(sent, name))),
+                    float(_F(a)), float(_F(b)),
+                )  # fmt: skip
+        elif int(a) != int(b):
+            return FieldDifference(
+                int(sent.seq), int(sent.command), name, int(getattr(sent, name)), int(a), int(b)
+            )
+    return None
+
+
+def dropped_fields(items: Sequence[MissionItem], dialect: str) -> list[str]:
+    """What ``items`` rely on that ``dialect``'s autopilot will not keep: one sentence per
+    field, naming the item, the command, the value sent and what the autopilot keeps
+    (a field it drops, or rounds: ArduPilot's whole-second holds and centimetre altitudes).
+
+    Empty when every value survives. A dropped 0 or NaN (MAVLink's "unset") is not listed:
+    nothing relies on it. ArduPilot's home (seq 0) is not listed: it is replaced
+    by the vehicle's own, by design. An item the autopilot refuses is listed with the error
+    it gets."""
+    out: list[str] = []
+    for it in items:
+        if dialect == "ardupilot" and int(it.seq) == 0 and int(it.mission_type) == MISSION:
+            continue
+        try:
+            st = canonical_item(it, dialect)
+        except NotStorable as exc:
+            out.append(f"{exc} ({exc.result})")
+            continue
+        name = command_name(int(it.command))
+        for f in _ALL_FIELDS:
+            if f in ("seq", "command", "mission_type", "frame"):
+                continue
+            a, b = getattr(it, f), getattr(st.item, f)
+            if f in _FLOATS:
+                if not _differs(a, b, f in st.yaw_fields):
+                    continue
+                sent, kept = float(_F(a)), float(_F(b))
+                if math.isnan(sent) or sent == 0.0:
+                    continue  # NaN ("no change") or 0: nothing relied on
+            else:
+                if int(a) == int(b):
+                    continue
+                sent, kept = int(a), int(b)
+            if f not in st.kept:
+                out.append(
+                    f"item {it.seq} ({name}): {f} {sent!r} is dropped by {dialect} "
+                    f"(reads back as {kept!r})"
+                )
+            else:
+                out.append(f"item {it.seq} ({name}): {f} {sent!r} is stored as {kept!r}")
+    return out
+
+
+__all__ = [
+    "FieldDifference",
+    "NotStorable",
+    "Stored",
+    "ardupilot_altitude",
+    "canonical_item",
+    "command_name",
+    "compare_stored",
+    "dropped_fields",
+]
