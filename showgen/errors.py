@@ -11,3 +11,8 @@ class ConfigError(ShowgenError):
 
 class UnsafeShowError(ShowgenError):
     """The validator found a violation; missions are not written."""
+
+
+class WriteError(ShowgenError, OSError):
+    """An output could not be written (a full disk, a read-only folder): one line naming the
+    path and the cause. Also an OSError, for callers that catch those."""

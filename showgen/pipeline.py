@@ -6,11 +6,18 @@ prints one line per stage on stderr (the only output), so build, report and rehe
 
 from __future__ import annotations
 
+import math
+import os
 import sys
 import time
 from collections.abc import Iterator
 from contextlib import contextmanager
+from pathlib import Path
 from typing import Any
+
+import numpy as np
+
+from .errors import ShowgenError
 
 
 class Progress:
@@ -40,14 +47,217 @@ class Progress:
                 print(f"[{self.done}/{self.total}] {name} done in {dt:.1f} s", file=sys.stderr)
 
 
-def plan_show(show: Any, progress: Progress) -> dict[str, Any]:
-    """Run the pure stages, formation to validation; return what the exporters need."""
+# ---------------------------------------------------------------- bounded work
+
+#: Peak memory per drone and keyframe of a build (trajectories (N, K, 3) float64, colours,
+#: the validator's copies, the missions flown by the autopilot model, the wind replay):
+#: measured 127 B on the default show at choreography.sample_s 0.02 (900 drones x 10,777
+#: keyframes, 1.41 GB peak RSS, one worker); 160 leaves a margin.
+BYTES_PER_DRONE_KEYFRAME = 160
+#: What the process holds whatever the show (Python, numpy, scipy, OpenCV, matplotlib).
+BASE_BYTES = 250_000_000
+#: The share of the machine's RAM a show may plan in, unless SHOWGEN_MEMORY_BUDGET says.
+DEFAULT_BUDGET_FRACTION = 0.5
+BUDGET_ENV = "SHOWGEN_MEMORY_BUDGET"
+
+
+class WorkBoundError(ShowgenError):
+    """The show would need more memory than the budget, or longer than the batteries fly."""
+
+
+def machine_ram_bytes() -> int:
+    """Physical RAM (MemTotal of /proc/meminfo, else sysconf)."""
+    try:
+        with open("/proc/meminfo") as f:
+            for line in f:
+                if line.startswith("MemTotal:"):
+                    return int(line.split()[1]) * 1024
+    except (OSError, ValueError, IndexError):
+        pass
+    try:
+        return int(os.sysconf("SC_PAGE_SIZE") * os.sysconf("SC_PHYS_PAGES"))
+    except (ValueError, OSError, AttributeError):
+        return 8 * 1024**3
+
+
+def parse_budget(text: str, ram: int) -> int:
+    """'50%' -> that share of ``ram``; '4G', '512M', '2.5GB', '1000000' -> bytes."""
+    t = text.strip().upper().removesuffix("B")
+    try:
+        if t.endswith("%"):
+            pct = float(t[:-1])
+            if not 0.0 < pct <= 100.0:
+                raise ValueError
+            return int(ram * pct / 100.0)
+        mult = {"K": 1024, "M": 1024**2, "G": 1024**3, "T": 1024**4}.get(t[-1:], 1)
+        value = float(t[:-1] if t[-1:] in "KMGT" else t)
+        if not (math.isfinite(value) and value > 0):
+            raise ValueError
+        return int(value * mult)
+    except (ValueError, IndexError, OverflowError):
+        raise ShowgenError(
+            f"memory budget {text!r}: give a size such as 4G or 512M, or a share of RAM such "
+            f"as 50% (--memory-budget or {BUDGET_ENV})"
+        ) from None
+
+
+def memory_budget() -> tuple[int, str]:
+    """(bytes, where it came from) : SHOWGEN_MEMORY_BUDGET, else half the machine's RAM."""
+    ram = machine_ram_bytes()
+    env = os.environ.get(BUDGET_ENV, "").strip()
+    if env:
+        return parse_budget(env, ram), f"{BUDGET_ENV}={env}"
+    return int(ram * DEFAULT_BUDGET_FRACTION), (
+        f"{DEFAULT_BUDGET_FRACTION:.0%} of {_gb(ram)} RAM; set --memory-budget or {BUDGET_ENV}"
+    )
+
+
+def _gb(n: float) -> str:
+    return f"{n / 1e9:.1f} GB" if n >= 1e8 else f"{n / 1e6:.0f} MB"
+
+
+def _leg_time_s(d_h: np.ndarray, d_v: np.ndarray, limits: Any) -> np.ndarray:
+    """A lower bound on the time a drone needs for a move of d_h across and d_v up/down:
+    the slower axis at full speed, with the ramps under max_accel_ms2 (trapezoid)."""
+    out = np.zeros_like(d_h)
+    for d, v in ((d_h, limits.max_speed_h_ms), (d_v, limits.max_speed_v_ms)):
+        a = limits.max_accel_ms2
+        t = np.where(d >= v * v / a, d / v + v / a, 2.0 * np.sqrt(np.maximum(d, 0.0) / a))
+        out = np.maximum(out, t)
+    return out
+
+
+def _move_lower_bound_s(a: np.ndarray, b: np.ndarray, limits: Any) -> float:
+    """A lower bound on a transition's duration from the slots ``a`` to ``b``, whatever the
+    assignment: every slot of b is reached from some slot of a, every drone of a leaves it."""
+    from scipy.spatial import cKDTree
+
+    scale = np.array(
+        [1 / limits.max_speed_h_ms, 1 / limits.max_speed_h_ms, 1 / limits.max_speed_v_ms]
+    )
+    best = 0.0
+    for src, dst in ((a, b), (b, a)):
+        _, idx = cKDTree(src * scale).query(dst * scale)
+        delta = dst - src[idx]
+        d_h = np.hypot(delta[:, 0], delta[:, 1])
+        # the scaled nearest neighbour is within sqrt(2) of the time-nearest one
+        t = _leg_time_s(d_h, np.abs(delta[:, 2]), limits) / math.sqrt(2.0)
+        best = max(best, float(t.max()) if len(t) else 0.0)
+    return best
+
+
+def duration_lower_bound_s(show: Any, formations: list[np.ndarray]) -> float:
+    """The show lasts at least this long: takeoff from the launch grid, every display's move
+    and hold, landing, each move at the limits' speeds whatever the assignment."""
+    from .choreograph import launch_grid
+
+    grid = launch_grid(show.launch, show.launch.rows * show.launch.cols)
+    stops = [grid, *formations, grid]
+    total = sum(float(d.hold_s) for d in show.displays)
+    for a, b in zip(stops[:-1], stops[1:], strict=True):
+        total += _move_lower_bound_s(a, b, show.limits)
+    return total
+
+
+def check_work(show: Any, drones: int, duration_s: float, *, exact: bool = False) -> None:
+    """Refuse a plan of ``drones`` x (``duration_s`` / sample_s) keyframes over the memory
+    budget, or a show longer than the batteries fly (``report.flight_time_s``, unless
+    ``--force`` overrode it: ``show`` carries no such flag, the caller checks that)."""
+    budget, source = memory_budget()
+    step = float(show.choreography.sample_s)
+    keyframes = int(duration_s / step) + 2
+    need = BASE_BYTES + drones * keyframes * BYTES_PER_DRONE_KEYFRAME
+    if need > budget:
+        fit_step = drones * duration_s * BYTES_PER_DRONE_KEYFRAME / max(budget - BASE_BYTES, 1)
+        about = "" if exact else "at least "
+        raise WorkBoundError(
+            f"the plan needs {about}{_gb(need)} ({drones} drones x {keyframes} keyframes: "
+            f"a {duration_s:.0f} s show at choreography.sample_s {step:g} s), over the memory "
+            f"budget of {_gb(budget)} ({source}); raise choreography.sample_s to "
+            f"{_nice_up(fit_step)} s or more, or fly fewer drones (fleet.count)"
+        )
+
+
+def _nice_up(x: float) -> str:
+    for v in (0.01, 0.02, 0.05, 0.1, 0.2, 0.25, 0.5, 1.0, 2.0, 5.0, 10.0):
+        if v >= x:
+            return f"{v:g}"
+    return f"{x:.3g}"
+
+
+def check_config_work(show: Any) -> None:
+    """Before anything is decoded: the images' pixels (from their headers) and the keyframes
+    of the least the show can last (climb to the lowest display and back, the holds) for the
+    drones show.yaml names (1 for fleet.count auto: the formations decide, checked after)."""
+    from .formation import IMAGE_BYTES_PER_PIXEL, _where, image_size_px
+
+    budget, source = memory_budget()
+    pixels = []
+    for i, d in enumerate(show.displays):
+        if Path(d.image).is_file():
+            w, h = image_size_px(Path(d.image), _where(show, i))
+            pixels.append(w * h)
+    if pixels:
+        need = BASE_BYTES + max(pixels) * IMAGE_BYTES_PER_PIXEL + sum(pixels) * 8
+        if need > budget:
+            raise WorkBoundError(
+                f"the pictures need about {_gb(need)} to find their edges "
+                f"({max(pixels) / 1e6:.1f} Mpx the largest, {sum(pixels) / 1e6:.1f} Mpx in all), "
+                f"over the memory budget of {_gb(budget)} ({source}); scale the images in "
+                "displays[].image down"
+            )
+    drones = show.fleet.count or 1
+    low = min(float(d.base_altitude_m) for d in show.displays)
+    climb = float(_leg_time_s(np.array([0.0]), np.array([low]), show.limits)[0])
+    least = 2.0 * climb + sum(float(d.hold_s) for d in show.displays)
+    check_work(show, drones, least)
+
+
+def check_battery(show: Any, duration_s: float, *, force: bool, lower_bound: bool) -> str | None:
+    """Refuse a show longer than report.flight_time_s unless ``force``; with ``force`` return
+    the line to print (the memo says "do not hold"). None when the batteries last."""
+    flight = float(show.report.flight_time_s)
+    if duration_s <= flight:
+        return None
+    what = (
+        f"the show lasts {'at least ' if lower_bound else ''}{duration_s:.0f} s, longer than "
+        f"the batteries' report.flight_time_s of {flight:.0f} s"
+    )
+    if force:
+        return f"{what}: built anyway (--force); the memo says do not hold"
+    raise WorkBoundError(
+        f"{what}; shorten the holds (displays[].hold_s), raise limits.max_speed_*, or set "
+        "report.flight_time_s to what the packs fly (--force builds it anyway, marked do not hold)"
+    )
+
+
+def plan_show(
+    show: Any, progress: Progress, *, force: bool = False, notes: list[str] | None = None
+) -> dict[str, Any]:
+    """Run the pure stages, formation to validation; return what the exporters need.
+
+    The work is bounded before each costly stage: the images' pixels and the least keyframes
+    before the formations, the drones x keyframes the formations imply before the
+    choreography (``check_work``), and the battery (``check_battery``, ``force`` to
+    override; its line goes into ``notes``)."""
     from . import choreograph, formation, validate
 
+    check_config_work(show)
     with progress.stage("formations"):
         displays = formation.build_displays(show)
+    least = duration_lower_bound_s(show, [np.asarray(d.formation.positions) for d in displays])
+    check_work(show, len(displays[0].formation.positions), least)
+    said = check_battery(show, least, force=force, lower_bound=True)
+    if said and notes is not None:
+        notes.append(said)
     with progress.stage("choreography"):
         choreo = choreograph.choreograph(show, displays)
+    duration = float(choreo.trajectories.t[-1])
+    said = check_battery(show, duration, force=force, lower_bound=False)
+    if said and notes is not None and not any(n.startswith("the show lasts") for n in notes):
+        notes.append(said)
+    elif said and notes is not None:
+        notes[:] = [n for n in notes if not n.startswith("the show lasts")] + [said]
     with progress.stage("validation"):
         planned = validate.validate(choreo.trajectories, show.limits)
     return {"displays": displays, "choreography": choreo, "validation": planned}
