@@ -7,28 +7,113 @@ and turns every ShowgenError into one clear line on stderr and a non-zero exit.
 from __future__ import annotations
 
 import argparse
+import datetime as dt
+import os
+import signal
 import sys
 from collections.abc import Callable
+from typing import Any
 
 from .errors import ShowgenError, UnsafeShowError
-from .pipeline import Progress, fly_show, plan_show
+from .pipeline import BUDGET_ENV, Progress, fly_show, plan_show
 
-__all__ = ["Progress", "build_parser", "fly_show", "main", "plan_show"]
+__all__ = ["Progress", "build_parser", "fly_show", "load_checked_show", "main", "plan_show"]
 
 EXIT_OK = 0
 EXIT_ERROR = 2  # bad input or an unsafe show
 EXIT_FAILED = 1  # the job ran but did not succeed (an upload not verified, a rehearsal off plan)
 
 
-def cmd_build(args: argparse.Namespace) -> int:
-    from . import mission, report, sensitivity, validate
-    from .config import load_show
-    from .formation import write_formations
-    from .fsio import atomic_write_json, staged_folder
+# ---------------------------------------------------------------- signals and what was kept
+
+
+class Interrupted(KeyboardInterrupt):
+    """SIGINT, SIGTERM or SIGHUP: raised where the program is, so every ``finally`` and
+    context manager on the way out cleans up (staging folder, fake fleet, temp folders).
+    A KeyboardInterrupt, so the code that already handles Ctrl-C handles all three."""
+
+    def __init__(self, signum: int) -> None:
+        super().__init__(signal.Signals(signum).name)
+        self.signum = signum
+
+
+#: What a command leaves on disk if it is stopped now (set as it goes; main prints it).
+KEPT: dict[str, str] = {}
+_FIRED: list[int] = []
+HANDLED_SIGNALS = (signal.SIGINT, signal.SIGTERM, signal.SIGHUP)
+
+
+def _on_signal(signum: int, frame: Any) -> None:
+    if _FIRED:  # cleaning up after the first one: the rest wait for the exit
+        return
+    _FIRED.append(signum)
+    raise Interrupted(signum)
+
+
+def install_signal_handlers() -> dict[int, Any]:
+    """SIGTERM and SIGHUP end a command exactly as Ctrl-C does (exit 128 + signal).
+    Returns the handlers they replace (none off the main thread, where Python has none)."""
+    _FIRED.clear()
+    previous: dict[int, Any] = {}
+    try:
+        for sig in HANDLED_SIGNALS:
+            previous[sig] = signal.signal(sig, _on_signal)
+    except ValueError:  # not the main thread
+        pass
+    return previous
+
+
+def kept(text: str) -> None:
+    """Say what is left on disk should the command be stopped from now on."""
+    KEPT["now"] = text
+
+
+def _interrupted_line(command: str, signum: int) -> str:
+    name = signal.Signals(signum).name
+    what = KEPT.get("now") or {
+        "build": "the staging folder was removed; nothing was written",
+        "validate": "nothing was written",
+        "report": "the staging folder was removed; the previous report is as it was",
+        "rehearse": "nothing was written",
+        "upload": "nothing was sent",
+    }.get(command, "nothing was written")
+    return f"showgen {command}: stopped by {name}; {what}"
+
+
+# ---------------------------------------------------------------- shared checks
+
+
+def load_checked_show(args: argparse.Namespace, drones: int | None = None) -> Any:
+    """show.yaml loaded, its start time checked against now (``--allow-past-start``), and
+    the output folder checked before any work. Prints the replay line when one applies."""
+    from .config import check_start_time, load_show
+    from .fsio import check_show_folder
 
     show = load_show(args.show)
+    said = check_start_time(
+        show,
+        dt.datetime.now(dt.UTC),
+        allow_past=bool(getattr(args, "allow_past_start", False)),
+        drones=drones,
+    )
+    if said:
+        print(f"showgen {args.command}: {said}", file=sys.stderr)
+    if getattr(args, "check_output", True):
+        check_show_folder(show.output)
+    return show
+
+
+def cmd_build(args: argparse.Namespace) -> int:
+    from . import mission, report, sensitivity, validate
+    from .formation import write_formations
+    from .fsio import LAST_PUBLISH, atomic_write_json, staged_folder
+
+    show = load_checked_show(args)
     progress = Progress(total=7, quiet=args.quiet)
-    planned = plan_show(show, progress)
+    notes: list[str] = []
+    planned = plan_show(show, progress, force=args.force, notes=notes)
+    for line in notes:
+        print(f"showgen build: {line}", file=sys.stderr)
     choreo, check = planned["choreography"], planned["validation"]
     if not check.ok and not args.force:
         raise UnsafeShowError(
@@ -44,6 +129,7 @@ def cmd_build(args: argparse.Namespace) -> int:
         )
     with progress.stage("wind sensitivity"):
         wind = sensitivity.wind_sensitivity(show, choreo)
+    kept(f"the staging folder was removed; {show.output} is as it was")
     with staged_folder(show.output) as stage:
         with progress.stage("export"):
             write_formations(stage, planned["displays"])
@@ -58,19 +144,27 @@ def cmd_build(args: argparse.Namespace) -> int:
                 wind,
                 progress.timings,
             )
+            from .rehearse.run import settings_for_report
+
+            summary["rehearsal"] = settings_for_report(show)  # what a folder rehearsal judges by
             atomic_write_json(stage / "report.json", summary)
         with progress.stage("report"):
             if show.report.enabled and not args.no_report:
                 report.write_report(stage / "report", show, planned["displays"], choreo, summary)
+    kept(f"{show.output} was published whole")
+    if LAST_PUBLISH["method"] != "exchange":
+        print(f"showgen build: {LAST_PUBLISH['method']}", file=sys.stderr)
     print(report.one_line(summary, show.output))
     return EXIT_OK
 
 
 def cmd_validate(args: argparse.Namespace) -> int:
     from . import sensitivity, validate
-    from .config import load_show
 
-    show = load_show(args.show)
+    args.check_output = False  # validate writes nothing
+    show = load_checked_show(args)
+    if args.runs is not None and not 1 <= args.runs <= 1000:
+        raise ShowgenError(f"--runs {args.runs}: give 1..1000 wind replays")
     progress = Progress(total=3 + (1 if args.wind else 0), quiet=args.quiet)
     planned = plan_show(show, progress)
     check = planned["validation"]
@@ -82,15 +176,71 @@ def cmd_validate(args: argparse.Namespace) -> int:
     return EXIT_OK if check.ok else EXIT_ERROR
 
 
-def cmd_upload(args: argparse.Namespace) -> int:
-    from . import link
+#: The most drones one --only may name (fleet.count's own bound).
+MAX_DRONE_ID = 100_000
 
-    return link.run_upload_cli(args)
+
+def check_only(text: str | None) -> None:
+    """``--only``: every id and range end a whole number 1..MAX_DRONE_ID, before the
+    uploader expands the ranges (``1-99999999999`` would be a list of 10^11 ids)."""
+    if text is None:
+        return
+    for part in text.split(","):
+        for end in part.strip().split("-", 1):
+            end = end.strip()
+            if end.isdigit() and int(end) > MAX_DRONE_ID:
+                raise ShowgenError(
+                    f"--only {text[:60]!r}: {end[:20]} is not a drone id (1..{MAX_DRONE_ID}); "
+                    "write e.g. --only 3,17,20-25"
+                )
+
+
+class _WatchStderr:
+    """sys.stderr, noting whether the uploader printed its own line about an interruption."""
+
+    def __init__(self, inner: Any) -> None:
+        self.inner = inner
+        self.said_interrupted = False
+
+    def write(self, text: str) -> int:
+        if "interrupted" in text:
+            self.said_interrupted = True
+        return self.inner.write(text)
+
+    def __getattr__(self, name: str) -> Any:
+        return getattr(self.inner, name)
+
+
+def cmd_upload(args: argparse.Namespace) -> int:
+    from pathlib import Path
+
+    from . import link
+    from .fsio import check_output_file
+
+    check_only(args.only)
+    if args.json_out:
+        check_output_file(Path(args.json_out), "--json file")
+    kept("nothing was sent")
+    watch = _WatchStderr(sys.stderr)
+    sys.stderr = watch
+    try:
+        return link.run_upload_cli(args)
+    except KeyboardInterrupt as exc:
+        if watch.said_interrupted:
+            exc.already_said = True  # type: ignore[attr-defined]
+        raise
+    finally:
+        sys.stderr = watch.inner
 
 
 def cmd_rehearse(args: argparse.Namespace) -> int:
-    from . import rehearse
+    from pathlib import Path
 
+    from . import rehearse
+    from .fsio import check_output_folder
+
+    if args.out is not None:
+        check_output_folder(Path(args.out), "--out folder")
     return rehearse.run_rehearse_cli(args)
 
 
@@ -100,17 +250,29 @@ def cmd_report(args: argparse.Namespace) -> int:
     return report.run_report_cli(args)
 
 
+class _Parser(argparse.ArgumentParser):
+    """argparse with its error in one line (the usage is one ``--help`` away)."""
+
+    def error(self, message: str) -> Any:
+        self.exit(2, f"{self.prog}: error: {' '.join(message.split())}; see {self.prog} --help\n")
+
+
 def build_parser() -> argparse.ArgumentParser:
-    p = argparse.ArgumentParser(
+    p = _Parser(
         prog="showgen", description="Images to a drone light show on stock ArduPilot and PX4."
     )
-    sub = p.add_subparsers(dest="command", required=True)
+    sub = p.add_subparsers(dest="command", required=True, parser_class=_Parser)
 
     b = sub.add_parser("build", help="plan, validate and write missions/<show>/")
     b.add_argument("show", help="the show.yaml")
-    b.add_argument("--force", action="store_true", help="write missions even if validation fails")
+    b.add_argument(
+        "--force",
+        action="store_true",
+        help="write missions even if validation fails or the show outlasts the batteries",
+    )
     b.add_argument("--no-report", action="store_true", help="skip figures, animation and memo")
     b.add_argument("--quiet", action="store_true", help="no per-stage progress lines")
+    _common(b)
     b.set_defaults(func=cmd_build)
 
     v = sub.add_parser("validate", help="plan and check the show; write nothing")
@@ -118,6 +280,7 @@ def build_parser() -> argparse.ArgumentParser:
     v.add_argument("--wind", action="store_true", help="replay with bounded random wind")
     v.add_argument("--runs", type=int, default=None, help="wind replays (default: show.yaml)")
     v.add_argument("--quiet", action="store_true")
+    _common(v)
     v.set_defaults(func=cmd_validate)
 
     u = sub.add_parser("upload", help="upload missions/<show> to a fleet, verified by read-back")
@@ -141,28 +304,73 @@ def build_parser() -> argparse.ArgumentParser:
     r.add_argument("--wind", action="store_true", help="fake vehicles feel bounded wind")
     r.add_argument("--seed", type=int, default=0)
     r.add_argument("--out", help="where rehearsal.json goes (default: the missions folder)")
+    _common(r)
     r.set_defaults(func=cmd_rehearse)
 
     rp = sub.add_parser("report", help="figures, animation and memo for a show")
     rp.add_argument("show", help="the show.yaml")
     rp.add_argument("--quiet", action="store_true")
+    _common(rp, start=False)
     rp.set_defaults(func=cmd_report)
     return p
 
 
+def _common(p: argparse.ArgumentParser, start: bool = True) -> None:
+    if start:
+        p.add_argument(
+            "--allow-past-start",
+            action="store_true",
+            help="accept a timing.start_utc in the past or too close for an upload (a replay)",
+        )
+    p.add_argument(
+        "--memory-budget",
+        help=f"most memory a plan may take: 4G, 512M or 50%% of RAM (default {BUDGET_ENV} or 50%%)",
+    )
+
+
 def main(argv: list[str] | None = None) -> int:
-    args = build_parser().parse_args(argv)
-    func: Callable[[argparse.Namespace], int] = args.func
+    """Run one command: ShowgenError and OS errors one line on stderr and exit 2; SIGINT,
+    SIGTERM and SIGHUP clean up, say what was kept, and exit 128 + the signal."""
+    from .fsio import os_error_line
+
+    KEPT.clear()
+    previous = install_signal_handlers()
+    command = "?"
     try:
+        args = build_parser().parse_args(argv)
+        command = args.command
+        if getattr(args, "memory_budget", None):
+            from .pipeline import machine_ram_bytes, parse_budget
+
+            parse_budget(args.memory_budget, machine_ram_bytes())  # refused here if malformed
+            os.environ[BUDGET_ENV] = args.memory_budget  # the rehearsal's build inherits it
+        func: Callable[[argparse.Namespace], int] = args.func
         return func(args)
     except ShowgenError as exc:
-        print(f"showgen {args.command}: error: {exc}", file=sys.stderr)
+        print(f"showgen {command}: error: {_one_line(exc)}", file=sys.stderr)
         return EXIT_ERROR
-    except KeyboardInterrupt:
+    except OSError as exc:
+        print(f"showgen {command}: error: {os_error_line(exc)}", file=sys.stderr)
+        return EXIT_ERROR
+    except MemoryError:
         print(
-            f"showgen {args.command}: interrupted; nothing half-written was kept", file=sys.stderr
+            f"showgen {command}: error: out of memory; lower the work (choreography.sample_s "
+            f"up, fewer drones) or --memory-budget",
+            file=sys.stderr,
         )
-        return 130
+        return EXIT_ERROR
+    except KeyboardInterrupt as exc:
+        signum = exc.signum if isinstance(exc, Interrupted) else int(signal.SIGINT)
+        if not getattr(exc, "already_said", False):
+            print(_interrupted_line(command, signum), file=sys.stderr)
+        return 128 + signum
+    finally:
+        for sig, handler in previous.items():  # a caller (a test) gets its own handlers back
+            signal.signal(sig, handler if handler is not None else signal.SIG_DFL)
+
+
+def _one_line(exc: BaseException) -> str:
+    return " ".join(str(exc).split())
 
 
 if __name__ == "__main__":

@@ -11,6 +11,7 @@ from __future__ import annotations
 
 import multiprocessing
 import os
+import signal
 import threading
 from collections.abc import Callable, Sequence
 from typing import Any
@@ -59,10 +60,49 @@ def fork_map(
         return [after(fn(payload, a)) for a in args]
     _PAYLOAD = payload
     try:
-        with multiprocessing.get_context("fork").Pool(n) as pool:
+        # the workers are born with SIGINT, SIGTERM and SIGHUP blocked (no handler of ours
+        # runs in them before _worker_init), then ignore Ctrl-C and die quietly on SIGTERM:
+        # this process handles the signal and ends the pool (terminate() sends SIGTERM)
+        old = _block_signals()
+        try:
+            pool = multiprocessing.get_context("fork").Pool(n, initializer=_worker_init)
+        finally:
+            _restore_signals(old)
+        with pool:
             return [after(r) for r in pool.imap(_run, [(fn, a) for a in args], chunksize=1)]
     finally:
         _PAYLOAD = None
+
+
+_SIGNALS = (signal.SIGINT, signal.SIGTERM, signal.SIGHUP)
+
+
+def _block_signals() -> set[signal.Signals] | None:
+    try:
+        return signal.pthread_sigmask(signal.SIG_BLOCK, _SIGNALS)
+    except (ValueError, OSError):
+        return None
+
+
+def _restore_signals(old: set[signal.Signals] | None) -> None:
+    if old is not None:
+        signal.pthread_sigmask(signal.SIG_SETMASK, old)
+
+
+def _worker_init() -> None:
+    """In each forked worker: Ctrl-C is the parent's to handle (the terminal sends it to the
+    whole process group); SIGTERM and SIGHUP end the worker without a traceback; the worker
+    also ends when its parent dies (Linux PR_SET_PDEATHSIG)."""
+    signal.signal(signal.SIGINT, signal.SIG_IGN)
+    signal.signal(signal.SIGTERM, signal.SIG_DFL)
+    signal.signal(signal.SIGHUP, signal.SIG_DFL)
+    try:
+        import ctypes
+
+        ctypes.CDLL(None, use_errno=True).prctl(1, int(signal.SIGTERM), 0, 0, 0)  # PR_SET_PDEATHSIG
+    except (OSError, AttributeError):
+        pass
+    signal.pthread_sigmask(signal.SIG_UNBLOCK, _SIGNALS)
 
 
 def _same(result: Any) -> Any:

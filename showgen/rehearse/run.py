@@ -57,6 +57,7 @@ class RehearsalOptions:
     out: Path | None = None
     quiet: bool = False
     telemetry_interval_s: float | None = None  # None: from the speed and the budget
+    allow_past_start: bool = False  # a replay of a show whose start has passed
 
 
 @dataclass
@@ -109,18 +110,44 @@ def clock_plan(
 # ------------------------------------------------------------------ the plan
 
 
-def _plan_from_show(path: Path, quiet: bool) -> Plan:
+def settings_for_report(show: Any) -> dict[str, Any]:
+    """show.yaml's rehearsal tolerances as report.json keeps them ("rehearsal"), so that a
+    rehearsal of the built folder judges by the show's own numbers, not by defaults."""
+    reh = show.rehearsal
+    return {
+        "max_deviation_m": reh.max_deviation_m,
+        "arrival_tolerance_m": reh.arrival_tolerance_m,
+        "min_separation_m": reh.min_separation_m
+        if reh.min_separation_m is not None
+        else show.limits.min_separation_m,
+    }
+
+
+def _plan_from_show(path: Path, quiet: bool, allow_past_start: bool = False) -> Plan:
     """Build the show as ``showgen build`` does (no report), and take the choreography."""
     from .. import cli
-    from ..config import load_show
 
-    show = load_show(path)
+    check = argparse.Namespace(
+        show=str(path), command="rehearse", allow_past_start=allow_past_start
+    )
+    show = cli.load_checked_show(check)
     # The planned trajectories: the choreography. cmd_build does not hand it back, so the pure
     # stages run once more here (deterministic: same seeds, same result). TODO(lead): a
     # cli.build_show(show) -> (folder, choreography) would save this second planning.
     planned = cli.plan_show(show, cli.Progress(total=3, quiet=True))
-    build_args = argparse.Namespace(show=str(path), force=False, no_report=True, quiet=quiet)
+    build_args = argparse.Namespace(
+        show=str(path),
+        command="rehearse",
+        force=False,
+        no_report=True,
+        quiet=quiet,
+        allow_past_start=True,  # checked above, and said once
+    )
     cli.cmd_build(build_args)
+    cli.kept(
+        f"{show.output} (built for this rehearsal) was kept; the fake fleet was ended and "
+        "its temp folder removed"
+    )
     reh = show.rehearsal
     from ..mission import read_manifest
 
@@ -279,12 +306,12 @@ def fly_mission_files(folder: Path, manifest: Any, show: Any, t: np.ndarray) -> 
     return positions
 
 
-def load_plan(target: str | Path, quiet: bool = False) -> Plan:
+def load_plan(target: str | Path, quiet: bool = False, allow_past_start: bool = False) -> Plan:
     path = Path(target)
     if path.is_dir():
         return _plan_from_folder(path)
     if path.suffix in (".yaml", ".yml") or path.is_file():
-        return _plan_from_show(path, quiet)
+        return _plan_from_show(path, quiet, allow_past_start)
     raise ShowgenError(
         f"{path}: no such show.yaml or mission folder; give a show.yaml or missions/<show>"
     )
@@ -509,7 +536,11 @@ def rehearse(target: str | Path, opts: RehearsalOptions) -> tuple[dict[str, Any]
         raise ShowgenError(f"--speed {opts.speed}: give a multiple of real time in (0, 200]")
     timings: dict[str, float] = {}
     t_all = time.monotonic()
-    plan = load_plan(target, opts.quiet)
+    if opts.out is not None:
+        from ..fsio import check_output_folder
+
+        check_output_folder(Path(opts.out), "--out folder")  # before any work
+    plan = load_plan(target, opts.quiet, opts.allow_past_start)
     timings["plan_s"] = time.monotonic() - t_all
     manifest = read_manifest(plan.folder)
     if manifest.dialect != "ardupilot":
@@ -753,6 +784,7 @@ def run_rehearse_cli(args: argparse.Namespace) -> int:
         seed=int(args.seed),
         out=None if args.out is None else Path(args.out),
         quiet=bool(getattr(args, "quiet", False)),
+        allow_past_start=bool(getattr(args, "allow_past_start", False)),
     )
     report, code = rehearse(args.show, opts)
     print(summary_text(report, Path(report["written_to"])))

@@ -133,7 +133,8 @@ def run_report_cli(args: Any) -> int:
             "so that the missions and the report agree"
         )
     progress = Progress(total=6, quiet=getattr(args, "quiet", False))
-    planned = plan_show(show, progress)
+    # the build already weighed the batteries (--force or not); the memo says what follows
+    planned = plan_show(show, progress, force=True)
     choreo = planned["choreography"]
     flight = fly_show(show, choreo, progress)
     missions, check_flown, wind = flight["missions"], flight["validation"], flight["wind"]
@@ -149,6 +150,9 @@ def run_report_cli(args: Any) -> int:
     )
     with progress.stage("report"), staged_folder(show.output / "report") as stage:
         write_report(stage, show, planned["displays"], choreo, summary)
+    from ..rehearse.run import settings_for_report
+
+    summary["rehearsal"] = settings_for_report(show)  # as the build keeps it
     atomic_write_json(built, summary)
     print(one_line(summary, show.output))
     return 0
