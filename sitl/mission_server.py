@@ -3,7 +3,8 @@
 Behaviour follows the MAVLink devguide's mission protocol and ArduPilot's
 GCS_MAVLink/MissionItemProtocol:
 
-- upload: MISSION_COUNT -> MISSION_REQUEST_INT per seq -> MISSION_ACK. A request that gets
+- upload: MISSION_COUNT -> MISSION_REQUEST per seq (ArduPilot 4.5 asks with the legacy
+  message; the answer may be MISSION_ITEM_INT or MISSION_ITEM) -> MISSION_ACK. A request that gets
   no item is re-sent every ``request_resend_s`` (ArduPilot: 1 s), at most
   ``request_retries`` times for one item (the spec's 5); the upload is cancelled with
   MAV_MISSION_OPERATION_CANCELLED when the retries run out or nothing was received for
@@ -17,11 +18,15 @@ GCS_MAVLink/MissionItemProtocol:
 - download is stateless on the vehicle: MISSION_REQUEST_LIST -> MISSION_COUNT, and every
   MISSION_REQUEST_INT (or legacy MISSION_REQUEST, answered with MISSION_ITEM as ArduPilot
   does) gets its item; the ground station's final ACK is ignored.
-- MAV_MISSION_NO_SPACE over ``capacity``; mission replacement or clear refused while the
-  host says so (armed in AUTO).
+- MAV_MISSION_NO_SPACE over ``capacity``; an upload is accepted while armed, in AUTO too
+  (ArduPilot's handle_mission_count does not check: the ground station must refuse);
+  MISSION_CLEAR_ALL is refused with MAV_MISSION_ERROR while the mission runs
+  (AP_Mission::clear).
 
-Items are stored exactly as received (float32 params, int32 x/y), so a download returns
-them field for field.
+Items are stored in ArduPilot's canonical form (``storage``: the packed record of
+AP_Mission, whole-centimetre altitudes, 16-bit holds, dropped params, frame 0/3/10, x, y, z
+zero for commands without a location); seq 0 reads back as the vehicle's home. A request
+past the end gets MISSION_COUNT then MAV_MISSION_ERROR, as MissionItemProtocol_Waypoints.
 """
 
 from __future__ import annotations
@@ -32,6 +37,7 @@ from collections.abc import Callable
 from dataclasses import dataclass
 from typing import Any, Protocol
 
+from . import storage
 from .faults import FaultKind, Faults
 from .mavlink import mavlink
 
@@ -81,10 +87,13 @@ class Item:
         """From a MISSION_ITEM_INT, or a legacy MISSION_ITEM (degrees converted to 1e7)."""
         x, y = msg.x, msg.y
         if msg.get_type() == "MISSION_ITEM":
-            if msg.frame in _GLOBAL_FRAMES:
-                x, y = round(x * 1e7), round(y * 1e7)
+            # AP_Mission::convert_MISSION_ITEM_to_MISSION_ITEM_INT: degrees * 1.0e7f (float32)
+            # for a command with a location, the float as it is otherwise; C truncates
+            if msg.command in storage.LOCATION_COMMANDS:
+                x = int(storage._F32(x) * storage._F32(1.0e7))
+                y = int(storage._F32(y) * storage._F32(1.0e7))
             else:
-                x, y = round(x), round(y)
+                x, y = int(x), int(y)
         return cls(
             msg.seq,
             msg.frame,
@@ -114,6 +123,33 @@ class Item:
         return True
 
 
+def stored_form(item: Item) -> Item | int:
+    """The item as ArduPilot stores it (``storage``), or the MAV_MISSION_RESULT refusing
+    it. Mission items go through the packed record; fence items keep lat/lng and their
+    vertex count or radius; rally points are kept as sent."""
+    mt, cmd = item.mission_type, item.command
+    if cmd not in _KNOWN_COMMANDS:
+        return mavlink.MAV_MISSION_UNSUPPORTED
+    if mt == FENCE:
+        if cmd not in _FENCE_COMMANDS:
+            return mavlink.MAV_MISSION_UNSUPPORTED
+        kept = storage.fence_values(item)
+        if isinstance(kept, int):
+            return kept
+        return Item(item.seq, 0, cmd, 0, 0, kept[0], 0.0, 0.0, 0.0, item.x, item.y, 0.0, mt)
+    if mt == RALLY:
+        if cmd not in _RALLY_COMMANDS:
+            return mavlink.MAV_MISSION_UNSUPPORTED
+        if item.frame not in _GLOBAL_FRAMES:
+            return mavlink.MAV_MISSION_UNSUPPORTED_FRAME
+        return item
+    rec = storage.encode(item)
+    if isinstance(rec, int):
+        return rec
+    frame, p, x, y, z = storage.decode(rec)
+    return Item(item.seq, frame, cmd, 0, 1, p[0], p[1], p[2], p[3], x, y, z, mt)
+
+
 class MissionHost(Protocol):
     """What the mission server needs from its vehicle."""
 
@@ -128,6 +164,8 @@ class MissionHost(Protocol):
     def replace_refused(self, mission_type: int) -> str | None: ...
     def mission_changed(self, mission_type: int) -> None: ...
     def set_current(self, seq: int) -> str | None: ...
+    def home_item(self) -> Item: ...
+    def current_seq(self) -> int: ...
     def statustext(self, severity: int, text: str) -> None: ...
 
 
@@ -169,6 +207,8 @@ class MissionServer:
         self.items: dict[int, tuple[Item, ...]] = {t: () for t in MISSION_TYPES}
         self._uploads: dict[int, _Upload] = {}
         self.uploads_completed = 0
+        self._item_warned = False  # MissionItemProtocol's one-time STATUSTEXT warnings
+        self._request_warned = False
         self.handlers: dict[str, Callable[[Any, tuple[str, int] | None], None]] = {
             "MISSION_COUNT": self._on_count,
             "MISSION_ITEM_INT": self._on_item,
@@ -252,29 +292,15 @@ class MissionServer:
             return
         if faults.fire(FaultKind.REQUEST_WRONG_SEQ, seq, up.mission_type) is not None:
             seq += 1
-        req = self.host.mav.mission_request_int_encode(up.src[0], up.src[1], seq, up.mission_type)
+        # ArduPilot 4.5 asks with MISSION_REQUEST (MissionItemProtocol::queued_request_send)
+        # and takes MISSION_ITEM_INT or MISSION_ITEM in answer
+        req = self.host.mav.mission_request_encode(up.src[0], up.src[1], seq, up.mission_type)
         self.host.send(req, up.addr)
 
     def _check_item(self, item: Item) -> int:
         """MAV_MISSION_ACCEPTED or the error ArduPilot would give for this item."""
-        mt, cmd = item.mission_type, item.command
-        if cmd not in _KNOWN_COMMANDS:
-            return mavlink.MAV_MISSION_UNSUPPORTED
-        if mt == FENCE and cmd not in _FENCE_COMMANDS:
-            return mavlink.MAV_MISSION_UNSUPPORTED
-        if mt == RALLY and cmd not in _RALLY_COMMANDS:
-            return mavlink.MAV_MISSION_UNSUPPORTED
-        positional = cmd < mavlink.MAV_CMD_NAV_LAST or cmd in _FENCE_COMMANDS | _RALLY_COMMANDS
-        if positional and item.frame in _GLOBAL_FRAMES:
-            if not -900_000_000 <= item.x <= 900_000_000:
-                return mavlink.MAV_MISSION_INVALID_PARAM5_X
-            if not -1_800_000_000 <= item.y <= 1_800_000_000:
-                return mavlink.MAV_MISSION_INVALID_PARAM6_Y
-            if not math.isfinite(item.z):
-                return mavlink.MAV_MISSION_INVALID_PARAM7
-        elif positional and item.frame != mavlink.MAV_FRAME_MISSION:
-            return mavlink.MAV_MISSION_UNSUPPORTED_FRAME
-        return mavlink.MAV_MISSION_ACCEPTED
+        stored = stored_form(item)
+        return stored if isinstance(stored, int) else mavlink.MAV_MISSION_ACCEPTED
 
     # ---- upload --------------------------------------------------------------------------
     def _on_count(self, msg: Any, addr: Any) -> None:
@@ -289,11 +315,8 @@ class MissionServer:
             return
         if self.host.faults.fire(FaultKind.COUNT_NO_RESPONSE, 0, mt) is not None:
             return
-        refused = self.host.replace_refused(mt)
-        if refused is not None:
-            self.host.statustext(mavlink.MAV_SEVERITY_WARNING, refused)
-            self._ack(msg, addr, mavlink.MAV_MISSION_DENIED, mt)
-            return
+        # accepted while armed, in AUTO too: ArduPilot's handle_mission_count does not check
+        # (the ground side must refuse to write to an armed vehicle)
         if current is not None:
             self._end_upload(current)  # the same uploader starts over
         if msg.count > self.settings.capacity_of(mt):
@@ -323,12 +346,17 @@ class MissionServer:
         if (msg.get_srcSystem(), msg.get_srcComponent()) != up.src:
             self._ack(msg, addr, mavlink.MAV_MISSION_DENIED, mt)
             return
-        item = Item.from_message(msg)
-        result = self._check_item(item)
-        if result != mavlink.MAV_MISSION_ACCEPTED:
+        if msg.get_type() == "MISSION_ITEM" and not self._item_warned:
+            self._item_warned = True
+            self.host.statustext(
+                mavlink.MAV_SEVERITY_WARNING, "got MISSION_ITEM; GCS should send MISSION_ITEM_INT"
+            )
+        stored = stored_form(Item.from_message(msg))
+        if isinstance(stored, int):
             self._end_upload(up)
-            self._ack(msg, addr, result, mt)
+            self._ack(msg, addr, stored, mt)
             return
+        item = stored
         assert up.items is not None
         up.items.append(item)
         up.addr = addr
@@ -394,24 +422,47 @@ class MissionServer:
         if faults.fire(FaultKind.ITEM_WRONG_SEQ, seq, mt) is not None:
             seq += 1
         items = self.items[mt]
-        if seq < len(items):
+        if mt == MISSION and seq == 0 and seq == msg.seq:
+            it = self.host.home_item()  # always readable (read_cmd_from_storage index 0)
+        elif seq < len(items):
             it = items[seq]
         elif seq == msg.seq:
-            self._ack(msg, addr, mavlink.MAV_MISSION_INVALID_SEQUENCE, mt)
+            if mt == MISSION:
+                # MissionItemProtocol_Waypoints::get_item: tell the GCS the real size first
+                self.host.send(
+                    self.host.mav.mission_count_encode(
+                        msg.get_srcSystem(), msg.get_srcComponent(), len(items), mt
+                    ),
+                    addr,
+                )
+                self._ack(msg, addr, mavlink.MAV_MISSION_ERROR, mt)
+            else:
+                self._ack(msg, addr, mavlink.MAV_MISSION_INVALID_SEQUENCE, mt)
             return
         else:  # the wrong-sequence fault ran past the end: a blank item, as QGC's mock sends
             it = Item(seq, 0, 0, 0, 0, 0.0, 0.0, 0.0, 0.0, 0, 0, 0.0, mt)
+        current = it.current
+        if mt == MISSION:
+            # get_item marks current when the command id equals the current nav index (sic)
+            current = 1 if it.command == self.host.current_seq() else 0
         ts, tc = msg.get_srcSystem(), msg.get_srcComponent()
         if msg.get_type() == "MISSION_REQUEST":
-            scale = 1e-7 if it.frame in _GLOBAL_FRAMES else 1.0
+            # convert_MISSION_ITEM_INT_to_MISSION_ITEM: * 1.0e-7f for a location command
+            located = it.command in storage.LOCATION_COMMANDS
+            x = float(storage._F32(it.x) * storage._F32(1.0e-7)) if located else float(it.x)
+            y = float(storage._F32(it.y) * storage._F32(1.0e-7)) if located else float(it.y)
             out = self.host.mav.mission_item_encode(
-                ts, tc, seq, it.frame, it.command, it.current, it.autocontinue,
-                it.param1, it.param2, it.param3, it.param4,
-                it.x * scale, it.y * scale, it.z, mt,
+                ts, tc, seq, it.frame, it.command, current, it.autocontinue,
+                it.param1, it.param2, it.param3, it.param4, x, y, it.z, mt,
             )  # fmt: skip
+            if not self._request_warned:
+                self._request_warned = True
+                self.host.statustext(
+                    mavlink.MAV_SEVERITY_WARNING, "got MISSION_REQUEST; use MISSION_REQUEST_INT!"
+                )
         else:
             out = self.host.mav.mission_item_int_encode(
-                ts, tc, seq, it.frame, it.command, it.current, it.autocontinue,
+                ts, tc, seq, it.frame, it.command, current, it.autocontinue,
                 it.param1, it.param2, it.param3, it.param4, it.x, it.y, it.z, mt,
             )  # fmt: skip
         self.host.send(out, addr)
@@ -427,9 +478,8 @@ class MissionServer:
             self._ack(msg, addr, mavlink.MAV_MISSION_ERROR, mt)
             return
         for t in types:
-            refused = self.host.replace_refused(t)
-            if refused is not None:
-                self.host.statustext(mavlink.MAV_SEVERITY_WARNING, refused)
+            # AP_Mission::clear refuses while the mission runs (MAV_MISSION_ERROR)
+            if self.host.replace_refused(t) is not None:
                 self._ack(msg, addr, mavlink.MAV_MISSION_ERROR, mt)
                 return
         for t in types:

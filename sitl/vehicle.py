@@ -11,9 +11,11 @@ from __future__ import annotations
 import asyncio
 import concurrent.futures
 import ipaddress
+import math
 import threading
 import time
 from collections.abc import Callable
+from dataclasses import replace as dataclass_replace
 from typing import Any
 
 from .autopilot import MODE, Autopilot, Snapshot, VehicleParams
@@ -21,8 +23,11 @@ from .clock import SimClock
 from .commands import handle_command, handle_set_mode
 from .faults import Faults
 from .geodesy import LocalGeodetic
+from .kinematics import Limits
 from .mavlink import mavlink
 from .mission_server import MISSION, Item, MissionServer, MissionSettings
+from .params import FLIGHT, ParamTable, param_name
+from .storage import decode, home_record
 
 # ArduCopter 4.5.7 official (major << 24 | minor << 16 | patch << 8 | FIRMWARE_VERSION_TYPE)
 FLIGHT_SW_VERSION = (4 << 24) | (5 << 16) | (7 << 8) | mavlink.FIRMWARE_VERSION_TYPE_OFFICIAL
@@ -50,7 +55,48 @@ _ID = {
     "EXTENDED_SYS_STATE": mavlink.MAVLINK_MSG_ID_EXTENDED_SYS_STATE,
     "HOME_POSITION": mavlink.MAVLINK_MSG_ID_HOME_POSITION,
     "AUTOPILOT_VERSION": mavlink.MAVLINK_MSG_ID_AUTOPILOT_VERSION,
+    "GPS_RAW_INT": mavlink.MAVLINK_MSG_ID_GPS_RAW_INT,
+    "ATTITUDE": mavlink.MAVLINK_MSG_ID_ATTITUDE,
+    "VFR_HUD": mavlink.MAVLINK_MSG_ID_VFR_HUD,
+    "EKF_STATUS_REPORT": mavlink.MAVLINK_MSG_ID_EKF_STATUS_REPORT,
 }
+_S = mavlink
+# SYS_STATUS sensors as ArduCopter reports them (GCS_MAVLINK::update_sensor_status_flags,
+# GCS_MAVLINK_Copter): IMU, compass, baro, GPS, the control loops, motors, RC, the fence,
+# AHRS, logging, battery and the pre-arm check
+_SENSORS_PRESENT = (
+    _S.MAV_SYS_STATUS_SENSOR_3D_GYRO
+    | _S.MAV_SYS_STATUS_SENSOR_3D_ACCEL
+    | _S.MAV_SYS_STATUS_SENSOR_3D_MAG
+    | _S.MAV_SYS_STATUS_SENSOR_ABSOLUTE_PRESSURE
+    | _S.MAV_SYS_STATUS_SENSOR_GPS
+    | _S.MAV_SYS_STATUS_SENSOR_ANGULAR_RATE_CONTROL
+    | _S.MAV_SYS_STATUS_SENSOR_ATTITUDE_STABILIZATION
+    | _S.MAV_SYS_STATUS_SENSOR_YAW_POSITION
+    | _S.MAV_SYS_STATUS_SENSOR_Z_ALTITUDE_CONTROL
+    | _S.MAV_SYS_STATUS_SENSOR_XY_POSITION_CONTROL
+    | _S.MAV_SYS_STATUS_SENSOR_MOTOR_OUTPUTS
+    | _S.MAV_SYS_STATUS_SENSOR_RC_RECEIVER
+    | _S.MAV_SYS_STATUS_GEOFENCE
+    | _S.MAV_SYS_STATUS_AHRS
+    | _S.MAV_SYS_STATUS_LOGGING
+    | _S.MAV_SYS_STATUS_SENSOR_BATTERY
+    | _S.MAV_SYS_STATUS_PREARM_CHECK
+)
+# EKF_STATUS_REPORT flags of a healthy EKF3 with GPS (NavEKF3_core::send_status_report)
+_EKF_OK = (
+    _S.EKF_ATTITUDE
+    | _S.EKF_VELOCITY_HORIZ
+    | _S.EKF_VELOCITY_VERT
+    | _S.EKF_POS_HORIZ_REL
+    | _S.EKF_POS_HORIZ_ABS
+    | _S.EKF_POS_VERT_ABS
+    | _S.EKF_POS_VERT_AGL
+    | _S.EKF_PRED_POS_HORIZ_REL
+    | _S.EKF_PRED_POS_HORIZ_ABS
+)
+_PARAM_BATCH = 25  # PARAM_VALUEs per loop turn while streaming the table
+_PREARM_TEXT_S = 30.0  # ArduPilot repeats a failing pre-arm check every 30 s (disarmed)
 _TARGETED = ("target_system",)
 
 
@@ -126,6 +172,10 @@ class Vehicle:
         self.host = check_loopback(host)
         self.ground = (check_loopback(ground[0]), int(ground[1]))
         self.params = params or VehicleParams()
+        self.param_table = ParamTable(self._table_overrides(self.params))
+        self.param_table.force("SYSID_THISMAV", sysid)
+        self._param_stream: Any = None
+        self._prearm_text_at = -1e9
         self.faults = faults or Faults()
         self.signing_key = signing_key
         self.mission_settings = mission_settings or MissionSettings()
@@ -177,6 +227,8 @@ class Vehicle:
             geo=self.geo,
         )
         self.geo = self.autopilot.geo
+        # the flight logic may read the vehicle's parameters (name -> value) from here
+        self.autopilot.param_table = self.param_table  # type: ignore[attr-defined]
         self._intervals = {_ID["HEARTBEAT"]: 1.0}
         if self.streams == "default":
             # periods in wall seconds; a ground station may change them
@@ -188,6 +240,11 @@ class Vehicle:
                     _ID["BATTERY_STATUS"]: 5.0,
                     _ID["MISSION_CURRENT"]: 2.0,
                     _ID["EXTENDED_SYS_STATE"]: 2.0,
+                    _ID["GPS_RAW_INT"]: 2.0,
+                    _ID["ATTITUDE"]: 2.0,
+                    _ID["VFR_HUD"]: 2.0,
+                    _ID["EKF_STATUS_REPORT"]: 5.0,
+                    _ID["HOME_POSITION"]: 10.0,
                 }
             )
             if self.telemetry_hz > 0:
@@ -297,6 +354,8 @@ class Vehicle:
             handle_set_mode(self, msg, addr)
         elif kind == "REQUEST_DATA_STREAM":
             self._request_data_stream(msg.req_stream_id, msg.req_message_rate, msg.start_stop)
+        elif kind in ("PARAM_REQUEST_LIST", "PARAM_REQUEST_READ", "PARAM_SET"):
+            self._param_message(kind, msg, addr)
         elif kind == "TIMESYNC":
             if msg.tc1 == 0:
                 now_ns = int(time.monotonic() * 1e9)
@@ -344,12 +403,23 @@ class Vehicle:
 
     # ---- hooks for the mission server ----------------------------------------------------
     def replace_refused(self, mission_type: int) -> str | None:
-        if mission_type == MISSION and self.autopilot.in_auto_armed():
-            return "Mission upload refused: armed in AUTO"
+        """Why MISSION_CLEAR_ALL is refused now (AP_Mission::clear: while the mission runs)."""
+        if mission_type == MISSION and self.autopilot.mission_running:
+            return "mission running"
         return None
+
+    def home_item(self) -> Item:
+        """Seq 0 as ArduPilot returns it: home as the vehicle holds it (AHRS home)."""
+        lat, lon, alt = self.home
+        frame, p, x, y, z = decode(home_record(lat, lon, alt))
+        return Item(0, frame, mavlink.MAV_CMD_NAV_WAYPOINT, 0, 1, *p, x, y, z, MISSION)
+
+    def current_seq(self) -> int:
+        return int(self.autopilot.current_seq)
 
     def mission_changed(self, mission_type: int) -> None:
         if mission_type == MISSION:
+            self.param_table.force("MIS_TOTAL", len(self.missions.items[MISSION]))
             self.autopilot.mission_changed(self.now_s())
             self._flush()
 
@@ -374,10 +444,12 @@ class Vehicle:
         return True
 
     _DATA_STREAMS = {
-        mavlink.MAV_DATA_STREAM_EXTENDED_STATUS: ("SYS_STATUS", "MISSION_CURRENT",
+        mavlink.MAV_DATA_STREAM_EXTENDED_STATUS: ("SYS_STATUS", "MISSION_CURRENT", "GPS_RAW_INT",
                                                   "BATTERY_STATUS", "EXTENDED_SYS_STATE"),
         mavlink.MAV_DATA_STREAM_POSITION: ("GLOBAL_POSITION_INT",),
-        mavlink.MAV_DATA_STREAM_EXTRA3: ("SYSTEM_TIME", "BATTERY_STATUS"),
+        mavlink.MAV_DATA_STREAM_EXTRA1: ("ATTITUDE",),
+        mavlink.MAV_DATA_STREAM_EXTRA2: ("VFR_HUD",),
+        mavlink.MAV_DATA_STREAM_EXTRA3: ("SYSTEM_TIME", "BATTERY_STATUS", "EKF_STATUS_REPORT"),
     }  # fmt: skip
 
     def _request_data_stream(self, stream_id: int, rate_hz: int, start: int) -> None:
@@ -427,8 +499,18 @@ class Vehicle:
                 self.broadcast(msg)
                 if msgid == _ID["HEARTBEAT"]:
                     self.heartbeats_sent += 1
+                    self._prearm_text(now)
         self._flush()
         self._schedule_streams()
+
+    def _prearm_text(self, now: float) -> None:
+        """A failing pre-arm check is announced every 30 s while disarmed (AP_Arming)."""
+        if now - self._prearm_text_at < _PREARM_TEXT_S:
+            return
+        problem = self.prearm_failure()
+        if problem is not None:
+            self._prearm_text_at = now
+            self.statustext(mavlink.MAV_SEVERITY_CRITICAL, problem)
 
     def snapshot(self) -> Snapshot:
         return self.autopilot.snapshot(self.now_s())
@@ -475,9 +557,15 @@ class Vehicle:
         if msgid == _ID["SYSTEM_TIME"]:
             return mav.system_time_encode(int(self.clock.to_utc_s(snap.t_s) * 1e6), boot_ms)
         if msgid == _ID["SYS_STATUS"]:
-            sensors = 0x0020FC2F
+            present = _SENSORS_PRESENT
+            enabled = present
+            if not self.param_table["FENCE_ENABLE"]:
+                enabled &= ~mavlink.MAV_SYS_STATUS_GEOFENCE
+            health = present  # no fence breach: the fence bit is healthy
+            if self.prearm_failure(snap) is not None:
+                health &= ~mavlink.MAV_SYS_STATUS_PREARM_CHECK
             return mav.sys_status_encode(
-                sensors, sensors, sensors, 200,
+                present, enabled, health, 200,
                 round(snap.battery_voltage_v * 1000), round(snap.current_a * 100),
                 round(snap.battery_remaining_pct), 0, 0, 0, 0, 0, 0,
             )  # fmt: skip
@@ -511,6 +599,29 @@ class Vehicle:
                 else mavlink.MAV_LANDED_STATE_IN_AIR
             )
             return mav.extended_sys_state_encode(mavlink.MAV_VTOL_STATE_UNDEFINED, landed)
+        if msgid == _ID["GPS_RAW_INT"]:
+            v = snap.velocity_enu
+            return mav.gps_raw_int_encode(
+                int(self.clock.to_utc_s(snap.t_s) * 1e6) & 0xFFFFFFFFFFFFFFFF,
+                mavlink.GPS_FIX_TYPE_3D_FIX,
+                round(snap.lat_deg * 1e7), round(snap.lon_deg * 1e7),
+                round(snap.alt_amsl_m * 1000), 70, 90,
+                round(math.hypot(v[0], v[1]) * 100), round(snap.heading_deg * 100) % 36000, 12,
+            )  # fmt: skip
+        if msgid == _ID["ATTITUDE"]:
+            yaw = math.radians(snap.heading_deg)
+            yaw = yaw - 2 * math.pi if yaw > math.pi else yaw
+            return mav.attitude_encode(boot_ms, 0.0, 0.0, yaw, 0.0, 0.0, 0.0)
+        if msgid == _ID["VFR_HUD"]:
+            v = snap.velocity_enu
+            ground = math.hypot(v[0], v[1])
+            throttle = 0 if not snap.armed else (35 if not snap.landed else 10)
+            return mav.vfr_hud_encode(
+                ground, ground, round(snap.heading_deg) % 360, throttle,
+                snap.alt_amsl_m, float(v[2]),
+            )  # fmt: skip
+        if msgid == _ID["EKF_STATUS_REPORT"]:
+            return mav.ekf_status_report_encode(_EKF_OK, 0.02, 0.03, 0.02, 0.05, 0.0, 0.0)
         if msgid == _ID["HOME_POSITION"]:
             lat, lon, alt = self.home
             return mav.home_position_encode(
@@ -518,6 +629,110 @@ class Vehicle:
                 0.0, 0.0, 0.0, [1.0, 0.0, 0.0, 0.0], 0.0, 0.0, 0.0,
                 int(self.clock.to_utc_s(snap.t_s) * 1e6),
             )  # fmt: skip
+        return None
+
+    # ---- parameters (GCS_MAVLink/GCS_Param.cpp) --------------------------------------
+    @staticmethod
+    def _table_overrides(p: VehicleParams) -> dict[str, float]:
+        """The parameter values a VehicleParams stands for (ArduPilot units: cm, cm/s)."""
+        lim = p.limits
+        return {
+            "WPNAV_SPEED": lim.speed_h * 100.0,
+            "WPNAV_SPEED_UP": lim.speed_up * 100.0,
+            "WPNAV_SPEED_DN": lim.speed_down * 100.0,
+            "WPNAV_ACCEL": lim.accel_h * 100.0,
+            "WPNAV_ACCEL_Z": lim.accel_z * 100.0,
+            "WPNAV_RADIUS": p.wp_radius_m * 100.0,
+            "LAND_SPEED": round(p.land_speed * 100.0),
+            "LAND_ALT_LOW": round(p.land_alt_low_m * 100.0),
+            "RTL_ALT": round(p.rtl_alt_m * 100.0),
+            "AUTO_OPTIONS": 1 if p.arm_in_auto else 0,
+            "BATT_CAPACITY": round(p.battery_capacity_mah),
+        }
+
+    def _apply_flight_params(self) -> None:
+        """Hand the table's flight parameters to the flight model (a PARAM_SET takes at once)."""
+        t = self.param_table
+        old = self.params
+        lim = Limits(
+            speed_h=t["WPNAV_SPEED"] / 100.0,
+            speed_up=t["WPNAV_SPEED_UP"] / 100.0,
+            speed_down=abs(t["WPNAV_SPEED_DN"]) / 100.0,
+            accel_h=t["WPNAV_ACCEL"] / 100.0,
+            accel_z=t["WPNAV_ACCEL_Z"] / 100.0,
+        )
+        new = dataclass_replace(
+            old,
+            limits=lim,
+            wp_radius_m=t["WPNAV_RADIUS"] / 100.0,
+            land_speed=t["LAND_SPEED"] / 100.0,
+            land_alt_low_m=t["LAND_ALT_LOW"] / 100.0,
+            rtl_alt_m=t["RTL_ALT"] / 100.0,
+            arm_in_auto=bool(int(t["AUTO_OPTIONS"]) & 1),
+            battery_capacity_mah=max(1.0, t["BATT_CAPACITY"]),
+        )
+        self.params = new
+        self.autopilot.params = new
+        self.autopilot.limits = lim
+
+    def _param_value(self, name: str, index: int) -> Any:
+        t = self.param_table
+        return self.mav.param_value_encode(
+            name.encode("ascii"), t[name], t.type_of(name), len(t), index
+        )
+
+    def _param_message(self, kind: str, msg: Any, addr: tuple[str, int]) -> None:
+        t = self.param_table
+        if kind == "PARAM_REQUEST_LIST":
+            self._send_banner(addr)
+            if self._param_stream is not None:
+                self._param_stream.cancel()
+            self._stream_params(0, addr)
+            return
+        if kind == "PARAM_REQUEST_READ":
+            if msg.param_index >= 0:
+                name = t.name_at(msg.param_index)
+            else:
+                name = param_name(msg.param_id)
+                name = name if name in t else None
+            if name is not None:
+                self.send(self._param_value(name, t.index_of(name)), addr)
+            return
+        name = param_name(msg.param_id)  # PARAM_SET
+        if name not in t or not math.isfinite(msg.param_value):
+            return  # handle_param_set: unknown names and NaN/inf are ignored
+        if t.set(name, msg.param_value) is None:
+            self.statustext(mavlink.MAV_SEVERITY_WARNING, f"Param write denied ({name})")
+            self.send(self._param_value(name, -1), addr)
+            return
+        if name in FLIGHT:
+            self._apply_flight_params()
+        self.broadcast(self._param_value(name, -1))
+
+    def _stream_params(self, start: int, addr: tuple[str, int]) -> None:
+        """PARAM_VALUE for every parameter, a batch per loop turn (queued_param_send)."""
+        self._param_stream = None
+        t = self.param_table
+        end = min(len(t), start + _PARAM_BATCH)
+        for i in range(start, end):
+            name = t.name_at(i)
+            assert name is not None
+            self.send(self._param_value(name, i), addr)
+        if end < len(t) and self.loop is not None:
+            self._param_stream = self.loop.call_later(0.002, self._stream_params, end, addr)
+
+    def _send_banner(self, addr: tuple[str, int]) -> None:
+        """GCS_MAVLINK::send_banner: firmware and frame, as STATUSTEXT."""
+        for text in ("ArduCopter V4.5.7 (sitl)", "Frame: QUAD/X"):
+            self.send(self.mav.statustext_encode(mavlink.MAV_SEVERITY_INFO, text.encode()), addr)
+
+    def prearm_failure(self, snap: Snapshot | None = None) -> str | None:
+        """The first failing pre-arm check in ArduPilot's words, None when armable."""
+        if self.autopilot.armed:
+            return None
+        snap = snap or self.snapshot()
+        if snap.battery_remaining_pct < 5.0:
+            return "PreArm: Battery below minimum"
         return None
 
     def autopilot_version(self) -> Any:

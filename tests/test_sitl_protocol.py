@@ -8,6 +8,7 @@ from __future__ import annotations
 
 import struct
 import time
+from dataclasses import replace
 
 import pytest
 from test_sitl_support import Ground, free_udp_port, mavlink
@@ -23,6 +24,7 @@ from sitl import (
     MissionSettings,
     VehicleSpec,
 )
+from sitl.mission_server import stored_form
 
 HOME = (30.7503, 103.9306, 500.0)
 FAST = MissionSettings(request_resend_s=0.3, request_retries=5, upload_timeout_s=3.0)
@@ -50,8 +52,8 @@ def items(n: int, mission_type: int = MISSION) -> list[Item]:
                 1,
                 float(n if mission_type == FENCE else i),
                 0.0,
-                float("nan"),
-                float("nan"),
+                0.0,
+                float("nan") if mission_type == MISSION else 0.0,
                 307503000 + 50 * i,
                 1039306000 + 50 * i,
                 500.0 if i == 0 else 20.0 + i,
@@ -61,9 +63,20 @@ def items(n: int, mission_type: int = MISSION) -> list[Item]:
     return out
 
 
+def stored(it: Item) -> Item:
+    """What the vehicle keeps of ``it`` (ArduPilot's canonical form); seq 0 is its home."""
+    if it.mission_type == MISSION and it.seq == 0:
+        return Item(0, 0, 16, 0, 1, 0.0, 0.0, 0.0, 0.0, 307503000, 1039306000, 500.0)
+    out = stored_form(it)
+    assert not isinstance(out, int), out
+    return out
+
+
 def same(sent: list[Item], got: list) -> bool:
+    """The read-back ``got`` holds ``sent`` as the vehicle stores it (``current`` aside)."""
     return len(sent) == len(got) and all(
-        a.same_fields(Item.from_message(b)) for a, b in zip(sent, got, strict=True)
+        replace(stored(a), current=0).same_fields(replace(Item.from_message(b), current=0))
+        for a, b in zip(sent, got, strict=True)
     )
 
 
@@ -126,7 +139,7 @@ def test_re_requests_then_cancels_when_the_ground_goes_silent(rig):
     assert ground.upload(before, request_wait_s=0.5)[0] == ACCEPTED
     ground.send(ground.mav.mission_count_encode(1, 1, 4, MISSION))
     msgs = ground.collect(2.4)
-    requests = [m for m in msgs if m.get_type() == "MISSION_REQUEST_INT"]
+    requests = [m for m in msgs if m.get_type() == "MISSION_REQUEST"]
     acks = [m for m in msgs if m.get_type() == "MISSION_ACK"]
     assert [m.seq for m in requests] == [0] * 6  # the request and 5 retries (the spec's)
     assert [a.type for a in acks] == [mavlink.MAV_MISSION_OPERATION_CANCELLED]
@@ -146,17 +159,17 @@ def test_unrequested_and_duplicate_items_are_invalid_sequence_and_recoverable(ri
         )  # fmt: skip
 
     ground.send(ground.mav.mission_count_encode(1, 1, 3, MISSION))
-    assert ground.wait("MISSION_REQUEST_INT", 1.0).seq == 0
+    assert ground.wait("MISSION_REQUEST", 1.0).seq == 0
     ground.send(item_msg(2))  # out of order
     ack = ground.wait("MISSION_ACK", 1.0)
     assert ack.type == mavlink.MAV_MISSION_INVALID_SEQUENCE
     ground.send(item_msg(0))
-    assert ground.wait("MISSION_REQUEST_INT", 1.0, lambda m: m.seq == 1) is not None
+    assert ground.wait("MISSION_REQUEST", 1.0, lambda m: m.seq == 1) is not None
     ground.send(item_msg(0))  # a duplicate
     ack = ground.wait("MISSION_ACK", 1.0)
     assert ack.type == mavlink.MAV_MISSION_INVALID_SEQUENCE
     ground.send(item_msg(1))
-    assert ground.wait("MISSION_REQUEST_INT", 1.0, lambda m: m.seq == 2) is not None
+    assert ground.wait("MISSION_REQUEST", 1.0, lambda m: m.seq == 2) is not None
     ground.send(item_msg(2))
     ack = ground.wait("MISSION_ACK", 1.0)
     assert ack.type == ACCEPTED
@@ -170,7 +183,7 @@ def test_second_uploader_is_denied_and_downloads_wait(rig):
     fleet, v, ground = rig
     with Ground(peer=v.address, sysid=254, compid=191) as other:
         ground.send(ground.mav.mission_count_encode(1, 1, 2, MISSION))
-        assert ground.wait("MISSION_REQUEST_INT", 1.0) is not None
+        assert ground.wait("MISSION_REQUEST", 1.0) is not None
         other.send(other.mav.mission_count_encode(1, 1, 5, MISSION))
         ack = other.wait("MISSION_ACK", 1.0)
         assert ack is not None and ack.type == mavlink.MAV_MISSION_DENIED
@@ -197,7 +210,9 @@ def test_no_space_over_capacity():
         assert len(ground.download()[0]) == 10
 
 
-def test_refuses_to_replace_or_clear_the_mission_while_armed_in_auto(rig):
+def test_accepts_an_upload_while_armed_in_auto_and_refuses_clear_all_while_running(rig):
+    """ArduPilot's handle_mission_count has no armed check (the ground side must refuse);
+    AP_Mission::clear refuses while the mission runs: MAV_MISSION_ERROR."""
     fleet, v, ground = rig
     show = items(4)
     show[1] = Item(1, 3, 22, 0, 1, 0.0, 0.0, 0.0, float("nan"), 0, 0, 20.0)  # NAV_TAKEOFF
@@ -206,15 +221,13 @@ def test_refuses_to_replace_or_clear_the_mission_while_armed_in_auto(rig):
     assert v.arm() is None
     assert v.mission_start() is None
     assert v.state().mode == "AUTO" and v.state().armed
-    ground.send(ground.mav.mission_count_encode(1, 1, 2, MISSION))
-    assert ground.wait("MISSION_ACK", 1.0).type == mavlink.MAV_MISSION_DENIED
     ground.send(ground.mav.mission_clear_all_encode(1, 1, MISSION))
     assert ground.wait("MISSION_ACK", 1.0).type == mavlink.MAV_MISSION_ERROR
     assert same(show, ground.download()[0])
-    # fence and rally are not the running mission
+    replacement = items(3)
+    assert ground.upload(replacement, request_wait_s=0.5)[0] == ACCEPTED
+    assert same(replacement, ground.download()[0])
     assert ground.upload(items(3, RALLY), RALLY, request_wait_s=0.5)[0] == ACCEPTED
-    assert v.set_mode("LOITER") is None
-    assert ground.upload(items(2), request_wait_s=0.5)[0] == ACCEPTED
 
 
 def test_clear_all_and_set_current(rig):
