@@ -334,6 +334,7 @@ def main(argv: list[str] | None = None) -> int:
     from .fsio import os_error_line
 
     KEPT.clear()
+    budget_env = os.environ.get(BUDGET_ENV)
     previous = install_signal_handlers()
     command = "?"
     try:
@@ -365,7 +366,11 @@ def main(argv: list[str] | None = None) -> int:
             print(_interrupted_line(command, signum), file=sys.stderr)
         return 128 + signum
     finally:
-        for sig, handler in previous.items():  # a caller (a test) gets its own handlers back
+        if budget_env is None:  # a caller (a test) gets its own environment back
+            os.environ.pop(BUDGET_ENV, None)
+        else:
+            os.environ[BUDGET_ENV] = budget_env
+        for sig, handler in previous.items():  # and its own signal handlers
             signal.signal(sig, handler if handler is not None else signal.SIG_DFL)
 
 

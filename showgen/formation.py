@@ -45,6 +45,7 @@ import bisect
 import math
 import os
 import sys
+import warnings
 from collections.abc import Iterable, Sequence
 from dataclasses import dataclass
 from pathlib import Path
@@ -361,28 +362,46 @@ def _where(show: Any, i: int) -> str:
     return f"{line}displays[{i}] ({d.name!r})"
 
 
-#: The largest picture decoded (width x height): the edge maps cost about
-#: IMAGE_BYTES_PER_PIXEL each, so 25 Mpx (5000 x 5000, ~2.5 GB) is the most a show laptop
-#: should spend on one display; a show's outline needs ~1000 px across (the default's).
+#: The largest picture decoded (width x height): 25 Mpx (5000 x 5000, ~1.3 GB of edge maps
+#: at IMAGE_BYTES_PER_PIXEL) is the most a show laptop should spend on one display; a
+#: show's outline needs ~1000 px across (the default show's pictures).
 MAX_IMAGE_PIXELS = 25_000_000
 #: Peak memory of the formation stage per image pixel (the colour image, grey, five edge
-#: maps, gradients in float32/64), measured on the default show's 1000 x 1000 pictures.
-IMAGE_BYTES_PER_PIXEL = 100
+#: maps, gradients): measured 38 B on a 4000 x 4000 picture (625 MB); 50 leaves a margin.
+IMAGE_BYTES_PER_PIXEL = 50
+
+
+def check_image_size(path: Path, where: str) -> int:
+    """The picture's pixels from its header, refused over MAX_IMAGE_PIXELS (one line)."""
+    w, h = image_size_px(path, where)
+    if w < 1 or h < 1 or w * h > MAX_IMAGE_PIXELS:
+        raise ShowgenError(
+            f"{where}: image {path} is {w} x {h} px ({w * h / 1e6:.1f} Mpx), over the "
+            f"{MAX_IMAGE_PIXELS / 1e6:.0f} Mpx showgen decodes; scale it down (about 1000 px "
+            "across is plenty for an outline)"
+        )
+    return w * h
 
 
 def image_size_px(path: Path, where: str) -> tuple[int, int]:
     """(width, height) from the image file's header alone (nothing decoded), or one line."""
     from PIL import Image
 
+    limit = Image.MAX_IMAGE_PIXELS
+    Image.MAX_IMAGE_PIXELS = None  # the header only: MAX_IMAGE_PIXELS is ours to apply
     try:
-        with Image.open(path) as im:
-            w, h = im.size
-            fmt = im.format
+        with warnings.catch_warnings():
+            warnings.simplefilter("ignore")
+            with Image.open(path) as im:
+                w, h = im.size
+                fmt = im.format
     except Exception as exc:  # PIL raises many kinds on a bad header; each is one line here
         raise ShowgenError(
             f"{where}: image {path} cannot be read as an image ({_one_line(exc)}); "
             "give a PNG or JPEG file"
         ) from None
+    finally:
+        Image.MAX_IMAGE_PIXELS = limit
     if fmt not in ("PNG", "JPEG", "BMP", "TIFF", "WEBP"):
         raise ShowgenError(
             f"{where}: image {path} is {fmt}, not a picture format showgen reads; "
@@ -434,13 +453,7 @@ def read_image_rgb(path: Path, where: str) -> np.ndarray:
         raise ShowgenError(
             f"{where}: image {path} does not exist or is not a file; fix displays[].image"
         )
-    w, h = image_size_px(path, where)
-    if w < 1 or h < 1 or w * h > MAX_IMAGE_PIXELS:
-        raise ShowgenError(
-            f"{where}: image {path} is {w} x {h} px ({w * h / 1e6:.1f} Mpx), over the "
-            f"{MAX_IMAGE_PIXELS / 1e6:.0f} Mpx showgen decodes; scale it down (about 1000 px "
-            "across is plenty for an outline)"
-        )
+    check_image_size(path, where)
     bgr, said = _decode_quietly(path)
     if bgr is None or bgr.size == 0:
         why = f" ({said})" if said else ""

@@ -55,7 +55,7 @@ class Progress:
 #: keyframes, 1.41 GB peak RSS, one worker); 160 leaves a margin.
 BYTES_PER_DRONE_KEYFRAME = 160
 #: What the process holds whatever the show (Python, numpy, scipy, OpenCV, matplotlib).
-BASE_BYTES = 250_000_000
+BASE_BYTES = 150_000_000  # measured: the small show validates in 187 MB peak
 #: The share of the machine's RAM a show may plan in, unless SHOWGEN_MEMORY_BUDGET says.
 DEFAULT_BUDGET_FRACTION = 0.5
 BUDGET_ENV = "SHOWGEN_MEMORY_BUDGET"
@@ -189,14 +189,13 @@ def check_config_work(show: Any) -> None:
     """Before anything is decoded: the images' pixels (from their headers) and the keyframes
     of the least the show can last (climb to the lowest display and back, the holds) for the
     drones show.yaml names (1 for fleet.count auto: the formations decide, checked after)."""
-    from .formation import IMAGE_BYTES_PER_PIXEL, _where, image_size_px
+    from .formation import IMAGE_BYTES_PER_PIXEL, _where, check_image_size
 
     budget, source = memory_budget()
     pixels = []
     for i, d in enumerate(show.displays):
         if Path(d.image).is_file():
-            w, h = image_size_px(Path(d.image), _where(show, i))
-            pixels.append(w * h)
+            pixels.append(check_image_size(Path(d.image), _where(show, i)))
     if pixels:
         need = BASE_BYTES + max(pixels) * IMAGE_BYTES_PER_PIXEL + sum(pixels) * 8
         if need > budget:
