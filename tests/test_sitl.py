@@ -15,6 +15,7 @@ from mavsdk.plugins.mission_raw import MissionItem, MissionRaw, MissionRawError
 from test_sitl_support import Ground, free_udp_port, mavlink
 
 from sitl import FENCE, MISSION, RALLY, Fleet, Item, VehicleSpec, grid_specs
+from sitl.mission_server import stored_form
 
 HOME = (30.7503, 103.9306, 500.0)
 
@@ -43,7 +44,7 @@ def mavsdk_items(n: int, mission_type: int = MISSION) -> list[MissionItem]:
                 autocontinue=1,
                 param1=float(n) if mission_type == FENCE else float(i % 7),
                 param2=f32(0.1 * i),
-                param3=float("nan"),
+                param3=0.0 if mission_type == MISSION else float("nan"),
                 param4=float("nan") if i % 2 else -0.0,
                 x=307503000 + 37 * i,
                 y=1039306000 - 41 * i,
@@ -54,9 +55,23 @@ def mavsdk_items(n: int, mission_type: int = MISSION) -> list[MissionItem]:
     return items
 
 
+def as_stored(a: MissionItem) -> MissionItem:
+    """``a`` as the fake ArduCopter keeps it (sitl's canonical form; seq 0 is its home)."""
+    it = Item(**{k: getattr(a, k) for k in Item.__dataclass_fields__})
+    if it.mission_type == MISSION and it.seq == 0:
+        lat, lon, alt = HOME
+        out = Item(0, 0, 16, 0, 1, 0.0, 0.0, 0.0, 0.0, round(lat * 1e7), round(lon * 1e7), alt)
+    else:
+        out = stored_form(it)
+        assert not isinstance(out, int), out
+    return MissionItem(**{k: getattr(out, k) for k in Item.__dataclass_fields__})
+
+
 def same(a: MissionItem, b: MissionItem) -> bool:
+    """``b`` (read back) holds ``a`` as ArduPilot stores it; ``current`` is vehicle state."""
+    a = as_stored(a)
     for name in (
-        "seq", "frame", "command", "current", "autocontinue", "param1", "param2", "param3",
+        "seq", "frame", "command", "autocontinue", "param1", "param2", "param3",
         "param4", "x", "y", "z", "mission_type",
     ):  # fmt: skip
         va, vb = getattr(a, name), getattr(b, name)
@@ -88,7 +103,7 @@ def test_mavsdk_mission_round_trip_field_for_field(mavsdk_fleet):
     mission_raw.upload_mission(items)
     stored = fleet.vehicle(1).mission(MISSION)
     assert len(stored) == 40
-    assert math.isnan(stored[1].param3) and stored[1].x == items[1].x
+    assert stored[1].param3 == 0.0 and stored[1].x == items[1].x  # ArduPilot drops it
     back = mission_raw.download_mission()
     assert len(back) == len(items)
     assert all(same(a, b) for a, b in zip(items, back, strict=True))

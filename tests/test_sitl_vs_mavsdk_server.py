@@ -13,6 +13,7 @@ from mavsdk.plugins.mission_raw_server.mission_raw_server import MissionRawServe
 from test_sitl_support import Ground, free_udp_port, mavlink
 
 from sitl import Fleet, Item, VehicleSpec
+from sitl.mission_server import stored_form
 
 HOME = (30.7503, 103.9306, 500.0)
 ANSWERS = ("MISSION_REQUEST_INT", "MISSION_REQUEST", "MISSION_ACK", "MISSION_COUNT")
@@ -101,11 +102,12 @@ def both() -> dict[str, tuple[dict[str, list], list]]:
 
 
 def test_in_order_upload_is_answered_alike(both):
-    """Requests 0..n-1 by MISSION_REQUEST_INT, addressed to the uploader, then ACCEPTED."""
-    want = [("MISSION_REQUEST_INT", i, 255, 190) for i in range(len(ITEMS))]
-    want.append(("MISSION_ACK", mavlink.MAV_MISSION_ACCEPTED, 255, 190))
-    assert both["mavsdk"][0]["in order"] == want
-    assert both["sitl"][0]["in order"] == want
+    """Requests 0..n-1 addressed to the uploader, then ACCEPTED: MAVSDK asks with
+    MISSION_REQUEST_INT, ArduPilot 4.5 (sitl) with MISSION_REQUEST."""
+    for who, kind in (("mavsdk", "MISSION_REQUEST_INT"), ("sitl", "MISSION_REQUEST")):
+        want = [(kind, i, 255, 190) for i in range(len(ITEMS))]
+        want.append(("MISSION_ACK", mavlink.MAV_MISSION_ACCEPTED, 255, 190))
+        assert both[who][0]["in order"] == want
 
 
 def test_both_store_the_mission_field_for_field(both):
@@ -115,7 +117,9 @@ def test_both_store_the_mission_field_for_field(both):
         assert sent.same_fields(Item(**{k: getattr(got, k) for k in Item.__dataclass_fields__}))
     sitl_first = both["sitl"][1][0]
     assert len(sitl_first) == len(ITEMS)
-    assert all(a.same_fields(b) for a, b in zip(ITEMS, sitl_first, strict=True))
+    # the fake ArduCopter keeps its canonical form (seq 0: its own home)
+    want = [stored_form(a) for a in ITEMS[1:]]
+    assert all(a.same_fields(b) for a, b in zip(want, sitl_first[1:], strict=True))
 
 
 def test_empty_upload_and_list_are_answered_alike(both):
@@ -130,13 +134,16 @@ def test_out_of_order_item_spec_versus_ardupilot(both):
     take the right items and accept."""
     m = both["mavsdk"][0]["out of order"]
     s = both["sitl"][0]["out of order"]
-    assert m[0] == s[0] == ("MISSION_REQUEST_INT", 0, 255, 190)
+    # ArduPilot 4.5 requests with MISSION_REQUEST (queued_request_send), MAVSDK with _INT
+    assert m[0] == ("MISSION_REQUEST_INT", 0, 255, 190)
+    assert s[0] == ("MISSION_REQUEST", 0, 255, 190)
     assert m[1] == ("MISSION_REQUEST_INT", 0, 255, 190)
     assert s[1] == ("MISSION_ACK", mavlink.MAV_MISSION_INVALID_SEQUENCE, 255, 190)
     tail = [("MISSION_REQUEST_INT", 1, 255, 190), ("MISSION_REQUEST_INT", 2, 255, 190),
             ("MISSION_ACK", mavlink.MAV_MISSION_ACCEPTED, 255, 190)]  # fmt: skip
     assert m[2:] == tail
-    assert s[2:] == tail
+    assert s[2:] == [(k.replace("_INT", "") if k.startswith("MISSION_REQ") else k, *r)
+                     for k, *r in tail]  # fmt: skip
     assert len(both["mavsdk"][1]) >= 2 and len(both["mavsdk"][1][1]) == 3
 
 
