@@ -309,8 +309,8 @@ def test_set_speed_max_no_effect_once_braking_or_without_cruise():
 
 def test_set_speed_max_speed_change_needs_twelve_jerk_times_of_cruise():
     """4.5's jerk_time = min(powf(x, 1/3), tj) is min(1 s, tj) (integer 1/3 == 0). With
-    ATC_ACCEL_R_MAX 10 deg/s/s the snap is 0.5*g*radians(10) = 0.855790 m/s^4 and
-    tj = pi/(2*0.855790) = 1.835476 s, so jerk_time = 1 s: a slow-down from 5 m/s needs
+    ATC_ACCEL_R_MAX 10 deg/s/s the snap is 0.5*g*radians(10) = 0.855792 m/s^4 and
+    tj = pi/(2*0.855792) = 1.835489 s, so jerk_time = 1 s: a slow-down from 5 m/s needs
     more than 12 s of remaining cruise (60 m), not 12*1.835 = 22 s (110 m)."""
     snap = 0.5 * 9.80665 * math.radians(10.0)
     leg = _leg(length=300.0, snap=snap)
