@@ -136,25 +136,82 @@ def layered_grid(side: int, layers: int = 2) -> np.ndarray:
     return g
 
 
-@pytest.mark.parametrize("case", ["takeoff_layers", "landing_layers", "three_layers_odd"])
-def test_coinciding_points_equal_dense(case: str) -> None:
-    """Seen from a vertical display plane, a launch column's drones on one takeoff layer
-    coincide: groups of identical starts (or goals, for the landing) in the shared
-    coordinates; grouped candidates must keep the optimum exact."""
-    rng = np.random.default_rng(12)
+def coinciding_case(case: str, rng: np.random.Generator) -> tuple[np.ndarray, np.ndarray]:
     if case == "takeoff_layers":
-        start, goal = layered_grid(40), disk_in_plane(1600, rng)
-    elif case == "landing_layers":
-        start, goal = jittered_grid_plane(1600, rng), layered_grid(40)
-    else:
-        start = layered_grid(39, 3)[:1501]
-        goal = np.c_[rng.uniform(0, 80, 1501), np.zeros(1501), rng.uniform(40, 90, 1501)]
+        return layered_grid(40), disk_in_plane(1600, rng)
+    if case == "landing_layers":
+        return jittered_grid_plane(1600, rng), layered_grid(40)
+    if case == "landing_lattice":  # a display lattice aligned with the launch columns: ties
+        side = 40
+        gx, gz = np.meshgrid(np.arange(2 * side) * 1.6, np.arange(side // 2) * 1.6)
+        display = np.c_[gx.ravel(), np.full(gx.size, 60.0), gz.ravel() + 20.0]
+        return display, layered_grid(side)
+    start = layered_grid(39, 3)[:1501]
+    goal = np.c_[rng.uniform(0, 80, 1501), np.zeros(1501), rng.uniform(40, 90, 1501)]
+    return start, goal
+
+
+COINCIDING = ["takeoff_layers", "landing_layers", "landing_lattice", "three_layers_odd"]
+
+
+@pytest.mark.parametrize("order", [0, 1, 2])
+@pytest.mark.parametrize("case", COINCIDING)
+def test_coinciding_points_equal_dense(case: str, order: int) -> None:
+    """Seen from a vertical display plane, a launch column's drones on one takeoff layer
+    coincide: groups of identical starts (or goals, for the landing), solved as a grouped
+    transportation problem; exact against dense scipy in any input order."""
+    start, goal = coinciding_case(case, np.random.default_rng(12))
+    if order:
+        rng = np.random.default_rng(order)
+        start, goal = start[rng.permutation(len(start))], goal[rng.permutation(len(goal))]
     res = assign(start, goal, "squared")
     assert is_permutation(res.assignment)
+    assert res.method.startswith("grouped transportation"), res.method
+    assert res.certificate["optimal"], res.certificate
+    landing = case.startswith("landing")
+    assert ("coinciding goals" in res.method) == landing, res.method
+    ref = dense_optimum(start, goal, "squared")
+    assert res.cost == pytest.approx(ref, rel=1e-10, abs=1e-8)
+
+
+@pytest.mark.parametrize("case", ["takeoff_layers", "landing_layers"])
+def test_coinciding_points_by_the_sparse_solver_equal_dense(
+    case: str, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    """The multiscale solver's grouped candidates (used where the grouped transportation
+    problem would not fit) stay exact on the same instances."""
+    from showgen.assign import api
+
+    monkeypatch.setattr(api, "transport_usable", lambda groups, n: False)
+    start, goal = coinciding_case(case, np.random.default_rng(12))
+    res = assign(start, goal, "squared")
     assert res.method.startswith("multiscale") and res.certificate["optimal"], res.method
     assert ("goals to starts" in res.method) == (case == "landing_layers")
     ref = dense_optimum(start, goal, "squared")
     assert res.cost == pytest.approx(ref, rel=1e-10, abs=1e-8)
+
+
+def test_grouped_transportation_equals_dense_with_ties() -> None:
+    """The G x N transportation solver alone: integer lattices (ties everywhere), uneven
+    supplies, a group holding one point; duals feasible for every pair, tight on the answer."""
+    from showgen.assign.multiscale import point_groups
+    from showgen.assign.transport import solve_grouped
+
+    rng = np.random.default_rng(31)
+    sites = np.c_[np.arange(30.0) % 10, np.arange(30.0) // 10 * 3.0]
+    counts = rng.integers(1, 80, 30)
+    p = np.repeat(sites, counts, axis=0)
+    n = len(p)
+    q = np.c_[rng.integers(0, 12, n), rng.integers(-2, 9, n)].astype(float)
+    p = p[rng.permutation(n)]
+    groups = point_groups(p)
+    x, u, v, facts = solve_grouped(groups, q)
+    assert is_permutation(x) and facts["groups"] == 30
+    c = cdist(p, q, "sqeuclidean")
+    assert (u[:, None] + v[None, :] <= c + 1e-9).all()
+    assert np.allclose(u + v[x], c[np.arange(n), x], atol=1e-9)
+    r, k = linear_sum_assignment(c)
+    assert c[np.arange(n), x].sum() == pytest.approx(c[r, k].sum(), rel=1e-12, abs=1e-9)
 
 
 def test_point_groups_collect_coinciding_points_and_give_up_when_too_big() -> None:

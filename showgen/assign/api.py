@@ -34,12 +34,15 @@ from showgen.assign.certificate import certify, check_certificate, pair_costs
 from showgen.assign.dense import solve_dense
 from showgen.assign.multiscale import (
     K_CANDIDATES,
+    PointGroups,
     SparseAssignment,
     graph_row_duals,
     point_groups,
     solve_on_graph,
 )
-from showgen.assign.structure import sort_assignment, squared_frame
+from showgen.assign.structure import SquaredFrame, sort_assignment, squared_frame
+from showgen.assign.transport import solve_grouped
+from showgen.assign.transport import usable as transport_usable
 from showgen.errors import ShowgenError
 
 OBJECTIVES = ("squared", "distance", "bottleneck")
@@ -138,6 +141,11 @@ def _solve_squared(
             # more of them there (the transposed instance has the same optimum, duals swapped)
             start_groups, goal_groups = point_groups(frame.p), point_groups(frame.q)
             swap = len(goal_groups.counts) < len(start_groups.counts)
+            grouped = _solve_transport(
+                start, goal, frame, goal_groups if swap else start_groups, swap
+            )
+            if grouped is not None:
+                return grouped
             if swap:
                 solver = SparseAssignment(frame.q, frame.p, groups=goal_groups)
                 s_pts, g_pts = goal, start
@@ -174,6 +182,47 @@ def _solve_squared(
             return a, u, v, method, cert
         frame = squared_frame(start, goal, reduce=False)
     raise AssertionError("unreachable")
+
+
+def _solve_transport(
+    start: np.ndarray,
+    goal: np.ndarray,
+    frame: SquaredFrame,
+    groups: PointGroups,
+    swap: bool,
+) -> tuple[np.ndarray, np.ndarray, np.ndarray, str, dict] | None:
+    """The grouped side (starts, or goals when ``swap``) as a G x N transportation problem
+    (``transport``), certified over all pairs; None when it does not apply or (rounding)
+    its duals do not certify, so that the caller solves it another way."""
+    n = len(start)
+    if not transport_usable(groups, n):
+        return None
+    other = frame.p if swap else frame.q
+    x, ug, vo, facts = solve_grouped(groups, other)
+    if swap:
+        a = np.argsort(x)
+        u, v = frame.original_duals(vo, ug)
+    else:
+        a = x
+        u, v = frame.original_duals(ug, vo)
+    cert = check_certificate(start, goal, a, u, v, "squared")
+    if not cert["optimal"]:
+        return None
+    fine = facts["levels"][-1]
+    cert = {
+        **cert,
+        "rounds": 1,
+        "groups": facts["groups"],
+        "shortest_path_rounds": int(sum(lv["dijkstras"] for lv in facts["levels"])),
+        "levels": facts["levels"],
+    }
+    method = (
+        f"grouped transportation ({facts['groups']} groups of coinciding "
+        f"{'goals' if swap else 'starts'} x {n}), successive shortest paths in "
+        f"{frame.rank}-D shared coordinates, certified over all pairs (exact), "
+        f"{fine['dijkstras']} shortest-path round(s) at full size"
+    )
+    return a, u, v, method, cert
 
 
 def _solve_distance(
