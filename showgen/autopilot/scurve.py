@@ -541,7 +541,7 @@ class SCurveLegs:
         tab.A, tab.V, tab.P = self.end_accel_mss, self.end_vel_ms, self.end_pos_m
         return tab
 
-    def sample(self, t_s, *, chunk_elems: int = 1 << 20) -> LegSample:
+    def sample(self, t_s, *, chunk_elems: int = 1 << 16) -> LegSample:
         """State at times ``t_s`` (M,) or (M, T) from each leg's start.
 
         ``SCurve::move_from_time_pos_vel_accel`` / ``get_jerk_accel_vel_pos_at_time``: the
@@ -557,7 +557,7 @@ class SCurveLegs:
         if t.shape[0] != m:
             t = np.broadcast_to(t, (m, t.shape[-1]))
         nt = t.shape[1]
-        coeffs = _eval_coeffs(self._table())
+        table = np.stack(_eval_coeffs(self._table()), axis=-1)  # (M, 24, 8)
         out = [np.empty((m, nt)) for _ in range(4)]
         rows = max(1, chunk_elems // max(nt, 1))
         for lo in range(0, m, rows):
@@ -566,12 +566,13 @@ class SCurveLegs:
             tt = t[lo:hi]
             span = float(max(np.max(et, initial=0.0), 0.0)) + 4.0
             off = np.arange(hi - lo, dtype=float)[:, None] * span
-            flat = (et + off).ravel()
             q = np.clip(tt, -1.0, span - 2.0) + off
-            idx = np.searchsorted(flat, q.ravel(), side="right").reshape(q.shape)
-            idx -= (np.arange(hi - lo) * N_SEG)[:, None]
-            c = [np.take_along_axis(x[lo:hi], idx, axis=1) for x in coeffs]
-            j, a, v, p = _javp(tt - c[0], *c[1:], np.sin, np.cos)
+            # rows kept apart by ``span``: one sorted search finds every sample's segment;
+            # count of end times <= t in row r is idx - 23 r, its coefficient row 24 r + k
+            idx = np.searchsorted((et + off).ravel(), q.ravel(), side="right").reshape(q.shape)
+            idx += np.arange(hi - lo)[:, None]
+            c = table[lo:hi].reshape(-1, 8)[idx]
+            j, a, v, p = _javp(tt - c[..., 0], *(c[..., i] for i in range(1, 8)), np.sin, np.cos)
             out[0][lo:hi], out[1][lo:hi], out[2][lo:hi] = np.maximum(p, 0.0), v, a
             out[3][lo:hi] = j
         if squeeze:
@@ -672,6 +673,34 @@ def leg_duration(length_m, speed_ms, accel_mss, jerk_msss, snap_mssss) -> np.nda
     return legs.duration_s.reshape(shape)
 
 
+def _duration_fast(length, vel, accel, jerk, snap) -> np.ndarray:
+    """Rest-to-rest duration from ``calculate_path`` alone (same value as the table's).
+
+    The acceleration S-curve lasts ``T7 = 4*tj + t2 + t4 + t6`` and ends at
+    ``V7 = Jm*(tj + t2)*(2*tj + t2 + t4)``; by its symmetry it covers ``V7*T7/2``, so
+    ``add_segments``' cruise is ``max(0, L/V7 - T7)`` and the leg lasts
+    ``T7 + max(T7, L/V7)``. Used inside the bisection; 0 where the leg is invalid.
+    """
+    L, V, A, J, S = np.broadcast_arrays(
+        *(np.asarray(x, dtype=float) for x in (length, vel, accel, jerk, snap))
+    )
+    ok = (
+        (L * L >= FLT_EPS)
+        & (L > 0.0)
+        & (S >= FLT_EPS)
+        & (J >= FLT_EPS)
+        & (A >= FLT_EPS)
+        & (V >= FLT_EPS)
+    )
+    pt = calculate_path(S, J, 0.0, A, V, 0.5 * L)
+    tj, t2, t4 = (np.where(x >= FLT_EPS, x, 0.0) for x in (pt.tj_s, pt.t2_s, pt.t4_s))
+    t7 = 4.0 * tj + 2.0 * t2 + t4
+    v7 = pt.jerk_msss * (tj + t2) * (2.0 * tj + t2 + t4)
+    with np.errstate(divide="ignore", invalid="ignore"):
+        out = t7 + np.maximum(t7, L / v7)
+    return np.where(ok & (v7 > 0.0), out, 0.0)
+
+
 @dataclass(frozen=True)
 class SpeedSolve:
     """:func:`speed_for_duration` result, each (M,).
@@ -695,7 +724,7 @@ def speed_for_duration(
     snap_mssss,
     *,
     speed_max_ms=20.0,
-    iterations: int = 60,
+    iterations: int = 50,
 ) -> SpeedSolve:
     """Smallest track speed whose rest-to-rest leg lasts at most ``duration_s``.
 
@@ -723,7 +752,7 @@ def speed_for_duration(
     target = np.where(feasible, T, dmin)
     for _ in range(iterations):
         mid = 0.5 * (lo + hi)
-        ok = leg_duration(L, mid, A, J, S) <= target
+        ok = _duration_fast(L, mid, A, J, S) <= target
         hi = np.where(ok, mid, hi)
         lo = np.where(ok, lo, mid)
     speed = np.where(feasible, hi, vmax)
