@@ -11,6 +11,15 @@ so far and the peak of this process and its forked workers together (PSS, sample
 50 ms: shared pages counted once); the last line is one JSON object with n, total_s,
 total_cpu_s, peak_rss_mb, peak_pss_with_workers_mb, per-stage seconds (wall and CPU) and
 memory, and the load average before and after.
+
+    python benchmarks/scale.py 16000 --shuffles 10
+
+also solves every assigned transition (takeoff -> each display -> landing approach) again
+in K seeded input orders (order 0 is the build's own; order k permutes both point sets
+with seed k), each certified over all pairs, and prints per transition the min / median /
+max seconds, max / median, and max against the whole build (issue 17's bounds: max <= 2 x
+median and <= a quarter of the build), with the load average; the JSON gets
+``assign_shuffles``.
 """
 
 from __future__ import annotations
@@ -34,6 +43,7 @@ ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
 
 from showgen import choreograph, mission, parallel, validate  # noqa: E402
+from showgen.assign import assign  # noqa: E402
 from showgen.config import Display, load_show  # noqa: E402
 from showgen.fsio import staged_folder  # noqa: E402
 from showgen.model import DisplayFormation, Formation  # noqa: E402
@@ -229,6 +239,52 @@ def synthetic_show(n: int):
     return show, tuple(forms)
 
 
+def assignment_instances(show, displays, n: int) -> list[tuple[str, np.ndarray, np.ndarray]]:
+    """Each assigned transition's two point sets, as the choreography poses them: the
+    takeoff layers, the displays in order, the approach above the landing slots (layered)."""
+    lifted = choreograph.launch_grid(show.launch, n)
+    lifted[:, 2] = choreograph.layered_heights(show.launch, n)
+    names = ["takeoff", *(d.formation.name for d in displays), "approach"]
+    sets = [lifted, *(np.asarray(d.formation.positions, float) for d in displays), lifted]
+    return [(f"{names[k]}->{names[k + 1]}", sets[k], sets[k + 1]) for k in range(len(sets) - 1)]
+
+
+def assignment_shuffles(show, displays, n: int, k: int) -> dict:
+    """Every assigned transition solved in k input orders: seconds, certificate, cost."""
+    out: dict = {}
+    for name, a, b in assignment_instances(show, displays, n):
+        runs, costs, certified, loads = [], [], [], []
+        for seed in range(k):
+            if seed == 0:
+                ps, pg = np.arange(n), np.arange(n)
+            else:
+                rng = np.random.default_rng(seed)
+                ps, pg = rng.permutation(n), rng.permutation(n)
+            t0 = time.perf_counter()
+            res = assign(a[ps], b[pg], show.choreography.objective)
+            runs.append(round(time.perf_counter() - t0, 3))
+            costs.append(res.cost)
+            certified.append(bool(res.certificate.get("optimal")))
+            loads.append(round(os.getloadavg()[0], 2))
+            print(
+                f"{'':>22}  {name} order {seed}: {runs[-1]:.2f} s, certified {certified[-1]}, "
+                f"load {loads[-1]:.2f}; {res.method.split(',')[0]}",
+                flush=True,
+            )
+        med = float(np.median(runs))
+        out[name] = {
+            "min_s": min(runs),
+            "median_s": round(med, 3),
+            "max_s": max(runs),
+            "runs_s": runs,
+            "load_avg": loads,
+            "all_certified": all(certified),
+            "costs_equal": bool(np.ptp(costs) <= 1e-9 * max(abs(costs[0]), 1.0)),
+            "method": res.method,
+        }
+    return out
+
+
 def main() -> None:
     ap = argparse.ArgumentParser(description="plan a synthetic N-drone show, stage by stage")
     ap.add_argument("n", type=int, nargs="?", default=1000)
@@ -240,6 +296,13 @@ def main() -> None:
         metavar="PICKLE",
         help="load the choreography a --save-choreography run kept, instead of planning it "
         "(to time the later stages alone; the JSON says so)",
+    )
+    ap.add_argument(
+        "--shuffles",
+        type=int,
+        default=0,
+        metavar="K",
+        help="solve each assigned transition again in K seeded input orders (min/median/max)",
     )
     args = ap.parse_args()
     n = args.n
@@ -310,6 +373,19 @@ def main() -> None:
     total_cpu = round(sum(v for k, v in cpu.items() if k != "synthetic formations"), 3)
     assign_s = {tr.name: round(tr.solve_s, 3) for tr in choreo.transitions}
     tree_peak_mb = tree.stop()
+    shuffles = assignment_shuffles(show, displays, n, args.shuffles) if args.shuffles else {}
+    if shuffles:
+        print(
+            f"assignment in {args.shuffles} input orders, against the whole build ({total:.1f} s):"
+        )
+        for name, r in shuffles.items():
+            print(
+                f"{name:>24}: min {r['min_s']:6.2f}  median {r['median_s']:6.2f}  max "
+                f"{r['max_s']:6.2f} s   max/median {r['max_s'] / max(r['median_s'], 1e-9):4.2f} "
+                f"(<= 2)  max/build {r['max_s'] / max(total, 1e-9):5.3f} (<= 0.25)  "
+                f"certified {r['all_certified']}, one cost {r['costs_equal']}, "
+                f"load {min(r['load_avg']):.1f}..{max(r['load_avg']):.1f}"
+            )
     print(
         f"n={n}: total {total:.1f} s, CPU {total_cpu:.1f} s (formations excluded), peak RSS "
         f"{peak_rss_mb():.0f} MB (workers {peak_rss_workers_mb():.0f} MB each at most, "
@@ -340,6 +416,10 @@ def main() -> None:
                 "load_avg": [round(load_before, 2), round(os.getloadavg()[0], 2)],
                 "cores": os.cpu_count(),
                 "assign_s": assign_s,
+                "assign_shuffles": {
+                    name: {k: v for k, v in r.items() if k != "method"}
+                    for name, r in shuffles.items()
+                },
                 "min_separation_m": round(check.min_separation_m, 3),
                 "min_separation_flown_m": round(check_flown.min_separation_m, 3),
             }
