@@ -132,6 +132,10 @@ def test_sample_vectorised_matches_scalar_twin_and_time_clipping():
     assert np.all(s.pos_m[:, t < 0] == 0.0)
     assert s.pos_m[0, -1] == pytest.approx(30.0) and s.pos_m[1, -1] == pytest.approx(math.sqrt(50))
     assert np.all(s.pos_m[2] == 0.0)
+    # chunked evaluation (rows processed a few at a time) gives the same numbers
+    small = legs.sample(np.broadcast_to(t, (3, t.size)), chunk_elems=300)
+    np.testing.assert_array_equal(small.pos_m, s.pos_m)
+    np.testing.assert_array_equal(small.accel_mss, s.accel_mss)
     # (M,) times: one per leg
     one_each = legs.sample(np.array([1.0, 2.0, 3.0]))
     assert one_each.pos_m.shape == (3,)

@@ -557,7 +557,7 @@ class SCurveLegs:
         if t.shape[0] != m:
             t = np.broadcast_to(t, (m, t.shape[-1]))
         nt = t.shape[1]
-        table = np.stack(_eval_coeffs(self._table()), axis=-1)  # (M, 24, 8)
+        table = np.stack(_eval_coeffs(self._table()), axis=0).reshape(8, -1)  # (8, M*24)
         out = [np.empty((m, nt)) for _ in range(4)]
         rows = max(1, chunk_elems // max(nt, 1))
         for lo in range(0, m, rows):
@@ -570,9 +570,9 @@ class SCurveLegs:
             # rows kept apart by ``span``: one sorted search finds every sample's segment;
             # count of end times <= t in row r is idx - 23 r, its coefficient row 24 r + k
             idx = np.searchsorted((et + off).ravel(), q.ravel(), side="right").reshape(q.shape)
-            idx += np.arange(hi - lo)[:, None]
-            c = table[lo:hi].reshape(-1, 8)[idx]
-            j, a, v, p = _javp(tt - c[..., 0], *(c[..., i] for i in range(1, 8)), np.sin, np.cos)
+            idx += np.arange(hi - lo)[:, None] + lo * (N_SEG + 1)
+            c = table[:, idx]  # (8, rows, T), each coefficient contiguous
+            j, a, v, p = _javp(tt - c[0], *c[1:], np.sin, np.cos)
             out[0][lo:hi], out[1][lo:hi], out[2][lo:hi] = np.maximum(p, 0.0), v, a
             out[3][lo:hi] = j
         if squeeze:
