@@ -157,12 +157,13 @@ def _add(acc: list[float], u, k: float) -> None:
 class _Leg:
     """An :class:`SCurve` with Python-float geometry for the stepper's inner loop."""
 
-    __slots__ = ("c", "u", "track")
+    __slots__ = ("c", "u", "track", "half_sq")
 
     def __init__(self, c: SCurve):
         self.c = c
         self.u = tuple(float(x) for x in c.unit)
         self.track = tuple(float(x) for x in c.track)
+        self.half_sq = 0.25 * sum(x * x for x in self.track)
 
     def copy(self) -> _Leg:
         return _Leg(self.c.copy())
@@ -225,9 +226,7 @@ def _advance(
     remaining = c.time_remaining()
     n_idle = abs(n.time) < FLT_EPS
     if version == "4.5":
-        window = c.time >= c.time_turn_out() - n.time_turn_in() and c.position_sq >= 0.25 * (
-            c.track @ c.track
-        )
+        window = c.time >= c.time_turn_out() - n.time_turn_in() and c.position_sq >= this.half_sq
     else:
         window = c.time >= c.time_turn_out() and remaining <= n.time_accel_end()
     if fast and n_idle and window:
@@ -358,6 +357,7 @@ def fly_legs(
             _, sx, su, sd = changes[ci]
             this.c.set_speed_max(sx, su, sd)
             nxt.c.set_speed_max(sx, su, sd)
+            this, nxt = _Leg(this.c), _Leg(nxt.c)  # an invalid re-plan leaves an empty path
             ci += 1
         pos = list(origin)
         vel = [0.0, 0.0, 0.0]
