@@ -332,3 +332,25 @@ def test_set_speed_max_speed_change_needs_twelve_jerk_times_of_cruise():
     leg2.time = t7 + (p15 - p7 - 50.0) / 5.0
     leg2.set_speed_max(2.0, 2.5, 1.5)
     assert float(leg2.tab.V[sc.SEG_SPEED_CHANGE_END]) == pytest.approx(5.0, abs=1e-9)
+
+
+def test_set_speed_max_speed_change_below_full_jerk_uses_fixed_tj():
+    """WPNAV_JERK 20 (tj = 0.3 s), 100 m at 10 m/s: 14.387298 s, S-curve to 4.387298 s /
+    21.936492 m. At t = 6 slow to 5: position 21.936492 + 10*1.612702 = 38.063508, cruise
+    left 78.063508 - 38.063508 = 40 m; 12*0.3 = 3.6 < 40/10 so the change is planned with
+    calculate_path(V0 = 5, Vm = 10, 20 m): At = min(2.5, 5/0.6, ...) = 2.5 < Jm*tj = 6 and
+    V0 > 0, so Am = 2.5, Jm = 2.5/0.3 = 8.333 at the fixed tj (solution 2),
+    t4 = (5 - 0.75 - 2.5^2/8.333)/2.5 = 1.4 s: the change lasts 4*0.3 + 1.4 = 2.6 s over
+    7.5*2.6 = 19.5 m. Braking from 5 (solution 2 from rest, tj = sqrt(2.5*pi/209.44) =
+    0.193649): 2*0.193649 + 5/2.5 = 2.387298 s over 5.968246 m. Cruise at 5:
+    (100 - 38.063508 - 19.5 - 5.968246)/5 = 7.293649 s. End 6 + 2.6 + 7.293649 + 2.387298 =
+    18.280947 s."""
+    snap = 0.5 * 20 * math.pi / 0.3
+    leg = _leg(speed=10.0, jerk=20.0, snap=snap)
+    assert leg.time_end() == pytest.approx(14.387298, abs=1e-6)
+    leg.time = 6.0
+    leg.set_speed_max(5.0, 2.5, 1.5)
+    assert float(leg.tab.jref[sc.SEG_ACCEL_END + 1]) == pytest.approx(-2.5 / 0.3, abs=1e-9)
+    assert float(leg.tab.T[sc.SEG_SPEED_CHANGE_END]) == pytest.approx(8.6, abs=1e-9)
+    assert float(leg.tab.P[sc.SEG_SPEED_CHANGE_END]) == pytest.approx(38.063508 + 19.5, abs=1e-5)
+    assert leg.time_end() == pytest.approx(18.280947, abs=2e-6)
