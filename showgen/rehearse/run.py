@@ -45,6 +45,7 @@ DATAGRAMS_PER_WALL_S = 3000.0
 OTHER_DATAGRAMS_PER_DRONE_S = 1.4
 MAX_DEFAULT_SPEED = 20.0
 MAX_POSITION_HZ = 50.0  # the fake vehicle's fastest stream (SET_MESSAGE_INTERVAL >= 20 ms)
+MAX_START_WAIT_S = 120.0  # the longest wall wait before liftoff the start window may ask
 
 
 @dataclass(frozen=True)
@@ -412,7 +413,9 @@ async def _fly(
         timings["prepare_s"] = time.monotonic() - t1
         # arming and starting take about what preparing took (a few commands a drone, all
         # in flight at once): the clock jumps that far ahead of liftoff, with margin
-        go_wall_s = 3.0 + 3.0 * timings["prepare_s"] + (5.0 if opts.loss > 0 else 0.0)
+        go_wall_s = min(
+            MAX_START_WAIT_S, 3.0 + 3.0 * timings["prepare_s"] + (5.0 if opts.loss > 0 else 0.0)
+        )
         jump_to = -max(5.0, go_wall_s * speed)
         log["start_window_s"] = {"wall": round(go_wall_s, 2), "show": round(jump_to, 2)}
         await asyncio.sleep(0.5)
@@ -464,7 +467,10 @@ async def _fly(
         t2 = time.monotonic()
         cpu_ground, cpu_fleet = time.process_time(), fleet_proc.cpu_s()
         datagrams = ground.datagrams_in()
-        wall_budget = (t_end + grace + 60.0) / speed + 30.0
+        wall_budget = flight_wall_budget_s(
+            ground.show_time_s(start_epoch, speed), t_end, grace, speed
+        )
+        log["flight_wall_budget_s"] = round(wall_budget, 1)
         while True:
             await asyncio.sleep(0.1)
             now_wall = loop.time()
@@ -499,6 +505,17 @@ async def _fly(
         raise
     ground.close()
     return ground
+
+
+def flight_wall_budget_s(
+    show_now_s: float | None, t_end_s: float, grace_s: float, speed: float
+) -> float:
+    """Wall seconds the flight may take from now: the wait before liftoff (the clock is
+    ``show_now_s``, negative, when the drones are started), the show, its landing grace,
+    at ``speed``; and 30 s of wall time for the last heartbeats. Without a clock reading
+    the wait is taken as the longest the start window allows (MAX_START_WAIT_S)."""
+    wait = MAX_START_WAIT_S * speed if show_now_s is None else max(0.0, -show_now_s)
+    return (wait + t_end_s + grace_s) / speed + 30.0
 
 
 def _tracks(ground: Ground, manifest: Any, plan: Plan, t_min: float) -> list[FlownTrack]:
