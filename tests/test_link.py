@@ -346,7 +346,12 @@ def test_keyed_ground_drops_badly_signed_packets() -> None:
         return codec.encode(item_to_message(item, 255, 190))
 
     assert ground.decode_packet(packet(Codec(key, src_system=1))) is not None
-    assert ground.decode_packet(packet(Codec(src_system=2))) is not None  # unsigned: accepted
+    # with a key every packet must be signed: an unsigned one is refused ...
+    assert ground.decode_packet(packet(Codec(src_system=2))) is None
+    # ... unless --allow-unsigned loosens it; a forged signature is refused either way
+    loose = Codec(key, allow_unsigned=True)
+    assert loose.decode_packet(packet(Codec(src_system=2))) is not None
+    assert loose.decode_packet(packet(Codec(bytes(32), src_system=3))) is None
     assert ground.decode_packet(packet(Codec(bytes(32), src_system=3))) is None  # forged
     bad = bytearray(packet(Codec(src_system=4)))
     bad[12] ^= 0xFF  # payload corrupted: CRC fails

@@ -24,11 +24,20 @@ from sitl import FaultKind, Fleet
 
 
 def holds(vehicle: Any, items: tuple[MissionItem, ...], mission_type: int = 0) -> bool:
-    """Whether the fake vehicle stores exactly ``items`` (its own record, not our read-back)."""
+    """Whether the fake vehicle stores ``items`` as ArduPilot would (its own record, not our
+    read-back): sitl's storage held against showgen's canonical rules, two implementations
+    written apart. Seq 0 (home) is the vehicle's own and not compared."""
+    from dataclasses import replace
+
+    from showgen.mission.canonical import canonical_item
+
     stored = vehicle.mission(mission_type)
     if len(stored) != len(items):
         return False
-    for want, got in zip(items, stored, strict=True):
+    for sent, got in zip(items, stored, strict=True):
+        if mission_type == 0 and sent.seq == 0:
+            continue
+        want = canonical_item(replace(sent, mission_type=mission_type), "ardupilot").item
         for name in ITEM_FIELDS:
             a, b = getattr(want, name), getattr(got, name)
             if isinstance(a, float):

@@ -97,8 +97,11 @@ def prepare_upload(
     fleet_path: str | Path | None,
     only: str | None = None,
     fence: bool = False,
+    params_mode: str = "skip",
 ) -> UploadPlan:
-    """Check the mission set and the fleet; ShowgenError names the first problem."""
+    """Check the mission set and the fleet; ShowgenError names the first problem.
+
+    ``params_mode`` "set" / "check" needs the manifest's parameter sheet (params.parm)."""
     from ..mission import read_fence, read_manifest, read_waypoints, verify_files
 
     folder = Path(missions)
@@ -137,6 +140,19 @@ def prepare_upload(
             )
         fence_items = read_fence(folder, manifest)
     home_tol = home_tolerance_m(manifest) if manifest.dialect == "ardupilot" else None
+    params: tuple[tuple[str, float], ...] = ()
+    if params_mode not in PARAMS_MODES:
+        raise ShowgenError(f"--params {params_mode!r}: use one of {', '.join(PARAMS_MODES)}")
+    if params_mode != "skip":
+        from ..mission.paramsheet import read_param_sheet
+
+        entry = getattr(manifest, "params", None)
+        if entry is None:
+            raise ShowgenError(
+                f"{folder}: the mission set has no parameter sheet (params.parm; built by an "
+                "older showgen): rebuild it, or upload with --params skip"
+            )
+        params = tuple(sorted(read_param_sheet(folder / entry.file).items()))
     jobs = []
     for d in entries:
         path = folder / d.files["waypoints"]
@@ -145,7 +161,19 @@ def prepare_upload(
             raise ShowgenError(
                 f"{path}: {len(items)} items, the manifest says {d.items}; rebuild the mission set"
             )
-        jobs.append(DroneJob(d.id, d.network, d.sysid, items, fence_items, home_tol))
+        jobs.append(
+            DroneJob(
+                d.id,
+                d.network,
+                d.sysid,
+                items,
+                fence_items,
+                home_tol,
+                dialect=manifest.dialect,
+                params=params,
+                params_mode=params_mode,
+            )
+        )
     return UploadPlan(
         folder, manifest.show, tuple(jobs), fleet, None if fence_items is None else len(fence_items)
     )
@@ -175,14 +203,67 @@ def _dry_run_text(plan: UploadPlan, signed: bool) -> str:
     return "\n".join(lines)
 
 
+PARAMS_MODES = ("set", "check", "skip")
+
+
+def add_upload_options(parser: argparse.ArgumentParser) -> None:
+    """The options of ``showgen upload`` that showgen.cli's parser does not define yet
+    (--params, --allow-unsigned); call it on the upload sub-parser."""
+    parser.add_argument(
+        "--params",
+        choices=PARAMS_MODES,
+        default="set",
+        help="the parameter sheet (params.parm): set and verify it on every drone (default), "
+        "only check it, or skip it",
+    )
+    parser.add_argument(
+        "--allow-unsigned",
+        action="store_true",
+        help="with --signing-key: accept unsigned packets from vehicles (not recommended)",
+    )
+
+
+def _finite(name: str, value: float, minimum: float = 0.0) -> float:
+    import math
+
+    if not isinstance(value, (int, float)) or not math.isfinite(value) or value <= minimum:
+        raise ShowgenError(f"{name} {value} must be a finite number more than {minimum:g}")
+    return float(value)
+
+
 def run_upload_cli(args: argparse.Namespace) -> int:
     """``showgen upload``: 0 if every drone is verified, 1 otherwise (ShowgenError: bad input)."""
-    if args.heartbeat_timeout <= 0:
-        raise ShowgenError(f"--heartbeat-timeout {args.heartbeat_timeout} must be more than 0 s")
+    _finite("--heartbeat-timeout", args.heartbeat_timeout)
+    if args.heartbeat_timeout > 3600:
+        raise ShowgenError(f"--heartbeat-timeout {args.heartbeat_timeout} s is over an hour")
     if args.concurrency < 1:
         raise ShowgenError(f"--concurrency {args.concurrency} must be at least 1")
-    plan = prepare_upload(args.missions, args.fleet, args.only, args.fence)
+    # ``--params`` comes from add_upload_options; a parser without it sets the sheet when
+    # the mission set has one and says so when it has none
+    params_mode = getattr(args, "params", None)
+    if params_mode is None:
+        from ..mission import read_manifest as _rm
+
+        folder = Path(args.missions)
+        has_sheet = folder.is_dir() and getattr(_rm(folder), "params", None) is not None
+        params_mode = "set" if has_sheet else "skip"
+        if not has_sheet:
+            print(
+                "showgen upload: the mission set has no parameter sheet (params.parm); "
+                "the drones' parameters are not set",
+                file=sys.stderr,
+            )
+    allow_unsigned = bool(getattr(args, "allow_unsigned", False))
+    plan = prepare_upload(args.missions, args.fleet, args.only, args.fence, params_mode)
     key = read_signing_key(args.signing_key) if args.signing_key else None
+    if allow_unsigned and key is None:
+        raise ShowgenError("--allow-unsigned needs --signing-key (it loosens signing)")
+    if allow_unsigned:
+        print(
+            "showgen upload: --allow-unsigned: unsigned packets from vehicles are accepted; "
+            "an unsigned impostor with the fleet's sysids could answer",
+            file=sys.stderr,
+        )
     if args.dry_run:
         print(_dry_run_text(plan, key is not None))
         return EXIT_OK
@@ -206,19 +287,21 @@ def run_upload_cli(args: argparse.Namespace) -> int:
                 heartbeat_timeout_s=args.heartbeat_timeout,
                 on_result=on_result,
                 timings=timings,
+                allow_unsigned=allow_unsigned,
             )
         )
     except KeyboardInterrupt:
+        # one line, and no second one from showgen.cli: the exit code says interrupted
         progress.close()
         done = sorted(d for d, r in finished.items() if r.verified)
         rest = [j.drone_id for j in plan.jobs if j.drone_id not in done]
         print(
             f"showgen upload: interrupted after {len(done)} of {len(plan.jobs)} drones were "
             "verified; the others may hold a partial mission (ArduPilot replaces items as they "
-            f"arrive). Run again (--only {_id_ranges(rest)}) to upload and verify them.",
+            f"arrive). Run again (--only {_id_ranges(rest) or 'none'}) to upload and verify them.",
             file=sys.stderr,
         )
-        raise
+        return 130
     finally:
         progress.close()
     print(format_table(results))

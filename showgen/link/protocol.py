@@ -45,6 +45,7 @@ _MISSION_MESSAGES = frozenset(
         "MISSION_COUNT",
         "MISSION_ITEM_INT",
         "MISSION_ITEM",
+        "PARAM_VALUE",
     }
 )
 # Upload NACKs after which starting again from MISSION_COUNT can succeed (only if the attempt
@@ -63,6 +64,7 @@ _DECODED_IDS = frozenset(
         mavlink.MAVLINK_MSG_ID_MISSION_ACK,
         mavlink.MAVLINK_MSG_ID_MISSION_REQUEST_INT,
         mavlink.MAVLINK_MSG_ID_MISSION_ITEM_INT,
+        mavlink.MAVLINK_MSG_ID_PARAM_VALUE,
     }
 )
 # An upload's item -> next request time is a round trip only if it is shorter than the
@@ -181,6 +183,17 @@ class Inbox:
                 self._waiter = None
 
 
+def _param_id(raw: str | bytes) -> str:
+    if isinstance(raw, bytes):
+        raw = raw.decode("ascii", "replace")
+    return raw.split("\x00", 1)[0]
+
+
+def _addr(a: tuple[Any, ...]) -> str:
+    host, port = a[0], a[1]
+    return f"[{host}]:{port}" if ":" in str(host) else f"{host}:{port}"
+
+
 def _expire(fut: asyncio.Future[Any]) -> None:
     if not fut.done():
         fut.set_result(None)
@@ -203,6 +216,12 @@ class Vehicle:
         self.rx_packets = 0
         self.rx_lost = 0  # packets missing from the vehicle's sequence numbers
         self.bad_signatures = 0  # signed packets our key does not verify (or corrupted)
+        self.unsigned = 0  # unsigned packets refused (a signing key was given)
+        self.unsigned_accepted = 0  # unsigned packets taken (--allow-unsigned)
+        self.signed_seen = 0  # packets that carried a signature (a signing fleet)
+        self.other_addresses: set[tuple[Any, ...]] = set()  # the same sysid from elsewhere
+        self.armed_at: float | None = None  # loop time of the first armed heartbeat seen
+        self.heartbeat_at = -1e9  # loop time of the last autopilot heartbeat
 
     def link_loss(self) -> float:
         """The fraction of this vehicle's packets that did not reach us (0 until we have a
@@ -227,6 +246,38 @@ class Vehicle:
             if gap < 128:  # a bigger jump is a reboot or a reordering, not loss
                 self.rx_lost += gap
 
+    def conflict(self) -> str | None:
+        """Why this drone cannot be trusted now: its sysid heard from two addresses."""
+        if self.other_addresses and self.address is not None:
+            others = ", ".join(sorted(_addr(a) for a in self.other_addresses))
+            return (
+                f"sysid {self.sysid} is heard from two sources on network {self.link.network}: "
+                f"{_addr(self.address)} (first) and {others}; two vehicles share a system id"
+            )
+        return None
+
+    def check_live(self) -> None:
+        """Raise TransferFailed if the vehicle armed or a second source of its sysid
+        appeared: nothing more is sent to it."""
+        if self.link.refuse_armed and self.armed_at is not None:
+            raise TransferFailed(
+                "armed", "transfer", "the vehicle armed during the transfer: nothing more sent"
+            )
+        problem = self.conflict()
+        if problem is not None:
+            raise TransferFailed("duplicate_sysid", "transfer", problem)
+
+    async def fresh_heartbeat(self, timeout_s: float) -> Any | None:
+        """The first autopilot heartbeat that arrives from now on (None after timeout_s)."""
+        loop = asyncio.get_running_loop()
+        since = loop.time()
+        deadline = since + timeout_s
+        while loop.time() < deadline:
+            if self.heartbeat_at > since:
+                return self.heartbeat
+            await asyncio.sleep(0.05)
+        return None
+
     @property
     def armed(self) -> bool:
         hb = self.heartbeat
@@ -244,6 +295,9 @@ class Vehicle:
             if self.compid is None or msg.get_srcComponent() == self.compid:
                 self.compid = msg.get_srcComponent()
                 self.heartbeat = msg
+                self.heartbeat_at = asyncio.get_running_loop().time()
+                if self.armed and self.armed_at is None:
+                    self.armed_at = self.heartbeat_at
                 self.heard.set()
             return
         if mtype not in _MISSION_MESSAGES or self.inbox is None:
@@ -277,6 +331,46 @@ class Vehicle:
     def end(self) -> None:
         self.inbox = None
         self.link.active.discard(self)
+
+    # ---- parameters (GCS_Param.cpp on the vehicle) ----------------------------------------
+
+    async def param(self, name: str, value: float | None, policy: RetryPolicy) -> float:
+        """PARAM_SET ``name`` to ``value`` (None: PARAM_REQUEST_READ it) and return the value
+        the vehicle reports in PARAM_VALUE. ArduPilot ignores an unknown name (no answer):
+        TransferFailed after the retries, naming the parameter."""
+        assert self.inbox is not None
+        loop = asyncio.get_running_loop()
+        ts, tc = self._target()
+        pid = name.encode("ascii")
+        if value is None:
+            msg = mavlink.MAVLink_param_request_read_message(ts, tc, pid, -1)
+        else:
+            msg = mavlink.MAVLink_param_set_message(
+                ts, tc, pid, float(value), mavlink.MAV_PARAM_TYPE_REAL32
+            )
+        step = f"parameter {name}"
+        for attempt in range(self.retries(policy) + 1):
+            self.check_live()
+            if attempt:
+                self.stats.retries += 1
+                self.stats.count_retry("PARAM_SET" if value is not None else "PARAM_REQUEST_READ")
+            self.send(msg)
+            until = loop.time() + self.link.timeout(policy.timeout_s)
+            while (left := until - loop.time()) > 0:
+                got = await self.inbox.get(left)
+                if got is None:
+                    break
+                if got.get_type() != "PARAM_VALUE":
+                    continue
+                if _param_id(got.param_id) == name:
+                    return float(got.param_value)
+        verb = "set" if value is not None else "read"
+        raise TransferFailed(
+            "param",
+            step,
+            f"parameter {name}: no PARAM_VALUE after {verb} (sent {attempt + 1} times; "
+            "the vehicle may not have this parameter)",
+        )
 
     # ---- upload --------------------------------------------------------------------------
 
@@ -338,6 +432,7 @@ class Vehicle:
                 self.send(item_to_message(items[last_sent], ts, tc))
 
         while True:
+            self.check_live()
             now = loop.time()
             if now >= stall_at:
                 if last_sent is None:
@@ -569,6 +664,7 @@ class Vehicle:
             attempt = 0
             strikes = [0]
             while not got and attempt <= self.retries(policy):
+                self.check_live()
                 if attempt:
                     self.stats.retries += 1
                     self.stats.count_retry("read-back item")
@@ -644,6 +740,8 @@ class NetworkLink:
         self._floor_s = 0.0  # raised by needless re-sends, decays with fast round trips
         self.spurious = 0
         self._heartbeat_task: asyncio.Task[None] | None = None
+        self.refuse_armed = True  # an armed vehicle is never written to (--force-armed: False)
+        self.unsigned_sources: set[tuple[Any, ...]] = set()  # refused, never answered
 
     # ---- round trips -----------------------------------------------------------------------
 
@@ -752,19 +850,42 @@ class NetworkLink:
                 self._decode(bytes(view[i:]), addr)  # not framed as expected: let pymavlink try
                 return
             v = self.vehicles.get(sysid)
+            signed = magic == 0xFD and bool(data[i + 2] & 0x01)
             if v is None:
                 self.stray += 1
+            elif v.address is not None and addr != v.address and self.remote is None:
+                # the address is pinned at the first valid heartbeat: another source of this
+                # sysid is noted (the drone then fails) and never answered
+                if msgid == mavlink.MAVLINK_MSG_ID_HEARTBEAT:
+                    msg = self.codec.decode_packet(data[i : i + size])
+                    if msg is not None and msg.autopilot != mavlink.MAV_AUTOPILOT_INVALID:
+                        v.other_addresses.add(addr)
+                    elif msg is None and self.codec.signed and not signed:
+                        self.unsigned_sources.add(addr)
             elif msgid in self.decoded_ids:
+                if signed:
+                    v.signed_seen += 1
                 msg = self.codec.decode_packet(data[i : i + size])
                 if msg is not None:
-                    v.address = addr
-                    v.on_message(msg, msg.get_type())
-                elif magic == 0xFD and data[i + 2] & 0x01:
+                    if self.codec.signed and not signed:
+                        v.unsigned_accepted += 1
+                    if v.address is None:
+                        if msgid == mavlink.MAVLINK_MSG_ID_HEARTBEAT:
+                            v.address = addr  # pinned here
+                            v.on_message(msg, msg.get_type())
+                    else:
+                        v.on_message(msg, msg.get_type())
+                elif signed:
                     v.bad_signatures += 1  # forged, signed with another key, or corrupted
+                elif self.codec.signed:
+                    v.unsigned += 1  # refused: --signing-key requires signed packets
+                    self.unsigned_sources.add(addr)
             else:
                 self.skipped += 1
-                v.address = addr
-                v.count_sequence(compid, seq)
+                if signed:
+                    v.signed_seen += 1
+                if v.address == addr:
+                    v.count_sequence(compid, seq)
             i += size
 
     def _decode(self, packet: bytes, addr: tuple[Any, ...]) -> None:
@@ -773,8 +894,10 @@ class NetworkLink:
             if v is None:
                 self.stray += 1
                 continue
-            v.address = addr
-            v.on_message(msg, msg.get_type())
+            if v.address is None and msg.get_type() == "HEARTBEAT":
+                v.address = addr
+            if v.address == addr:
+                v.on_message(msg, msg.get_type())
 
     def send(self, vehicle: Vehicle, msg: Any) -> None:
         addr = self.remote if self.remote is not None else vehicle.address

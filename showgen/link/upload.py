@@ -36,6 +36,9 @@ class DroneJob:
     # what was uploaded: that item's position is then checked to within this many metres
     # of the file's launch slot (None: exact, like every other field).
     home_tolerance_m: float | None = None
+    dialect: str = "ardupilot"  # whose storage rules the read-back is compared in
+    params: tuple[tuple[str, float], ...] = ()  # the parameter sheet, sorted by name
+    params_mode: str = "skip"  # "set" | "check" | "skip"
 
 
 @dataclass
@@ -99,14 +102,20 @@ def compare_items(
     mission_type: int,
     home_tolerance_m: float | None = None,
     notes: list[str] | None = None,
+    dialect: str | None = None,
 ) -> str | None:
-    """None if the vehicle holds exactly ``expected``; else the first difference in words.
+    """None if the vehicle holds ``expected``; else the first difference in words.
 
-    Every field is compared float32-exact (NaN equal to NaN), ``current`` excepted. With
-    ``home_tolerance_m``, item 0 of a mission (ArduPilot's home) may differ in x, y, z by up to
-    that distance (horizontal; 10 m vertical) — the vehicle reports its own home there; how far
-    it is from the launch slot goes to ``notes``, and farther is a failure (wrong slot?).
+    With ``dialect`` ("ardupilot" or "px4") each item is compared in that autopilot's
+    canonical terms (``showgen.mission.canonical``): the fields it stores, at its precision,
+    in the frame it returns; a field it drops is not compared. Without, every field is
+    compared float32-exact (NaN equal to NaN), ``current`` excepted. With
+    ``home_tolerance_m``, item 0 of a mission (ArduPilot's home) may differ in x, y, z by up
+    to that distance (horizontal; 10 m vertical) — the vehicle reports its own home there;
+    how far it is from the launch slot goes to ``notes``, and farther is a failure.
     """
+    from ..mission.canonical import NotStorable, canonical_item, compare_stored
+
     kind = MISSION_TYPE_NAMES.get(mission_type, str(mission_type))
     if len(actual) != len(expected):
         return f"{kind} read-back holds {len(actual)} items, the file {len(expected)}"
@@ -114,9 +123,18 @@ def compare_items(
         # What we send carries mission_type on the wire; the file's items may leave it 0.
         want = _as_type(want, mission_type)
         if home_tolerance_m is not None and want.seq == 0 and mission_type == MISSION_TYPE_MISSION:
-            problem = _home_difference(want, got, home_tolerance_m, notes)
+            problem = _home_difference(want, got, home_tolerance_m, notes, dialect is not None)
             if problem is not None:
                 return f"{kind} read-back differs at item 0 (home): {problem}"
+            continue
+        if dialect is not None:
+            try:
+                stored = canonical_item(want, dialect)
+            except NotStorable as exc:
+                return f"{kind} item {want.seq} cannot be stored by {dialect}: {exc}"
+            d = compare_stored(want, got, stored)
+            if d is not None:
+                return f"{kind} read-back differs at {d.describe()}"
             continue
         diff = first_difference(want, got)
         if diff is not None:
@@ -129,18 +147,28 @@ _HOME_VERTICAL_TOLERANCE_M = 10.0  # GPS altitude at arming is coarser than its 
 
 
 def _home_difference(
-    want: MissionItem, got: MissionItem, tolerance_m: float, notes: list[str] | None
+    want: MissionItem,
+    got: MissionItem,
+    tolerance_m: float,
+    notes: list[str] | None,
+    canonical: bool = False,
 ) -> str | None:
     from dataclasses import replace
 
     import pymap3d
 
-    diff = first_difference(replace(want, x=got.x, y=got.y, z=got.z), got)
-    if diff is not None:
-        name, a, b = diff
-        return f"field {name}: file {a!r}, vehicle {b!r}"
-    if first_difference(want, got) is None:
-        return None
+    if canonical:
+        # AP_Mission::read_cmd_from_storage(0): a NAV_WAYPOINT at the vehicle's home; none
+        # of the uploaded item 0 comes back, so only its position is checked
+        if int(got.command) != 16:
+            return f"field command: file {int(want.command)}, vehicle {int(got.command)}"
+    else:
+        diff = first_difference(replace(want, x=got.x, y=got.y, z=got.z), got)
+        if diff is not None:
+            name, a, b = diff
+            return f"field {name}: file {a!r}, vehicle {b!r}"
+        if first_difference(want, got) is None:
+            return None
     e, n, u = pymap3d.geodetic2enu(
         got.x / 1e7, got.y / 1e7, got.z, want.x / 1e7, want.y / 1e7, want.z
     )
@@ -193,6 +221,16 @@ async def _run_drone(
                 f" ({vehicle.bad_signatures} of its packets are signed with another key than "
                 "--signing-key, or corrupted)"
             )
+        if vehicle.unsigned:
+            res.reason += (
+                f" ({vehicle.unsigned} unsigned packets with its sysid were refused: "
+                "--signing-key requires every packet signed; --allow-unsigned loosens that)"
+            )
+        res.reason += _signing_hint(vehicle) if not vehicle.unsigned else ""
+        return res
+    problem = vehicle.conflict()
+    if problem is not None:
+        res.failure, res.reason = "duplicate_sysid", problem
         return res
     if vehicle.armed and not force_armed:
         res.failure = "armed"
@@ -202,16 +240,30 @@ async def _run_drone(
         t0 = loop.time()
         vehicle.begin()
         try:
+            # the armed state from a heartbeat sent after this moment, right before the first
+            # write (the parameters, then MISSION_COUNT), and again before the read-back
+            await _fresh_check(vehicle, job, force_armed, "before writing to it")
+            if job.params and job.params_mode != "skip":
+                await _parameters(vehicle, job, policy, res)
             transfers = [(MISSION_TYPE_MISSION, job.items)]
             if job.fence is not None:
                 transfers.append((MISSION_TYPE_FENCE, job.fence))
             for mission_type, items in transfers:
+                if mission_type != MISSION_TYPE_MISSION:
+                    await _fresh_check(vehicle, job, force_armed, "before MISSION_COUNT")
                 vehicle.stats.acked = True
                 await vehicle.upload(items, mission_type, policy)
                 acked = vehicle.stats.acked
+                await _fresh_check(vehicle, job, force_armed, "before the read-back")
                 held = await vehicle.download(mission_type, policy)
+                vehicle.check_live()
                 diff = compare_items(
-                    items, held, mission_type, job.home_tolerance_m, vehicle.stats.notes
+                    items,
+                    held,
+                    mission_type,
+                    job.home_tolerance_m,
+                    vehicle.stats.notes,
+                    dialect=job.dialect,
                 )
                 if diff is not None:
                     res.failure = "readback_differs"
@@ -226,7 +278,7 @@ async def _run_drone(
             res.failure = exc.kind
             res.reason = str(exc)
             if exc.kind == "timeout":
-                res.reason = f"timed out: {exc}"
+                res.reason = f"timed out: {exc}" + _signing_hint(vehicle)
         finally:
             vehicle.end()
             res.time_s = loop.time() - t0
@@ -237,6 +289,54 @@ async def _run_drone(
             res.notes = list(st.notes)
             res.retries_by_step = dict(st.retries_by_step)
     return res
+
+
+def _signing_hint(vehicle: Vehicle) -> str:
+    """Why a vehicle may not answer: it signs and we do not, or it does not and we require."""
+    if not vehicle.link.codec.signed and vehicle.signed_seen:
+        return (
+            " (the vehicle signs its packets (MAVLink 2 signing) and ignores unsigned ones: "
+            "give --signing-key)"
+        )
+    if vehicle.link.codec.signed and vehicle.unsigned:
+        return (
+            f" ({vehicle.unsigned} unsigned packets from it were refused: --signing-key "
+            "requires signed packets)"
+        )
+    return ""
+
+
+async def _fresh_check(vehicle: Vehicle, job: DroneJob, force_armed: bool, when: str) -> None:
+    hb = await vehicle.fresh_heartbeat(3.0)
+    if hb is None:
+        raise TransferFailed(
+            "no_heartbeat", when, f"no fresh HEARTBEAT {when} (3 s): the vehicle went silent"
+        )
+    vehicle.check_live()
+    if vehicle.armed and not force_armed:
+        raise TransferFailed(
+            "armed", when, f"the vehicle is armed ({when}): nothing more sent to it"
+        )
+
+
+async def _parameters(
+    vehicle: Vehicle, job: DroneJob, policy: RetryPolicy, res: DroneResult
+) -> None:
+    """Set (or check) every parameter of the sheet; verified by the PARAM_VALUE answer."""
+    import numpy as np
+
+    for name, value in job.params:
+        got = await vehicle.param(name, value if job.params_mode == "set" else None, policy)
+        if np.float32(got) != np.float32(value):
+            verb = "set to" if job.params_mode == "set" else "expected"
+            raise TransferFailed(
+                "param",
+                f"parameter {name}",
+                f"parameter {name}: {verb} {value!r}, the vehicle holds {got!r}",
+            )
+    vehicle.stats.notes.append(
+        f"{len(job.params)} parameters {'set' if job.params_mode == 'set' else 'checked'}"
+    )
 
 
 async def upload_jobs_async(
@@ -250,6 +350,7 @@ async def upload_jobs_async(
     policy: RetryPolicy | None = None,
     on_result: Callable[[DroneResult], None] | None = None,
     timings: UploadTimings | None = None,
+    allow_unsigned: bool = False,
 ) -> list[DroneResult]:
     """Upload and verify every job; results in job order. Needs a running event loop."""
     if concurrency < 1:
@@ -267,7 +368,10 @@ async def upload_jobs_async(
             if net is None:
                 raise ShowgenError(f"fleet {fleet.path} has no network {index}")
             sysids = tuple(sorted({j.sysid for j in net_jobs}))
-            link = NetworkLink(index, net.connection, Codec(signing_key), sysids)
+            link = NetworkLink(
+                index, net.connection, Codec(signing_key, allow_unsigned=allow_unsigned), sysids
+            )
+            link.refuse_armed = not force_armed
             await link.open()
             links[index] = link
         gates = {i: asyncio.Semaphore(concurrency) for i in links}

@@ -84,6 +84,7 @@ class Codec:
         src_system: int = GCS_SYSID,
         src_component: int = GCS_COMPID,
         link_id: int = 0,
+        allow_unsigned: bool = False,
     ) -> None:
         self._sink = _Sink()
         self.mav = mavlink.MAVLink(self._sink, srcSystem=src_system, srcComponent=src_component)
@@ -98,10 +99,15 @@ class Codec:
             s.link_id = link_id
             s.sign_outgoing = True
             s.timestamp = int((time.time() - _SIGNING_EPOCH_UNIX_S) * 100_000)
-            # Vehicles answer signed or not; what we send is what a vehicle checks, and our
-            # verdict rests on the read-back, so an unsigned reply is accepted. A *badly*
-            # signed one is not (pymavlink asks this callback for both: we tell them apart).
-            s.allow_unsigned_callback = lambda _mav, _msgid: not self._packet_signed
+            # With a key every packet taken from a vehicle must carry a good signature: an
+            # unsigned impostor with the fleet's sysids must not be answered, nor its
+            # read-back believed. ``allow_unsigned`` (--allow-unsigned) loosens that for
+            # unsigned packets; a *badly* signed one is refused either way (pymavlink asks
+            # this callback for both: we tell them apart).
+            self.allow_unsigned = allow_unsigned
+            s.allow_unsigned_callback = lambda _mav, _msgid: (
+                self.allow_unsigned and not self._packet_signed
+            )
 
     def encode(self, msg: Any) -> bytes:
         """Pack (and sign) one message, advancing the packet sequence number."""

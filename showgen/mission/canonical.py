@@ -100,11 +100,12 @@ COMMAND_NAMES = {
     189: "DO_LAND_START",
     201: "DO_SET_ROI",
     217: "DO_SEND_SCRIPT_MESSAGE",
-    5001: "NAV_FENCE_RETURN_POINT",
-    5002: "NAV_FENCE_POLYGON_VERTEX_INCLUSION",
-    5003: "NAV_FENCE_POLYGON_VERTEX_EXCLUSION",
-    5004: "NAV_FENCE_CIRCLE_INCLUSION",
-    5005: "NAV_FENCE_CIRCLE_EXCLUSION",
+    5000: "NAV_FENCE_RETURN_POINT",
+    5001: "NAV_FENCE_POLYGON_VERTEX_INCLUSION",
+    5002: "NAV_FENCE_POLYGON_VERTEX_EXCLUSION",
+    5003: "NAV_FENCE_CIRCLE_INCLUSION",
+    5004: "NAV_FENCE_CIRCLE_EXCLUSION",
+    5100: "NAV_RALLY_POINT",
 }
 
 
@@ -248,11 +249,10 @@ _PX4_KEEP: dict[int, tuple[bool, bool, bool, bool]] = {
     84: (False, False, False, True),
     85: (False, False, False, True),
     5000: (False, False, False, False),
-    5001: (False, False, False, False),
+    5001: (True, False, False, False),
     5002: (True, False, False, False),
     5003: (True, False, False, False),
     5004: (True, False, False, False),
-    5005: (True, False, False, False),
     5100: (False, False, False, False),
 }
 _PX4_YAW_P4 = frozenset({16, 17, 21, 22, 84, 85})
@@ -391,13 +391,13 @@ def _loiter_turns(item: MissionItem) -> tuple[float, float, float, float]:
 
 def _ardupilot_fence(item: MissionItem) -> Stored:
     cmd = int(item.command)
-    if cmd in (5001,):
+    if cmd == 5000:
         p1 = 0.0
         kept = ("seq", "command", "mission_type", "x", "y")
-    elif cmd in (5002, 5003):
+    elif cmd in (5001, 5002):
         p1 = _u8(item.param1)
         kept = ("seq", "command", "mission_type", "x", "y", "param1")
-    elif cmd in (5004, 5005):
+    elif cmd in (5003, 5004):
         p1 = _f32(item.param1)
         kept = ("seq", "command", "mission_type", "x", "y", "param1")
     else:
@@ -441,7 +441,7 @@ def _px4(item: MissionItem) -> Stored:
         if k and name == "param4" and cmd in _PX4_YAW_P4:
             v = v % 360.0 if math.isfinite(v) else v
             yaw = ("param4",)
-        if k and cmd in (5002, 5003) and i == 0:
+        if k and cmd in (5001, 5002) and i == 0:
             v = float(int(_f32(v) + 0.5) & 0xFFFF)
         params.append(v)
         if k:

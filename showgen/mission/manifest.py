@@ -11,7 +11,14 @@ Format (version 1)::
                  "files": {"waypoints": "drone_0001.waypoints", "plan": "drone_0001.plan"},
                  "items": 23,
                  "sha256": {"drone_0001.waypoints": "<hex>", "drone_0001.plan": "<hex>"}}],
-     "fence": {"file": "fence.plan", "items": 4, "sha256": "<hex>"} | null}
+     "fence": {"file": "fence.plan", "items": 4, "sha256": "<hex>"} | null,
+     "params": {"file": "params.parm", "sha256": "<hex>"},        (optional)
+     "digest": "<hex>"}
+
+``digest`` is the SHA-256 of every drone's id, network, sysid, launch slot, file names and
+file hashes (and the fence's and parameter sheet's), in a canonical JSON text
+(``manifest_digest``): a manifest whose entries were swapped or edited by hand fails
+``read_manifest`` before anything is sent.
 
 ``networks[].sysids`` is [first, last]. Drone id d flies on network (d-1) // drones_per_network
 with sysid (d-1) % drones_per_network + 1.
@@ -74,6 +81,12 @@ class FenceEntry:
 
 
 @dataclass(frozen=True)
+class ParamsEntry:
+    file: str
+    sha256: str
+
+
+@dataclass(frozen=True)
 class Manifest:
     version: int
     show: str
@@ -84,6 +97,7 @@ class Manifest:
     networks: tuple[NetworkEntry, ...]
     drones: tuple[DroneEntry, ...]
     fence: FenceEntry | None
+    params: ParamsEntry | None = None
 
     def drone(self, drone_id: int) -> DroneEntry:
         """The entry of drone ``drone_id`` (1-based); ShowgenError if the set has no such drone."""
@@ -134,8 +148,46 @@ def _geo(p: GeoPoint) -> dict[str, float]:
     return {"lat_deg": p.lat_deg, "lon_deg": p.lon_deg, "alt_amsl_m": p.alt_amsl_m}
 
 
+def manifest_digest(m: Manifest) -> str:
+    """SHA-256 over what ties each drone to its files: id, network, sysid, launch slot, file
+    names and hashes, item count; with the show, dialect, fence and parameter sheet."""
+    doc = {
+        "show": m.show,
+        "dialect": m.dialect,
+        "start_utc": format_utc(m.start_utc),
+        "drones_per_network": m.drones_per_network,
+        "drones": [
+            [
+                d.id,
+                d.network,
+                d.sysid,
+                [d.launch.lat_deg, d.launch.lon_deg, d.launch.alt_amsl_m],
+                sorted(d.files.items()),
+                sorted(d.sha256.items()),
+                d.items,
+            ]
+            for d in sorted(m.drones, key=lambda e: e.id)
+        ],
+        "fence": None if m.fence is None else [m.fence.file, m.fence.items, m.fence.sha256],
+        "params": None if m.params is None else [m.params.file, m.params.sha256],
+    }
+    text = json.dumps(doc, sort_keys=True, separators=(",", ":"), allow_nan=False)
+    return hashlib.sha256(text.encode("utf-8")).hexdigest()
+
+
 def manifest_to_dict(m: Manifest) -> dict[str, Any]:
     """The JSON object of ``m`` (the format in this module's docstring)."""
+    return _with_tail(m, _head_dict(m))
+
+
+def _with_tail(m: Manifest, d: dict[str, Any]) -> dict[str, Any]:
+    if m.params is not None:
+        d["params"] = {"file": m.params.file, "sha256": m.params.sha256}
+    d["digest"] = manifest_digest(m)
+    return d
+
+
+def _head_dict(m: Manifest) -> dict[str, Any]:
     return {
         "version": m.version,
         "show": m.show,
@@ -188,7 +240,8 @@ def format_manifest(m: Manifest) -> str:
     """The text of ``manifest.json``: ``json.dumps(manifest_to_dict(m), indent=2)`` and a
     newline, with the drone entries written from a template (the JSON encoder pretty-prints
     in pure Python, seconds for a large fleet)."""
-    d = manifest_to_dict(Manifest(**{**m.__dict__, "drones": ()}))
+    d = _with_tail(m, _head_dict(Manifest(**{**m.__dict__, "drones": ()})))
+    d["digest"] = manifest_digest(m)
     d["drones"] = [_DRONES_MARK]
     head, tail = (json.dumps(d, indent=2, allow_nan=False) + "\n").split(
         "    " + json.dumps(_DRONES_MARK)
@@ -362,7 +415,15 @@ def _parse(data: Any) -> Manifest:
         if not _HEX64.match(digest):
             raise _Bad(f"fence.sha256: {digest!r} is not a 64-digit lowercase hex SHA-256")
         fence = FenceEntry(fname, _get(f, "items", int, "fence"), digest)
-    return Manifest(
+    params = None
+    pe = data.get("params")
+    if pe is not None:
+        pname = _file_name(_get(pe, "file", str, "params"), "params.file")
+        pdigest = _get(pe, "sha256", str, "params")
+        if not _HEX64.match(pdigest):
+            raise _Bad(f"params.sha256: {pdigest!r} is not a 64-digit lowercase hex SHA-256")
+        params = ParamsEntry(pname, pdigest)
+    m = Manifest(
         MANIFEST_VERSION,
         show,
         start,
@@ -372,7 +433,21 @@ def _parse(data: Any) -> Manifest:
         tuple(networks),
         tuple(drones),
         fence,
+        params,
     )
+    stated = data.get("digest")
+    if not isinstance(stated, str) or not _HEX64.match(stated):
+        raise _Bad(
+            "no 'digest' over the drone entries (a manifest from an older showgen, or edited): "
+            "rebuild the mission set"
+        )
+    if stated != manifest_digest(m):
+        raise _Bad(
+            "the digest does not match the drone entries (ids, networks, sysids, launch slots, "
+            "file hashes): entries were swapped or edited after the build; rebuild or re-copy "
+            "the whole mission folder"
+        )
+    return m
 
 
 def read_manifest(folder: str | Path) -> Manifest:
@@ -409,9 +484,17 @@ def verify_files(folder: str | Path, manifest: Manifest) -> None:
             expected.append((name, digest, f"drone {d.id}"))
     if manifest.fence is not None:
         expected.append((manifest.fence.file, manifest.fence.sha256, "the geofence"))
+    if manifest.params is not None:
+        expected.append((manifest.params.file, manifest.params.sha256, "the parameter sheet"))
     for name, digest, owner in expected:
         path = folder / name
         try:
+            if path.exists() and not path.is_file():
+                # a FIFO or device would block the read: only regular files are mission files
+                raise ShowgenError(
+                    f"{path}: not a regular file (listed in the manifest for {owner}); "
+                    "rebuild or re-copy the whole mission folder"
+                )
             got = sha256_file(path)
         except FileNotFoundError:
             raise ShowgenError(
