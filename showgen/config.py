@@ -519,7 +519,7 @@ def check_start_time(
     else:
         what = f"{when} is only {_duration(ahead)} ahead, less than the {lead:.0f} s an upload of {n} drones needs"
     if allow_past:
-        return f"timing.start_utc {what}; flown anyway (--allow-past-start, a replay)"
+        return f"timing.start_utc {what}; accepted for a replay (--allow-past-start)"
     line = show.raw_lines.get("timing.start_utc") if show.raw_lines else None
     where = f"{show.source}:{line}" if line else str(show.source)
     raise ConfigError(

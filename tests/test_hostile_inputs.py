@@ -138,7 +138,8 @@ def test_past_start_is_allowed_with_the_flag_and_said(tmp_path: Path, capsys) ->
         tmp_path, 'start_utc: "2026-12-31T20:00:00Z"', 'start_utc: "2021-06-01T20:00:00Z"'
     )
     rc, lines, out = run(capsys, "validate", str(path), "--quiet", "--allow-past-start")
-    assert rc == 0, lines
+    assert rc == 0 or (rc == 2 and "UNSAFE" in out), lines  # planned, whatever the verdict
+    assert not any("error:" in ln for ln in lines), lines
     assert any("--allow-past-start" in ln and "in the past" in ln for ln in lines), lines
 
 

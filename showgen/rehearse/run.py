@@ -421,10 +421,25 @@ async def _fly(
         await asyncio.sleep(0.5)
         before = ground.show_time_s(start_epoch, options.upload_speed)
         if before is not None and before > jump_to:
-            raise ShowgenError(
-                f"the upload took {timings['upload_s']:.0f} s, longer than the fleet's lead of "
-                f"{options.lead_s:.0f} s before liftoff; nothing was flown"
+            # the clock is already past the planned jump (a slow, lossy upload and
+            # preparation): the fleet keeps its time and only speeds up, which is fine while
+            # the start still has what it needs before liftoff (the fleet never jumps back)
+            left_wall = -before / speed
+            need_wall = 3.0 + timings["prepare_s"]
+            if left_wall < need_wall:
+                raise ShowgenError(
+                    f"the upload and preparation took {timings['upload_s'] + timings['prepare_s']:.0f} s "
+                    f"of the fleet's {options.lead_s:.0f} s lead: {-before:.0f} s of show time "
+                    f"({left_wall:.1f} s of wall time at {speed:g}x) are left before liftoff, "
+                    f"less than the {need_wall:.0f} s starting the drones takes; nothing was "
+                    "flown (rehearse at a lower --speed or --loss)"
+                )
+            log.setdefault("notes", []).append(
+                f"the clock was at {before:.0f} s when the drones were ready, past the planned "
+                f"{jump_to:.0f} s: it kept its time and ran at {speed:g}x from there"
             )
+            jump_to = before
+            log["start_window_s"] = {"wall": round(left_wall, 2), "show": round(before, 2)}
         # skip the wait: the fleet's clock jumps to shortly before liftoff (idle fleet)
         fleet_proc.jump(jump_to)
         t1 = time.monotonic()
