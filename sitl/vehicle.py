@@ -678,7 +678,7 @@ class Vehicle:
     def _param_value(self, name: str, index: int) -> Any:
         t = self.param_table
         return self.mav.param_value_encode(
-            name.encode("ascii"), t[name], t.type_of(name), len(t), index
+            name.encode("ascii"), t[name], t.type_of(name), len(t), index & 0xFFFF
         )
 
     def _param_message(self, kind: str, msg: Any, addr: tuple[str, int]) -> None:
