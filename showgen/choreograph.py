@@ -22,7 +22,6 @@ Pure functions: numpy, scipy; no I/O.
 
 from __future__ import annotations
 
-import dataclasses
 import math
 import time
 from collections.abc import Callable
@@ -31,7 +30,7 @@ from dataclasses import dataclass, field
 import numpy as np
 from scipy.spatial import cKDTree
 
-from . import timing
+from . import moves, timing
 from .assign import assign
 from .config import Launch, Limits, Show
 from .errors import ShowgenError
@@ -46,7 +45,6 @@ from .model import (
 from .validate import describe, validate
 
 BLACK = np.zeros(3, dtype=np.uint8)
-MIN_SLACK_S = 1.0  # seconds between arriving and the next move's NAV_DELAY, at the least
 
 
 # ---------------------------------------------------------------- launch grid
@@ -96,44 +94,87 @@ class _Move:
     name: str
     kind: str  # segment kind: "takeoff" | "transition" | "landing"
     duration_s: float
+    worst_duration_s: float  # the slowest autopilot of the spread
     keyframe_t: np.ndarray  # local keyframe times (k,)
     keyframes: Callable[[], np.ndarray]  # -> positions (N, k, 3) at keyframe_t
     progress: np.ndarray  # (k,) 0..1 at keyframe_t, for the colour blend
     start: np.ndarray
     goal: np.ndarray
     planner: str
+    legs: moves.MoveLegs | moves.VerticalMove
     details: dict = field(default_factory=dict)
 
 
-def _timing_limits(show: Show) -> Limits:
-    """The show's limits, timed no faster than the autopilots accelerate."""
-    return show.limits.timing_limits(show.mission.wp_accel_ms2, show.mission.wp_accel_z_ms2)
+def _straight_move(name: str, kind: str, start: np.ndarray, goal: np.ndarray, show: Show) -> _Move:
+    """One straight leg per drone, flown as ArduCopter flies it (``moves.plan_legs``)."""
+    legs = moves.plan_legs(np.stack([start, goal], axis=1), show)
+    return _legs_move(name, kind, start, goal, legs, show, "straight", {})
 
 
-def _straight_move(
-    name: str, kind: str, start: np.ndarray, goal: np.ndarray, limits: Limits, sample_s: float
+def _legs_move(
+    name: str,
+    kind: str,
+    start: np.ndarray,
+    goal: np.ndarray,
+    legs: moves.MoveLegs,
+    show: Show,
+    planner: str,
+    facts: dict,
 ) -> _Move:
-    prof = timing.straight_profile(start, goal, limits, sample_s)
-    _, _, facts = timing.straight_rate_bounds(start, goal, limits)
-    kt = timing.keyframe_times(prof.duration_s, sample_s)
+    sample_s = show.choreography.sample_s
+    kt = timing.keyframe_times(legs.duration_s, sample_s)
+    length = np.sqrt(((np.diff(legs.waypoints_m, axis=1)) ** 2).sum(axis=2)).sum(axis=1)
+    longest = float(length.max(initial=0.0))
     return _Move(
         name=name,
         kind=kind,
-        duration_s=prof.duration_s,
+        duration_s=legs.duration_s,
+        worst_duration_s=legs.worst_duration_s,
         keyframe_t=kt,
-        keyframes=lambda: timing.sample_straight(start, goal, prof.fraction(kt)),
-        progress=prof.fraction(kt),
+        keyframes=lambda: legs.positions(kt),
+        progress=kt / legs.duration_s if legs.duration_s > 0 else np.ones_like(kt),
         start=start,
         goal=goal,
-        planner="straight",
+        planner=planner,
+        legs=legs,
         details={
-            "timing": "trapezoid on one shared curve s(t)",
-            "peak_rate_per_s": prof.rate,
-            "accel_per_s2": prof.accel,
             **facts,
-            # the paper's l_n / v (longest flight over the horizontal speed limit), for
-            # comparison with the profile's exact duration
-            "paper_l_over_v_s": facts["longest_m"] / limits.max_speed_h_ms,
+            "timing": "ArduCopter S-curve legs from rest, one track speed per drone, all "
+            "arriving with the slowest",
+            "legs_per_drone_max": int(legs.moving().sum(axis=1).max(initial=0)),
+            "track_speed_max_ms": float(legs.track_speed_ms.max(initial=0.0)),
+            "worst_duration_s": legs.worst_duration_s,
+            "worst_corner": legs.worst_corner,
+            "longest_m": longest,
+            # the paper's l_n / v, for comparison with the flown duration
+            "paper_l_over_v_s": longest / show.limits.max_speed_h_ms,
+        },
+    )
+
+
+def _vertical_move(
+    name: str, kind: str, vm: moves.VerticalMove, goal: np.ndarray, show: Show
+) -> _Move:
+    kt = timing.keyframe_times(vm.duration_s, show.choreography.sample_s)
+    return _Move(
+        name=name,
+        kind=kind,
+        duration_s=vm.duration_s,
+        worst_duration_s=vm.worst_duration_s,
+        keyframe_t=kt,
+        keyframes=lambda: vm.positions(kt),
+        progress=kt / vm.duration_s if vm.duration_s > 0 else np.ones_like(kt),
+        start=vm.start_m,
+        goal=goal,
+        planner="straight",
+        legs=vm,
+        details={
+            "timing": (
+                "ArduCopter auto takeoff: spool-up, liftoff, shaped climb"
+                if kind == "takeoff"
+                else "ArduCopter landing descent (LAND_SPEED below LAND_ALT_LOW)"
+            ),
+            "worst_duration_s": vm.worst_duration_s,
         },
     )
 
@@ -176,33 +217,24 @@ def _apf_move(
     paths: np.ndarray,
     facts: dict,
     show: Show,
-    clock: str,
 ) -> _Move:
-    # APF timing has one acceleration bound: the gentlest of the autopilot's axes
-    lim = _timing_limits(show)
-    lim = dataclasses.replace(
-        lim, max_accel_ms2=min(lim.max_accel_ms2, lim.plan_accel_h_ms2, lim.plan_accel_v_ms2)
-    )
-    tm = timing.time_apf_paths(paths, lim, show.choreography.sample_s, clock=clock)
-    what = "iteration index m(t)" if clock == "iteration" else "path-length fraction σ(t)"
-    # Keep only the keyframes (what the show is made of), not the full iteration history.
-    positions = tm.positions
-    return _Move(
-        name=name,
-        kind="transition",
-        duration_s=tm.profile.duration_s,
-        keyframe_t=tm.t,
-        keyframes=lambda: positions,
-        progress=tm.fraction(tm.t),
-        start=start,
-        goal=goal,
-        planner="apf",
-        details={
-            **facts,
-            "timing": f"trapezoid on the shared {what}",
-            **tm.details,
-            "paper_l_over_v_s": _longest_path_m(tm.paths) / show.limits.max_speed_h_ms,
-        },
+    """APF paths flown as ArduCopter waypoint legs: each drone's path simplified (RDP within
+    ``apf.path_tolerance_m``) to waypoints flown rest to rest (``moves``)."""
+    from .mission.simplify import rdp
+
+    tol = show.choreography.apf.path_tolerance_m
+    if tol is None:
+        tol = 0.05 * show.limits.min_separation_m
+    kept = [paths[i][rdp(paths[i], tol)] for i in range(len(paths))]
+    width = max(len(k) for k in kept)
+    wp = np.empty((len(paths), width, 3))
+    for i, k in enumerate(kept):
+        wp[i, : len(k)] = k
+        wp[i, len(k) :] = k[-1]
+    wp[:, 0], wp[:, -1] = start, goal
+    legs = moves.plan_legs(wp, show)
+    return _legs_move(
+        name, "transition", start, goal, legs, show, "apf", {**facts, "path_tolerance_m": tol}
     )
 
 
@@ -211,20 +243,12 @@ def _longest_path_m(paths: np.ndarray) -> float:
     return float(np.sqrt(np.einsum("ijk,ijk->ij", seg, seg)).sum(axis=1).max(initial=0.0))
 
 
-#: The clock APF moves are flown on. The planner's iteration index keeps drones where the
-#: planner had them relative to each other, which is what its repulsion acted on. (The
-#: per-drone path-length clock, timing's "arc", measured far worse on the default show's
-#: dragon->uestc: 0.02 m against 1.32 m, because a drone nudged aside by a passer then
-#: makes its excursion at another moment than the passer.)
-APF_CLOCK = "iteration"
-
-
 def _best_apf(
     name: str, start: np.ndarray, goal: np.ndarray, show: Show
 ) -> tuple[_Move, ValidationResult]:
     """The APF move of one transition (iteration clock) and its validation alone."""
     paths, facts = _apf_plan(start, goal, show)
-    move = _apf_move(name, start, goal, paths, facts, show, APF_CLOCK)
+    move = _apf_move(name, start, goal, paths, facts, show)
     check, _ = _move_check(move, show.limits)
     return move, check
 
@@ -269,9 +293,7 @@ def _plan_move(name: str, start: np.ndarray, goal: np.ndarray, show: Show, objec
     limits, planner = show.limits, show.choreography.planner
     capt = capt_facts(start, goal, objective, limits.min_separation_m)
     if planner in ("straight", "auto"):
-        move = _straight_move(
-            name, "transition", start, goal, _timing_limits(show), show.choreography.sample_s
-        )
+        move = _straight_move(name, "transition", start, goal, show)
         move.details.update(capt)
         if planner == "straight":
             return move
@@ -350,7 +372,6 @@ def choreograph(show: Show, displays: tuple[DisplayFormation, ...]) -> Choreogra
     """The whole show from ground to ground: transitions, keyframes, colours, segments."""
     n = _check_displays(show, displays)
     ch, lau = show.choreography, show.launch
-    sample_s = ch.sample_s
     launch = launch_grid(lau, n)
     lifted = launch.copy()
     lifted[:, 2] = layered_heights(lau, n)
@@ -374,7 +395,9 @@ def choreograph(show: Show, displays: tuple[DisplayFormation, ...]) -> Choreogra
             "solve_s": 0.0,
         }
 
-    takeoff = _straight_move("takeoff", "takeoff", launch, lifted, _timing_limits(show), sample_s)
+    takeoff = _vertical_move(
+        "takeoff", "takeoff", moves.takeoff_move(launch, lifted, show), lifted, show
+    )
     takeoff.details["layers"] = lau.takeoff_layers
     plan.append((takeoff, 0.0, black, black, fixed("takeoff", "ground", "takeoff", takeoff)))
 
@@ -443,14 +466,13 @@ def choreograph(show: Show, displays: tuple[DisplayFormation, ...]) -> Choreogra
     if a_cost is not None:
         rec.update(assignment_cost=a_cost, longest_flight_m=a_long, solve_s=a_solve)
     plan.append((move, 0.0, here_colors, black, rec))
-    # the final descent at the autopilot's landing speed (ArduCopter lands the last 10 m at
-    # LAND_SPEED whatever the mission says), so that plan and flight agree on touchdown
-    land_limits = dataclasses.replace(
-        _timing_limits(show),
-        max_speed_v_ms=min(show.limits.max_speed_v_ms, show.mission.land_speed_ms),
-    )
-    descent = _straight_move(
-        "landing", "landing", approach, landing_positions, land_limits, sample_s
+    # the final descent: ArduCopter's NAV_LAND straight down from the approach point
+    descent = _vertical_move(
+        "landing",
+        "landing",
+        moves.landing_move(approach, landing_positions, show),
+        landing_positions,
+        show,
     )
     plan.append((descent, 0.0, black, black, fixed("landing", "approach", "ground", descent)))
     plan[-1][4]["assignment"] = land_assign.copy()
@@ -478,9 +500,11 @@ def _assemble(
         if idx == len(plan) - 1:
             holds.append(0.0)
             break
-        # at least MIN_SLACK_S before every move, so each absolute NAV_DELAY still lies ahead
-        # of a drone that arrives a little late (a missed one waits a day on ArduPilot)
-        nxt = float(math.ceil(t_end + max(hold, MIN_SLACK_S) - 1e-9))
+        # The next move's absolute NAV_DELAY lies after the display's hold and after the
+        # slowest autopilot of the spread has arrived, with the stated reserve: one missed by
+        # a millisecond waits a day on ArduPilot (AP_RTC::get_time_utc).
+        ready = t_cursor + move.worst_duration_s + moves.DELAY_RESERVE_S
+        nxt = float(math.ceil(max(t_end + hold, ready) - 1e-9))
         holds.append(nxt - t_end)
         if nxt - t_end > 1e-9:
             to_name = plan[idx][4]["to_name"]
@@ -534,9 +558,14 @@ def _assemble(
             )
         )
     traj = Trajectories(t=t_all, positions=pos, colors=col, segments=tuple(segments))
+    scheduled = tuple(
+        moves.ScheduledMove(move.name, move.kind, starts[idx], move.legs, c_to)
+        for idx, (move, _, _, c_to, _) in enumerate(plan)
+    )
     return Choreography(
         launch_positions=launch,
         landing_positions=landing_positions,
         transitions=tuple(transitions),
         trajectories=traj,
+        moves=scheduled,
     )

@@ -109,7 +109,7 @@ def cmd_build(args: argparse.Namespace) -> int:
     from .fsio import LAST_PUBLISH, atomic_write_json, staged_folder
 
     show = load_checked_show(args)
-    progress = Progress(total=7, quiet=args.quiet)
+    progress = Progress(total=8, quiet=args.quiet)
     notes: list[str] = []
     planned = plan_show(show, progress, force=args.force, notes=notes)
     for line in notes:
@@ -126,6 +126,18 @@ def cmd_build(args: argparse.Namespace) -> int:
             "the missions as the autopilot flies them: "
             + validate.describe(check_flown)
             + "; missions not written (--force to override)"
+        )
+    if flight["spread_failures"] and not args.force:
+        raise UnsafeShowError(
+            flight["spread_failures"][0]
+            + f" ({len(flight['spread_failures'])} corners of the parameter spread fail); "
+            "missions not written (--force to override)"
+        )
+    if show.mission.dialect == "px4":
+        print(
+            "showgen build: PX4 missions are timed on ArduCopter's model; their timing is "
+            "unverified against PX4's own controller",
+            file=sys.stderr,
         )
     with progress.stage("wind sensitivity"):
         wind = sensitivity.wind_sensitivity(show, choreo)
@@ -165,15 +177,25 @@ def cmd_validate(args: argparse.Namespace) -> int:
     show = load_checked_show(args)
     if args.runs is not None and not 1 <= args.runs <= 1000:
         raise ShowgenError(f"--runs {args.runs}: give 1..1000 wind replays")
-    progress = Progress(total=3 + (1 if args.wind else 0), quiet=args.quiet)
+    progress = Progress(total=5 + (1 if args.wind else 0), quiet=args.quiet)
     planned = plan_show(show, progress)
     check = planned["validation"]
-    print(validate.summary_text(check, show.limits))
+    flight = fly_show(show, planned["choreography"], progress, check_wind=False)
+    print(validate.summary_text(flight["validation"], show.limits))
+    for line in flight["spread_failures"]:
+        print(f"FAIL {line}")
+    if not flight["spread_failures"] and flight["spread"]:
+        worst = min(flight["spread"], key=lambda c: c.min_separation_m)
+        print(
+            f"parameter spread: {len(flight['spread'])} autopilots hold the show (least "
+            f"separation {worst.min_separation_m:.2f} m, {worst.corner})"
+        )
     if args.wind:
         with progress.stage("wind sensitivity"):
             wind = sensitivity.wind_sensitivity(show, planned["choreography"], runs=args.runs)
         print(sensitivity.summary_text(wind))
-    return EXIT_OK if check.ok else EXIT_ERROR
+    ok = check.ok and flight["validation"].ok and not flight["spread_failures"]
+    return EXIT_OK if ok else EXIT_ERROR
 
 
 #: The most drones one --only may name (fleet.count's own bound).

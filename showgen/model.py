@@ -107,6 +107,9 @@ class Choreography:
     landing_positions: np.ndarray  # (N, 3) on the ground, drone order
     transitions: tuple[Transition, ...]
     trajectories: Trajectories
+    #: each move as the autopilot flies it (``moves.ScheduledMove``), in time order: what
+    #: the mission builder encodes
+    moves: tuple = ()
 
 
 @dataclass(frozen=True)

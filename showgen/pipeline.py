@@ -273,8 +273,43 @@ def fly_show(
         missions = mission.build_missions(show, choreo)
         flown = mission.reconstruct_trajectories(show, missions, choreo)
         check_flown = validate.validate(flown, show.limits)
-    out: dict[str, Any] = {"missions": missions, "flown": flown, "validation": check_flown}
+    with progress.stage("parameter spread"):
+        spread = mission.spread_check(show, choreo, missions)
+    out: dict[str, Any] = {
+        "missions": missions,
+        "flown": flown,
+        "validation": check_flown,
+        "spread": spread,
+        "spread_failures": spread_failures(show, spread),
+    }
     if check_wind:
         with progress.stage("wind sensitivity"):
             out["wind"] = sensitivity.wind_sensitivity(show, choreo)
+    return out
+
+
+#: A display may be reached at most this late by any autopilot of the spread (s).
+DISPLAY_LATE_MAX_S = 0.5
+
+
+def spread_failures(show: Any, spread: Any) -> list[str]:
+    """One line per corner of the parameter spread that breaks the show: separation under
+    the limit, an absolute NAV_DELAY reached late (it would wait a day), a display reached
+    more than DISPLAY_LATE_MAX_S late."""
+    out = []
+    limit = show.limits.min_separation_m
+    for c in spread:
+        why = []
+        if c.min_separation_m < limit:
+            a, b, t = c.min_separation_at
+            why.append(
+                f"drones {a + 1} and {b + 1} come {c.min_separation_m:.2f} m apart at "
+                f"t = {t:.1f} s (limit {limit:g} m)"
+            )
+        if c.delays_missed:
+            why.append(f"{c.delays_missed} absolute NAV_DELAYs reached after their second")
+        if c.display_late_s > DISPLAY_LATE_MAX_S:
+            why.append(f"a display reached {c.display_late_s:.2f} s late")
+        if why:
+            out.append(f"autopilot {c.corner}: " + "; ".join(why))
     return out

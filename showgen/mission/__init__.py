@@ -1,15 +1,17 @@
 """Trajectories -> one timed MAVLink mission per drone, and the mission-set file formats.
 
-Builder: ``build_missions(show, choreo)``; what flies: ``reconstruct_trajectories``,
-``fly_mission``; exporter: ``write_mission_set``; report figures: ``mission_stats``.
+Builder: ``build_missions(show, choreo)``; what flies (the ArduCopter model of
+``showgen.autopilot``): ``reconstruct_trajectories``, ``spread_check``, ``fly_items``;
+exporter: ``write_mission_set``; report figures: ``mission_stats``.
 Readers (for the uploader and tests): ``read_manifest``, ``verify_files``,
 ``read_waypoints``, ``read_plan``.
 """
 
 from __future__ import annotations
 
+from .builder import build_missions, mission_stats
 from .export import read_fence, write_mission_set
-from .items import build_missions, mission_stats
+from .flown import CornerResult, fly_items, reconstruct_trajectories, spread_check
 from .manifest import (
     MANIFEST_VERSION,
     DroneEntry,
@@ -23,13 +25,12 @@ from .manifest import (
     verify_files,
 )
 from .qgcplan import FenceCircle, FencePolygon, QgcPlan, fence_items, read_plan
-from .reconstruct import FlownPath, fly_mission, reconstruct_trajectories
 from .wpl import format_waypoints, parse_waypoints, read_waypoints
 
 __all__ = [
     "MANIFEST_VERSION",
     "DroneEntry",
-    "FlownPath",
+    "CornerResult",
     "FenceCircle",
     "FenceEntry",
     "FencePolygon",
@@ -39,7 +40,7 @@ __all__ = [
     "QgcPlan",
     "build_missions",
     "fence_items",
-    "fly_mission",
+    "fly_items",
     "mission_stats",
     "format_waypoints",
     "network_of",
@@ -50,6 +51,7 @@ __all__ = [
     "read_plan",
     "read_waypoints",
     "reconstruct_trajectories",
+    "spread_check",
     "verify_files",
     "write_mission_set",
 ]

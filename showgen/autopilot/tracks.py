@@ -1,0 +1,144 @@
+"""Waypoint legs as the mission model uses them: a 3-D track between two points, built by
+``scurve`` with the speeds in force, and sampled in the show frame.
+
+``AC_WPNav::set_wp_destination`` -> ``SCurve::calculate_track(origin, destination,
+speed_xy, speed_up, speed_down, WPNAV_ACCEL, WPNAV_ACCEL_Z, snap, jerk)``; jerk and snap
+from ``wpnav.calc_scurve_jerk_and_snap``.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Sequence
+from dataclasses import dataclass
+
+import numpy as np
+
+from . import scurve
+from .params import CopterParams
+
+
+@dataclass(frozen=True)
+class TrackSpec:
+    """One leg's inputs to ``SCurve::calculate_track``, SI units, z up."""
+
+    origin_m: tuple[float, float, float]
+    destination_m: tuple[float, float, float]
+    speed_xy_ms: float
+    speed_up_ms: float
+    speed_dn_ms: float
+    accel_xy_mss: float
+    accel_z_mss: float
+    jerk_msss: float
+    snap_mssss: float
+
+
+def _arrays(specs: Sequence[TrackSpec]) -> scurve.SCurveLegs:
+    o = np.array([s.origin_m for s in specs], dtype=np.float64).reshape(-1, 3)
+    d = np.array([s.destination_m for s in specs], dtype=np.float64).reshape(-1, 3)
+
+    def col(name: str) -> np.ndarray:
+        return np.array([getattr(s, name) for s in specs], dtype=np.float64)
+
+    return scurve.build_tracks(
+        o,
+        d,
+        col("speed_xy_ms"),
+        col("speed_up_ms"),
+        col("speed_dn_ms"),
+        col("accel_xy_mss"),
+        col("accel_z_mss"),
+        col("jerk_msss"),
+        col("snap_mssss"),
+    )
+
+
+@dataclass(frozen=True)
+class TrackSet:
+    """Several legs' S-curves (``legs``) with their origins (M, 3) and unit directions."""
+
+    legs: scurve.SCurveLegs | None
+    origin_m: np.ndarray
+
+    @classmethod
+    def build(cls, specs: Sequence[TrackSpec]) -> TrackSet:
+        if not specs:
+            return cls(None, np.zeros((0, 3)))
+        return cls(_arrays(specs), np.array([s.origin_m for s in specs], dtype=np.float64))
+
+    def durations_s(self) -> np.ndarray:
+        """(M,) ``SCurve::time_end`` of every leg."""
+        return self.legs.duration_s if self.legs is not None else np.zeros(0)
+
+    def points(self, index: np.ndarray, tau_s: np.ndarray) -> np.ndarray:
+        """(M, T, 3) points of legs ``index`` (M,) at their own times ``tau_s`` (M, T)."""
+        legs = self.legs
+        assert legs is not None
+        sub = _subset(legs, np.asarray(index))
+        s = sub.sample(np.asarray(tau_s, dtype=np.float64)).pos_m
+        s = np.minimum(s, sub.length_m[:, None])
+        return self.origin_m[index][:, None, :] + s[..., None] * sub.unit[:, None, :]
+
+
+def duration_s(spec: TrackSpec) -> float:
+    """``SCurve::time_end`` of the leg."""
+    return float(_arrays([spec]).duration_s[0])
+
+
+def track_speed_ms(spec: TrackSpec) -> float:
+    """The leg's along-track speed limit: ``kinematic_limit`` of the three speeds (scalar
+    form of ``scurve.kinematic_limit``, the same rule)."""
+    dx, dy, dz = (b - a for a, b in zip(spec.origin_m, spec.destination_m, strict=True))
+    norm = math.sqrt(dx * dx + dy * dy + dz * dz)
+    if (
+        norm * norm < scurve.FLT_EPS
+        or min(spec.speed_xy_ms, spec.speed_up_ms, spec.speed_dn_ms) <= 0
+    ):
+        return 0.0
+    xy, z = math.hypot(dx, dy) / norm, dz / norm
+    vertical = spec.speed_up_ms if z >= scurve.FLT_EPS else spec.speed_dn_ms
+    if abs(xy) < scurve.FLT_EPS:
+        return vertical
+    if abs(z) < scurve.FLT_EPS:
+        return spec.speed_xy_ms
+    if abs(z / xy) < vertical / spec.speed_xy_ms:
+        return spec.speed_xy_ms / xy
+    return abs(vertical / z)
+
+
+_LEG_FIELDS = (
+    "end_time_s",
+    "seg_type",
+    "jerk_ref_msss",
+    "end_accel_mss",
+    "end_vel_ms",
+    "end_pos_m",
+    "length_m",
+    "speed_ms",
+    "accel_mss",
+    "jerk_msss",
+    "snap_mssss",
+    "unit",
+    "valid",
+)
+
+
+def _subset(legs: scurve.SCurveLegs, index: np.ndarray) -> scurve.SCurveLegs:
+    return scurve.SCurveLegs(*(getattr(legs, f)[index] for f in _LEG_FIELDS))
+
+
+def jerk_and_snap(params: CopterParams) -> tuple[float, float]:
+    """(jerk m/s³, snap m/s⁴) of every S-curve leg: ``AC_WPNav::calc_scurve_jerk_and_snap``."""
+    gravity = 9.80665
+    wp_jerk = params.wpnav_jerk_msss
+    if not wp_jerk > 0.0:
+        # wp_and_spline_init sets WPNAV_JERK to get_wp_acceleration(), which is in cm/s/s
+        wp_jerk = params.wpnav_accel_mss * 100.0
+    # MIN of the two rate limits (0 = unlimited) times g; zero means no limit from them
+    jerk = min(math.radians(params.atc_rate_r_max_degs), math.radians(params.atc_rate_p_max_degs))
+    jerk = wp_jerk if jerk * gravity == 0.0 else min(jerk * gravity, wp_jerk)
+    snap = jerk * math.pi / (2.0 * max(params.atc_input_tc_s, 0.1))
+    accel_max = min(params.atc_accel_r_max_degss, params.atc_accel_p_max_degss)
+    if accel_max > 0.0:
+        snap = min(snap, math.radians(accel_max) * gravity)
+    return jerk, 0.5 * snap

@@ -1,0 +1,210 @@
+"""What the drones fly from their missions: each mission stored as ArduPilot stores it
+(``canonical``), flown by the one model of ArduCopter (``autopilot.auto``), at the nominal
+autopilot and at every corner of the parameter spread.
+
+``fly_fleet`` gives the flown trajectories (the validator checks those, not the plan);
+``spread_check`` flies the corners and says, per corner, the least separation, the absolute
+NAV_DELAYs reached late (each waits a day), how late each display is reached, and how far
+the flight strays from the plan.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Sequence
+from dataclasses import dataclass
+
+import numpy as np
+
+from .. import moves
+from ..autopilot import auto
+from ..autopilot.params import Corner
+from ..config import Show
+from ..model import Choreography, DroneMission, MissionItem, Trajectories
+from . import canonical, geodesy
+
+#: AUTO is entered (armed on the ground) this long before liftoff in the model; the first
+#: NAV_DELAY waits the rest (its absolute time is what matters, not this lead).
+MISSION_START_S = -30.0
+#: An absolute NAV_DELAY that waits longer than this was reached after its time of day.
+MISSED_WAIT_S = 12 * 3600.0
+
+
+def epoch_ms(show: Show) -> int:
+    return int(round(show.timing.start_utc.timestamp() * 1000.0))
+
+
+def commands_of(show: Show, missions: Sequence[DroneMission]) -> list[list[auto.Command]]:
+    """Every drone's stored commands (ArduPilot canonical form), locations in the show frame."""
+    stored = [[canonical.canonical_item(it, "ardupilot").item for it in m.items] for m in missions]
+    # homes (seq 0, AMSL) and every located item, converted in one pymap3d call
+    lat, lon, alt, where = [], [], [], []
+    home_alt = []
+    for d, items in enumerate(stored):
+        home_alt.append(items[0].z if items and items[0].seq == 0 else show.site.alt_amsl_m)
+        for k, it in enumerate(items):
+            if it.x == 0 and it.y == 0 and it.seq > 0:
+                continue
+            if it.frame not in (0, 3):
+                continue
+            lat.append(it.x / 1e7)
+            lon.append(it.y / 1e7)
+            alt.append(it.z if it.frame == 0 else home_alt[d] + it.z)
+            where.append((d, k))
+    enu = (
+        geodesy.geodetic_to_enu(show.site, np.array(lat), np.array(lon), np.array(alt))
+        if lat
+        else np.zeros((0, 3))
+    )
+    located = {w: enu[j] for j, w in enumerate(where)}
+    out: list[list[auto.Command]] = []
+    for d, items in enumerate(stored):
+        cmds = []
+        for k, it in enumerate(items):
+            p = located.get((d, k))
+            pos = (math.nan, math.nan, math.nan)
+            if p is not None:
+                pos = (
+                    float(p[0]),
+                    float(p[1]),
+                    math.nan if it.z == 0 and it.seq > 0 else float(p[2]),
+                )
+            cmds.append(
+                auto.Command(it.seq, it.command, it.param1, it.param2, it.param3, it.param4, pos)
+            )
+        out.append(cmds)
+    return out
+
+
+def fly_fleet(
+    show: Show, choreo: Choreography, commands: Sequence[Sequence[auto.Command]], corner: Corner
+) -> list[auto.Flight]:
+    """Every drone's flight from its stored commands, starting AUTO at ``MISSION_START_S``."""
+    ep = epoch_ms(show)
+    home = np.asarray(choreo.launch_positions, dtype=np.float64)
+    return auto.fly_missions(commands, home, corner, MISSION_START_S, ep)
+
+
+def positions(flights: Sequence[auto.Flight], t_s: np.ndarray) -> np.ndarray:
+    """(N, K, 3) the flights at times ``t_s`` (K,)."""
+    return auto.positions_at(flights, t_s)
+
+
+def fly_items(
+    show: Show,
+    items: Sequence[Sequence[MissionItem]],
+    homes_m: np.ndarray,
+    t_s: np.ndarray,
+    corner: Corner | None = None,
+) -> np.ndarray:
+    """(N, K, 3) where the nominal autopilot (or ``corner``) flies missions given as items
+    (e.g. read from the mission files), drone i from its launch slot ``homes_m[i]``."""
+    missions = [
+        DroneMission(i + 1, 0, 1, np.zeros(0), np.zeros((0, 3)), tuple(it))
+        for i, it in enumerate(items)
+    ]
+    flights = auto.fly_missions(
+        commands_of(show, missions),
+        homes_m,
+        corner or moves.corners(show)[0],
+        MISSION_START_S,
+        epoch_ms(show),
+    )
+    return positions(flights, t_s)
+
+
+def reconstruct_trajectories(
+    show: Show, missions: Sequence[DroneMission], choreo: Choreography
+) -> Trajectories:
+    """The trajectories the nominal autopilot flies from the missions alone, on the plan's
+    keyframes and with its colours."""
+    traj = choreo.trajectories
+    if show.mission.dialect == "px4":
+        return traj  # not modelled: PX4 timing is unverified (the build says so)
+    flights = fly_fleet(show, choreo, commands_of(show, missions), moves.corners(show)[0])
+    return Trajectories(
+        t=traj.t, positions=positions(flights, traj.t), colors=traj.colors, segments=traj.segments
+    )
+
+
+@dataclass(frozen=True)
+class CornerResult:
+    """One autopilot of the spread flying the whole show."""
+
+    corner: str
+    min_separation_m: float
+    min_separation_at: tuple[int, int, float]
+    violations: int  # limits broken at this corner (separation, speed, ...)
+    delays_missed: int  # absolute NAV_DELAYs reached after their second (each waits a day)
+    least_delay_spare_s: float  # the shortest wait of an absolute NAV_DELAY after liftoff
+    display_late_s: float  # the latest arrival at a display after its planned time
+    max_deviation_m: float  # largest distance from the plan at any keyframe
+    problems: tuple[str, ...]
+
+
+def spread_check(
+    show: Show, choreo: Choreography, missions: Sequence[DroneMission]
+) -> tuple[CornerResult, ...]:
+    """Fly the missions at the nominal autopilot and every corner of the spread."""
+    from ..validate import validate
+
+    if show.mission.dialect == "px4":
+        return ()
+    traj = choreo.trajectories
+    commands = commands_of(show, missions)
+    display_at = _display_times(choreo)
+    out = []
+    for corner in moves.corners(show):
+        flights = fly_fleet(show, choreo, commands, corner)
+        pos = positions(flights, traj.t)
+        check = validate(
+            Trajectories(t=traj.t, positions=pos, colors=traj.colors, segments=traj.segments),
+            show.limits,
+        )
+        sep, at = check.min_separation_m, check.min_separation_at
+        missed, spare = 0, math.inf
+        late = -math.inf
+        problems: list[str] = []
+        for d, f in enumerate(flights):
+            for rec in f.delays:
+                if rec.absolute and rec.t_start_s > MISSION_START_S + 1e-6:
+                    if rec.wait_s > MISSED_WAIT_S:
+                        missed += 1
+                    else:
+                        spare = min(spare, rec.wait_s)
+            for t0, t1, planned in display_at:
+                ends = [
+                    n.t_end_s
+                    for n in f.navs
+                    if n.command == auto.MAV_CMD_NAV_WAYPOINT and t0 - 1e-6 <= n.t_start_s < t1
+                ]
+                if ends:
+                    late = max(late, max(ends) - planned)
+            if f.problems and len(problems) < 5:
+                problems.extend(f"drone {d + 1}: {p}" for p in f.problems[:2])
+        dev = float(np.linalg.norm(pos - traj.positions, axis=2).max(initial=0.0))
+        out.append(
+            CornerResult(
+                corner=corner.name,
+                min_separation_m=sep,
+                min_separation_at=at,
+                violations=len(check.violations),
+                delays_missed=missed,
+                least_delay_spare_s=spare,
+                display_late_s=max(late, 0.0) if late > -math.inf else 0.0,
+                max_deviation_m=dev,
+                problems=tuple(problems),
+            )
+        )
+    return tuple(out)
+
+
+def _display_times(choreo: Choreography) -> list[tuple[float, float, float]]:
+    """(start, next move's start, planned arrival) of every transition, seconds."""
+    out = []
+    ms = choreo.moves
+    for k, mv in enumerate(ms):
+        if mv.kind == "transition":
+            t1 = ms[k + 1].t_start_s if k + 1 < len(ms) else math.inf
+            out.append((mv.t_start_s, t1, mv.t_start_s + mv.legs.duration_s))
+    return out

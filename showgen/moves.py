@@ -1,0 +1,400 @@
+"""The show's moves as stock ArduCopter flies them, so that the plan is the flight.
+
+Every move starts from a stop at an absolute NAV_DELAY (a whole second of UTC). A move is a
+chain of waypoint legs flown rest to rest (a straight transition is one leg; an APF path
+is its simplified waypoints with a short relative NAV_DELAY between legs, so no leg is a
+fast waypoint whose next leg ArduCopter would pre-build with the speeds of the previous).
+Each leg is an ArduCopter S-curve (``autopilot.scurve``) with the speeds the mission
+commands for it, set by DO_CHANGE_SPEED while the drone stands still, so they are in force
+when ArduCopter builds the leg (``autopilot.auto``). The takeoff is ArduCopter's auto
+takeoff (spool-up, liftoff, shaped climb) and the landing its descent (``autopilot.vertical``).
+
+Per drone, one track speed for the whole move is solved so that every drone of the move
+arrives when the slowest does (at the show's speed limits); this keeps straight moves close
+to the shared timing curve of the CAPT bound, and the separation is then checked on the
+flown profiles, at the nominal autopilot and at every corner of the parameter spread.
+
+Speeds are commanded per axis so that the axis meant to bind binds whatever the stored
+(quantised) waypoints are: the main axis gets ``v x component`` (horizontal at least
+WPNAV_WP_SPEED_MIN, below which ArduCopter ignores the command), the other axes twice
+their need plus 0.5 m/s, which never binds.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from .autopilot import clock, scurve, tracks, vertical
+from .autopilot.params import (
+    LOOP_DT_S,
+    SPREAD_LIFTOFF_S,
+    WP_SPEED_MIN_MS,
+    CopterParams,
+    Corner,
+    spread_corners,
+)
+from .config import Show
+from .errors import ShowgenError
+
+#: The relative NAV_DELAY between the legs of a multi-leg move (s): positive, so it is a
+#: relative delay (a zero would wait for the next whole UTC second, AP_RTC::get_time_utc).
+PAUSE_DELAY_S = 0.1
+#: What ArduCopter waits for that NAV_DELAY (verify_nav_delay: the first tick after more).
+PAUSE_S = clock.nav_delay_end_s(0.0, int(PAUSE_DELAY_S * 1000), LOOP_DT_S)
+#: Every absolute NAV_DELAY is reached at least this long before its second by the slowest
+#: autopilot of the spread: a stated reserve for what the model does not see (position
+#: lag behind the target, GPS time jitter). A NAV_DELAY reached late waits a day.
+DELAY_RESERVE_S = 1.0
+#: The main axis of a leg binds its speed; the others get this much more than they need.
+NONBINDING_FACTOR, NONBINDING_PLUS_MS = 2.0, 0.5
+#: A leg whose vertical fraction is under this is flat: only its horizontal speed binds
+#: (the stored altitudes are whole centimetres: 1 cm over 10 m is 0.001).
+FLAT_FRACTION = 0.01
+
+
+def copter_params(show: Show) -> CopterParams:
+    """The parameters every drone of the show flies with (written to params.parm)."""
+    lim, m = show.limits, show.mission
+    return CopterParams(
+        wpnav_speed_ms=lim.max_speed_h_ms,
+        wpnav_speed_up_ms=lim.max_speed_v_ms,
+        wpnav_speed_dn_ms=lim.max_speed_v_ms,
+        wpnav_accel_mss=m.wp_accel_ms2,
+        wpnav_accel_z_mss=m.wp_accel_z_ms2,
+        land_speed_ms=m.land_speed_ms,
+        auto_options=3,
+        wp_yaw_behavior=0,
+    )
+
+
+@dataclass(frozen=True)
+class MoveLegs:
+    """One move of the fleet as rest-to-rest legs.
+
+    ``waypoints_m`` (N, W+1, 3): drone i flies waypoint 0 -> 1 -> ... -> W; a zero-length
+    leg is skipped (no item, no pause). ``speed_xy_ms``/``speed_up_ms``/``speed_dn_ms``
+    (N, W) the commanded speeds (float32 values, as DO_CHANGE_SPEED stores them);
+    ``track_speed_ms`` (N, W) the along-track speed each leg is built with;
+    ``durations_s`` (N, W) nominal leg durations; ``arrival_s`` (N,) nominal arrival after
+    the move's start; ``duration_s`` the nominal move (the slowest drone);
+    ``worst_duration_s`` / ``worst_corner`` the slowest over the spread.
+    """
+
+    waypoints_m: np.ndarray
+    speed_xy_ms: np.ndarray
+    speed_up_ms: np.ndarray
+    speed_dn_ms: np.ndarray
+    track_speed_ms: np.ndarray
+    durations_s: np.ndarray
+    arrival_s: np.ndarray
+    duration_s: float
+    worst_duration_s: float
+    worst_corner: str
+    start_delay_ms: np.ndarray  # (N,) int: a relative NAV_DELAY before the first leg (0: none)
+    _legs: tuple[scurve.SCurveLegs, ...] = field(default=(), repr=False, compare=False)
+
+    @property
+    def leg_count(self) -> int:
+        return self.waypoints_m.shape[1] - 1
+
+    def moving(self) -> np.ndarray:
+        """(N, W) bool: legs with length (a zero-length leg is not flown)."""
+        d = np.diff(self.waypoints_m, axis=1)
+        return np.einsum("nwk,nwk->nw", d, d) > scurve.FLT_EPS
+
+    def leg_starts_s(self) -> np.ndarray:
+        """(N, W) nominal start of each leg after the move's start."""
+        moving = self.moving()
+        spans = self.durations_s + np.where(moving, PAUSE_S, 0.0)
+        starts = np.cumsum(spans, axis=1) - spans
+        return starts + self.start_delay_s[:, None]
+
+    @property
+    def start_delay_s(self) -> np.ndarray:
+        """(N,) what ArduCopter waits for ``start_delay_ms`` (``clock.nav_delay_end_s``)."""
+        ms = self.start_delay_ms
+        return np.where(ms > 0, (np.floor(ms / (LOOP_DT_S * 1000.0) + 1e-9) + 1) * LOOP_DT_S, 0.0)
+
+    def positions(self, t_local_s: np.ndarray) -> np.ndarray:
+        """(N, k, 3) nominal positions at times after the move's start."""
+        t = np.asarray(t_local_s, dtype=np.float64)
+        n = self.waypoints_m.shape[0]
+        out = np.broadcast_to(self.waypoints_m[:, :1, :], (n, len(t), 3)).copy()
+        starts = self.leg_starts_s()
+        moving = self.moving()
+        for j, legs in enumerate(self._legs):
+            tau = t[None, :] - starts[:, j : j + 1]
+            active = (tau >= 0.0) & moving[:, j : j + 1]
+            if not active.any():
+                continue
+            s = legs.sample(np.clip(tau, 0.0, None)).pos_m
+            s = np.minimum(s, legs.length_m[:, None])
+            p = self.waypoints_m[:, j, None, :] + s[..., None] * legs.unit[:, None, :]
+            out = np.where(active[..., None], p, out)
+        return out
+
+
+def _unit_parts(delta: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """(length, horizontal fraction, vertical fraction signed) of (..., 3) displacements."""
+    length = np.linalg.norm(delta, axis=-1)
+    safe = np.where(length > 0.0, length, 1.0)
+    h = np.hypot(delta[..., 0], delta[..., 1]) / safe
+    z = delta[..., 2] / safe
+    return length, h, z
+
+
+def _axis_speeds(v: np.ndarray, h: np.ndarray, z: np.ndarray) -> tuple[np.ndarray, ...]:
+    """Commanded (xy, up, dn) float32 speeds that build track speed ``v`` on a leg with
+    horizontal and vertical fractions ``h``, ``z`` (module docstring). The horizontal axis
+    binds on a mostly horizontal leg unless that would ask less than WPNAV_WP_SPEED_MIN
+    of it while the leg climbs or descends measurably; a flat leg slower than that is flown
+    at the minimum (``plan_legs`` then delays its start)."""
+    flat = np.abs(z) < FLAT_FRACTION
+    horizontal = flat | ((h >= np.abs(z)) & (v * h >= WP_SPEED_MIN_MS))
+    loose = lambda c: NONBINDING_FACTOR * v * c + NONBINDING_PLUS_MS  # noqa: E731
+    xy = np.where(
+        horizontal, np.maximum(v * h, WP_SPEED_MIN_MS), np.maximum(loose(h), WP_SPEED_MIN_MS)
+    )
+    up = np.where(~horizontal & (z > 0), v * np.abs(z), loose(np.abs(z)))
+    dn = np.where(~horizontal & (z < 0), v * np.abs(z), loose(np.abs(z)))
+    f32 = lambda a: a.astype(np.float32).astype(np.float64)  # noqa: E731
+    return f32(xy), f32(up), f32(dn)
+
+
+def _build(
+    waypoints: np.ndarray, v: np.ndarray, params: CopterParams, limits_v: np.ndarray
+) -> tuple[tuple[np.ndarray, ...], tuple[scurve.SCurveLegs, ...], np.ndarray]:
+    """Speeds, S-curves and durations (N, W) for per-drone track speeds ``v`` (N,)."""
+    jerk, snap = tracks.jerk_and_snap(params)
+    delta = np.diff(waypoints, axis=1)
+    _, h, z = _unit_parts(delta)
+    vv = np.minimum(v[:, None], limits_v)
+    xy, up, dn = _axis_speeds(vv, h, z)
+    legs = []
+    dur = np.zeros(vv.shape)
+    for j in range(delta.shape[1]):
+        lj = scurve.build_tracks(
+            waypoints[:, j],
+            waypoints[:, j + 1],
+            xy[:, j],
+            up[:, j],
+            dn[:, j],
+            params.wpnav_accel_mss,
+            params.wpnav_accel_z_mss,
+            jerk,
+            snap,
+        )
+        legs.append(lj)
+        dur[:, j] = lj.duration_s
+    return (xy, up, dn), tuple(legs), dur
+
+
+def _move_durations(
+    waypoints: np.ndarray, v: np.ndarray, params: CopterParams, limits_v: np.ndarray
+) -> np.ndarray:
+    """(N,) whole-move durations at track speeds ``v``: legs plus the pauses between them."""
+    _, legs, dur = _build(waypoints, v, params, limits_v)
+    moving = (
+        np.einsum("nwk,nwk->nw", np.diff(waypoints, axis=1), np.diff(waypoints, axis=1))
+        > scurve.FLT_EPS
+    )
+    pauses = np.maximum(moving.sum(axis=1) - 1, 0) * PAUSE_S
+    return dur.sum(axis=1) + pauses
+
+
+def plan_legs(waypoints_m: np.ndarray, show: Show, params: CopterParams | None = None) -> MoveLegs:
+    """Time a move given as waypoints (N, W+1, 3): per-drone track speeds so that every drone
+    arrives with the slowest one at the show's speed limits (nominal autopilot), and the
+    slowest arrival over the parameter spread.
+
+    Parameters
+    ----------
+    waypoints_m : (N, W+1, 3) show-frame metres; drone i's legs in order.
+    show : the validated show (speed limits, autopilot accelerations).
+    params : the autopilot's parameters (default: ``copter_params(show)``).
+
+    Returns
+    -------
+    MoveLegs
+    """
+    params = params or copter_params(show)
+    lim = show.limits
+    wp = np.asarray(waypoints_m, dtype=np.float64)
+    delta = np.diff(wp, axis=1)
+    length, h, z = _unit_parts(delta)
+    # the show's per-axis speed limits, along each leg (control.cpp kinematic_limit)
+    limits_v = scurve.kinematic_limit(
+        delta, lim.max_speed_h_ms, lim.max_speed_v_ms, lim.max_speed_v_ms
+    )
+    # ArduCopter ignores a horizontal speed under 20 cm/s: a mostly horizontal leg is never
+    # slower than that along the horizontal
+    floor_v = np.where(np.abs(z) < FLAT_FRACTION, WP_SPEED_MIN_MS / np.where(h > 0, h, 1.0), 0.0)
+    floor_v = np.minimum(floor_v, limits_v)
+    fastest = limits_v.max(axis=1, initial=0.0) if wp.shape[1] > 1 else np.zeros(len(wp))
+    fastest = np.where(fastest > 0, fastest, 1.0)
+    d_min = _move_durations(wp, fastest, params, limits_v)
+    target = float(d_min.max(initial=0.0))
+    # bisection per drone on the one track speed of its move (durations fall with speed)
+    lo = np.zeros(len(wp))
+    hi = fastest.copy()
+    for _ in range(48):
+        mid = 0.5 * (lo + hi)
+        ok = (
+            _move_durations(wp, np.maximum(mid, 1e-3), params, np.maximum(limits_v, 1e-9)) <= target
+        )
+        hi = np.where(ok, mid, hi)
+        lo = np.where(ok, lo, mid)
+    v = np.maximum(hi, 1e-3)
+    vv = np.maximum(np.minimum(v[:, None], limits_v), floor_v)
+    (xy, up, dn), legs, dur = _build(wp, vv.max(axis=1), params, vv)
+    track = scurve.kinematic_limit(delta, xy, up, dn)
+    moving = length > math.sqrt(scurve.FLT_EPS)
+    pauses = np.maximum(moving.sum(axis=1) - 1, 0) * PAUSE_S
+    arrival = dur.sum(axis=1) + pauses
+    # A one-leg drone that must arrive early (a flat leg at ArduCopter's least horizontal
+    # speed) starts late by half its spare time, centring its move on the others'.
+    delay_ms = np.zeros(len(wp), dtype=np.int64)
+    early = (moving.sum(axis=1) == 1) & (arrival < target - 2 * PAUSE_S)
+    delay_ms[early] = np.floor(0.5 * (target - arrival[early]) * 1000.0).astype(np.int64)
+    delay_s = np.where(
+        delay_ms > 0, (np.floor(delay_ms / (LOOP_DT_S * 1000.0) + 1e-9) + 1) * LOOP_DT_S, 0.0
+    )
+    arrival = arrival + delay_s
+    worst, corner = _worst_over_spread(wp, vv, params)
+    return MoveLegs(
+        waypoints_m=wp,
+        speed_xy_ms=xy,
+        speed_up_ms=up,
+        speed_dn_ms=dn,
+        track_speed_ms=np.where(moving, track, 0.0),
+        durations_s=dur,
+        arrival_s=arrival,
+        duration_s=float(arrival.max(initial=0.0)),
+        worst_duration_s=max(worst, float(arrival.max(initial=0.0))),
+        worst_corner=corner,
+        start_delay_ms=delay_ms,
+        _legs=legs,
+    )
+
+
+def _worst_over_spread(wp: np.ndarray, vv: np.ndarray, params: CopterParams) -> tuple[float, str]:
+    """The slowest whole-move duration over the spread's corners (jerk and snap differ)."""
+    worst, name = 0.0, "nominal"
+    seen: set[tuple[float, float]] = set()
+    for corner in spread_corners(params):
+        key = tracks.jerk_and_snap(corner.params)
+        if key in seen:
+            continue
+        seen.add(key)
+        d = float(_move_durations(wp, vv.max(axis=1), corner.params, vv).max(initial=0.0))
+        if d > worst:
+            worst, name = d, corner.name
+    return worst, name
+
+
+@dataclass(frozen=True)
+class VerticalMove:
+    """The takeoff (climb) or the landing (descent) of every drone, nominal autopilot.
+
+    ``start_m`` (N, 3) where each drone starts; ``dz_m`` (N,) signed height change;
+    ``delay_s`` the wait before the vertical motion starts (spool-up and liftoff for a
+    takeoff, 0 for a landing); ``profiles`` per distinct height; ``duration_s`` nominal;
+    ``worst_duration_s`` over the spread (liftoff delay); ``climb_speed_ms`` the takeoff's
+    climb limit (a DO_CHANGE_SPEED before NAV_TAKEOFF).
+    """
+
+    kind: str
+    start_m: np.ndarray
+    dz_m: np.ndarray
+    delay_s: float
+    profile_index: np.ndarray
+    profiles: tuple[vertical.VerticalProfile, ...]
+    duration_s: float
+    worst_duration_s: float
+    climb_speed_ms: float
+
+    def positions(self, t_local_s: np.ndarray) -> np.ndarray:
+        t = np.asarray(t_local_s, dtype=np.float64) - self.delay_s
+        out = np.broadcast_to(self.start_m[:, None, :], (len(self.start_m), len(t), 3)).copy()
+        for k, prof in enumerate(self.profiles):
+            rows = self.profile_index == k
+            out[rows, :, 2] += np.where(
+                t[None, :] > 0.0, prof.at(np.clip(t, 0.0, None))[None, :], 0.0
+            )
+        return out
+
+
+def _vertical(
+    kind: str, start: np.ndarray, dz: np.ndarray, params: CopterParams, climb_ms: float
+) -> VerticalMove:
+    heights = np.round(np.abs(dz), 4)
+    distinct, index = np.unique(heights, return_inverse=True)
+    profiles = []
+    for hgt in distinct:
+        if hgt <= 0:
+            profiles.append(vertical.VerticalProfile(np.array([0.0]), np.array([0.0]), 0.0))
+        elif kind == "takeoff":
+            profiles.append(vertical.takeoff_climb(float(hgt), climb_ms, params))
+        else:
+            profiles.append(vertical.land_descent(float(hgt), params))
+    longest = max((p.duration_s for p in profiles), default=0.0)
+    if kind == "takeoff":
+        spool = params.mot_spool_time_s
+        from .autopilot.params import NOMINAL_LIFTOFF_S
+
+        delay = spool + NOMINAL_LIFTOFF_S
+        worst = spool + max(SPREAD_LIFTOFF_S) + longest
+    else:
+        delay = 0.0
+        worst = longest
+    return VerticalMove(
+        kind=kind,
+        start_m=np.asarray(start, dtype=np.float64),
+        dz_m=np.asarray(dz, dtype=np.float64),
+        delay_s=delay,
+        profile_index=index.reshape(-1),
+        profiles=tuple(profiles),
+        duration_s=delay + longest,
+        worst_duration_s=worst,
+        climb_speed_ms=climb_ms,
+    )
+
+
+def takeoff_move(launch_m: np.ndarray, lifted_m: np.ndarray, show: Show) -> VerticalMove:
+    """NAV_TAKEOFF from the launch slots to the takeoff layers (``_AutoTakeoff::run``)."""
+    params = copter_params(show)
+    dz = lifted_m[:, 2] - launch_m[:, 2]
+    if np.any(dz < 1.0):
+        raise ShowgenError(
+            "a takeoff layer is less than 1 m above the ground; ArduCopter's takeoff climbs "
+            "at least 1 m (ModeAuto::takeoff_start): raise launch.takeoff_altitude_m"
+        )
+    climb = min(show.limits.max_speed_v_ms, params.wpnav_speed_up_ms)
+    return _vertical("takeoff", launch_m, dz, params, climb)
+
+
+def landing_move(approach_m: np.ndarray, landing_m: np.ndarray, show: Show) -> VerticalMove:
+    """NAV_LAND straight down from the approach points (``land_run_vertical_control``)."""
+    params = copter_params(show)
+    dz = landing_m[:, 2] - approach_m[:, 2]
+    return _vertical("landing", approach_m, dz, params, 0.0)
+
+
+def corners(show: Show) -> tuple[Corner, ...]:
+    return spread_corners(copter_params(show))
+
+
+@dataclass(frozen=True)
+class ScheduledMove:
+    """A move on the show's time line: it starts at ``t_start_s`` (a whole second after
+    liftoff, where its absolute NAV_DELAY ends); ``colors`` (N, 3) uint8 the drones show on
+    arrival."""
+
+    name: str
+    kind: str  # "takeoff" | "transition" | "landing"
+    t_start_s: float
+    legs: MoveLegs | VerticalMove
+    colors: np.ndarray
