@@ -263,7 +263,7 @@ async def _run_drone(
                     mission_type,
                     job.home_tolerance_m,
                     vehicle.stats.notes,
-                    dialect=job.dialect,
+                    dialect=_storage_rules(vehicle, job),
                 )
                 if diff is not None:
                     res.failure = "readback_differs"
@@ -289,6 +289,28 @@ async def _run_drone(
             res.notes = list(st.notes)
             res.retries_by_step = dict(st.retries_by_step)
     return res
+
+
+def _storage_rules(vehicle: Vehicle, job: DroneJob) -> str | None:
+    """Whose storage rules the read-back is held to: the autopilot's own heartbeat says
+    (ArduPilot or PX4); any other (a generic MAVLink vehicle) is compared field for field."""
+    from .wire import mavlink
+
+    hb = vehicle.heartbeat
+    kind = getattr(hb, "autopilot", None)
+    rules = {
+        mavlink.MAV_AUTOPILOT_ARDUPILOTMEGA: "ardupilot",
+        mavlink.MAV_AUTOPILOT_PX4: "px4",
+    }.get(kind)
+    if rules is None:
+        note = "read-back compared field for field (the vehicle is neither ArduPilot nor PX4)"
+        if note not in vehicle.stats.notes:
+            vehicle.stats.notes.append(note)
+    elif rules != job.dialect:
+        note = f"the vehicle runs {rules}, the mission set was built for {job.dialect}"
+        if note not in vehicle.stats.notes:
+            vehicle.stats.notes.append(note)
+    return rules
 
 
 def _signing_hint(vehicle: Vehicle) -> str:
