@@ -233,12 +233,24 @@ def _target(cmd: Command, default: np.ndarray) -> np.ndarray:
     return p
 
 
+@dataclass(frozen=True)
+class Start:
+    """Where a mission run starts when not from the ground at home: the first command
+    (``seq``; AUTO resumes at the current item), the vehicle's position (m) and whether it
+    is flying (then wp_nav is not active: the first leg is built as after a takeoff)."""
+
+    seq: int = 1
+    position_m: tuple[float, float, float] | None = None
+    airborne: bool = False
+
+
 def fly_missions(
     missions: Sequence[Sequence[Command]],
     homes_m: np.ndarray,
     corner: Corner,
     mission_start_s: float,
     epoch_ms: int,
+    start: Start | None = None,
 ) -> list[Flight]:
     """Fly many drones' stored missions (seq 0 = home is skipped) from ``mission_start_s``
     (AUTO entered, armed, on the ground at the home) with one autopilot ``corner``; t = 0
@@ -250,6 +262,8 @@ def fly_missions(
     homes_m : (N, 3) show-frame metres, the launch slots.
     corner : the autopilot's parameters and its liftoff delay (s).
     mission_start_s, epoch_ms : when AUTO starts (s) and the UTC of t = 0 (ms since epoch).
+    start : resume at another item, position or in the air (default: seq 1, on the ground
+        at home), the same for every mission given.
 
     Returns
     -------
@@ -263,13 +277,13 @@ def fly_missions(
     homes = np.asarray(homes_m, dtype=np.float64).reshape(-1, 3)
     specs: list[tracks.TrackSpec] = []
     for cmds, home in zip(missions, homes, strict=True):
-        specs.extend(_fly(cmds, home, corner, mission_start_s, epoch_ms, None).legs_specs)
+        specs.extend(_fly(cmds, home, corner, mission_start_s, epoch_ms, None, start).legs_specs)
     track_set = tracks.TrackSet.build(specs)
     durations = track_set.durations_s()
     out = []
     at = 0
     for cmds, home in zip(missions, homes, strict=True):
-        st = _fly(cmds, home, corner, mission_start_s, epoch_ms, (durations, at, specs))
+        st = _fly(cmds, home, corner, mission_start_s, epoch_ms, (durations, at, specs), start)
         at += len(st.leg_specs)
         out.append(
             Flight(
@@ -305,6 +319,7 @@ def _fly(
     mission_start_s: float,
     epoch_ms: int,
     known: tuple[np.ndarray, int, list[tracks.TrackSpec]] | None,
+    start: Start | None = None,
 ) -> _State:
     """Sequence one mission. ``known`` = (durations of all legs, this drone's first leg
     index, their specs) in the second pass; None in the first (legs' durations unknown)."""
@@ -318,8 +333,12 @@ def _fly(
         _Speeds.initial(p),
     )
     st.known = known
+    start = start or Start()
+    if start.position_m is not None:
+        st.pos = np.array(start.position_m, dtype=np.float64)
+    st.landed = not start.airborne
     jerk, snap = tracks.jerk_and_snap(p)
-    cmds = [c for c in commands if c.seq > 0]
+    cmds = [c for c in commands if c.seq >= max(1, start.seq)]
     i = 0
     while True:
         # advance_current_nav_cmd: the DOs before the next NAV; the first runs before it starts
