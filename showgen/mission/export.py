@@ -183,6 +183,15 @@ def _write_mission_set(folder: Path, show: Show, missions: tuple[DroneMission, .
     drones = [
         e for part in fork_map(_write_drones, payload, split(len(missions), parts)) for e in part
     ]
+    # the parameter sheet: every ArduCopter parameter the timing model assumes
+    from ..autopilot.params import to_sheet
+    from ..moves import copter_params
+    from .manifest import ParamsEntry
+    from .paramsheet import PARAM_SHEET_NAME, format_param_sheet
+
+    sheet_text = format_param_sheet(to_sheet(copter_params(show)))
+    atomic_write_text(folder / PARAM_SHEET_NAME, sheet_text)
+    params = ParamsEntry(PARAM_SHEET_NAME, hashlib.sha256(sheet_text.encode()).hexdigest())
     manifest = Manifest(
         version=MANIFEST_VERSION,
         show=show.name,
@@ -193,6 +202,7 @@ def _write_mission_set(folder: Path, show: Show, missions: tuple[DroneMission, .
         networks=networks_of(len(missions), show.fleet.drones_per_network),
         drones=tuple(drones),
         fence=fence,
+        params=params,
     )
     atomic_write_text(folder / MANIFEST_NAME, format_manifest(manifest))
 
