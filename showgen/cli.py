@@ -8,6 +8,7 @@ from __future__ import annotations
 
 import argparse
 import datetime as dt
+import logging
 import os
 import signal
 import sys
@@ -22,6 +23,7 @@ __all__ = ["Progress", "build_parser", "fly_show", "load_checked_show", "main", 
 EXIT_OK = 0
 EXIT_ERROR = 2  # bad input or an unsafe show
 EXIT_FAILED = 1  # the job ran but did not succeed (an upload not verified, a rehearsal off plan)
+EXIT_INTERNAL = 70  # a bug (EX_SOFTWARE): said in one line, SHOWGEN_DEBUG=1 for the traceback
 
 
 # ---------------------------------------------------------------- signals and what was kept
@@ -47,6 +49,9 @@ def _on_signal(signum: int, frame: Any) -> None:
     if _FIRED:  # cleaning up after the first one: the rest wait for the exit
         return
     _FIRED.append(signum)
+    # what asyncio would log about the tasks this ends ("Task exception was never
+    # retrieved", with a traceback) is noise: the command is stopping, and says so in a line
+    logging.getLogger("asyncio").disabled = True
     raise Interrupted(signum)
 
 
@@ -246,7 +251,10 @@ def cmd_upload(args: argparse.Namespace) -> int:
     watch = _WatchStderr(sys.stderr)
     sys.stderr = watch
     try:
-        return link.run_upload_cli(args)
+        code = link.run_upload_cli(args)
+        if code == 130 and _FIRED:  # the uploader said it was interrupted; by which signal
+            return 128 + _FIRED[0]
+        return code
     except KeyboardInterrupt as exc:
         if watch.said_interrupted:
             exc.already_said = True  # type: ignore[attr-defined]
@@ -387,6 +395,15 @@ def main(argv: list[str] | None = None) -> int:
         if not getattr(exc, "already_said", False):
             print(_interrupted_line(command, signum), file=sys.stderr)
         return 128 + signum
+    except Exception as exc:  # a bug: one line for the operator, the traceback on request
+        if os.environ.get("SHOWGEN_DEBUG"):
+            raise
+        print(
+            f"showgen {command}: internal error: {type(exc).__name__}: {_one_line(exc)[:300]} "
+            "(a bug in showgen; SHOWGEN_DEBUG=1 shows the traceback for the report)",
+            file=sys.stderr,
+        )
+        return EXIT_INTERNAL
     finally:
         if budget_env is None:  # a caller (a test) gets its own environment back
             os.environ.pop(BUDGET_ENV, None)

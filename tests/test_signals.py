@@ -185,7 +185,9 @@ def test_rehearse_stopped_ends_the_fleet_and_removes_its_temp_folder(
                 pass
         return proc.poll() is not None
 
-    assert _wait_for(fleet_up, 60) and fleet, "the rehearsal never started its fleet"
+    if not (_wait_for(fleet_up, 60) and fleet):
+        rc, lines = _finish(proc)
+        pytest.fail(f"the rehearsal never started its fleet (exit {rc}): {lines[-3:]}")
     assert any(p.name.startswith("showgen-rehearse-") for p in tmp.iterdir())
     time.sleep(1.0)  # into the upload
     proc.send_signal(sig)
