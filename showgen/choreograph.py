@@ -105,6 +105,14 @@ class _Move:
     details: dict = field(default_factory=dict)
 
 
+def _on_wire(show: Show, homes: np.ndarray, points: np.ndarray) -> np.ndarray:
+    """Points (N, P, 3) where the mission items will put them (whole 1e-7 degrees, whole
+    centimetres above each drone's home): the plan is timed on what the autopilot flies."""
+    from .mission.geodesy import quantize_to_wire
+
+    return quantize_to_wire(show.site, homes, points)
+
+
 def _straight_move(name: str, kind: str, start: np.ndarray, goal: np.ndarray, show: Show) -> _Move:
     """One straight leg per drone, flown as ArduCopter flies it (``moves.plan_legs``)."""
     legs = moves.plan_legs(np.stack([start, goal], axis=1), show)
@@ -210,6 +218,13 @@ def _apf_plan(start: np.ndarray, goal: np.ndarray, show: Show) -> tuple[np.ndarr
     return paths, details
 
 
+#: An APF path is flown as legs of at most about this many minimum separations (the
+#: drones stop at every waypoint; their legs are synchronized slot by slot), and at most
+#: APF_LEGS_MAX legs (each leg is about five mission items).
+APF_LEG_SEPARATIONS = 2.0
+APF_LEGS_MAX = 60
+
+
 def _apf_move(
     name: str,
     start: np.ndarray,
@@ -217,24 +232,25 @@ def _apf_move(
     paths: np.ndarray,
     facts: dict,
     show: Show,
+    homes: np.ndarray,
 ) -> _Move:
-    """APF paths flown as ArduCopter waypoint legs: each drone's path simplified (RDP within
-    ``apf.path_tolerance_m``) to waypoints flown rest to rest (``moves``)."""
-    from .mission.simplify import rdp
-
-    tol = show.choreography.apf.path_tolerance_m
-    if tol is None:
-        tol = 0.05 * show.limits.min_separation_m
-    kept = [paths[i][rdp(paths[i], tol)] for i in range(len(paths))]
-    width = max(len(k) for k in kept)
-    wp = np.empty((len(paths), width, 3))
-    for i, k in enumerate(kept):
-        wp[i, : len(k)] = k
-        wp[i, len(k) :] = k[-1]
+    """APF paths flown as ArduCopter waypoint legs: every drone's path cut at the same
+    planner iterations (so drones stand where the planner had them relative to each other
+    at each waypoint, which is what its repulsion acted on), the legs between them flown
+    rest to rest, leg j of all drones in one time slot (``moves.plan_legs``)."""
+    longest = _longest_path_m(paths)
+    legs_n = int(
+        min(
+            APF_LEGS_MAX,
+            max(1, math.ceil(longest / (APF_LEG_SEPARATIONS * show.limits.min_separation_m))),
+        )
+    )
+    idx = np.unique(np.round(np.linspace(0, paths.shape[1] - 1, legs_n + 1)).astype(int))
+    wp = _on_wire(show, homes, paths[:, idx])
     wp[:, 0], wp[:, -1] = start, goal
     legs = moves.plan_legs(wp, show)
     return _legs_move(
-        name, "transition", start, goal, legs, show, "apf", {**facts, "path_tolerance_m": tol}
+        name, "transition", start, goal, legs, show, "apf", {**facts, "apf_legs": len(idx) - 1}
     )
 
 
@@ -244,11 +260,11 @@ def _longest_path_m(paths: np.ndarray) -> float:
 
 
 def _best_apf(
-    name: str, start: np.ndarray, goal: np.ndarray, show: Show
+    name: str, start: np.ndarray, goal: np.ndarray, show: Show, homes: np.ndarray
 ) -> tuple[_Move, ValidationResult]:
     """The APF move of one transition (iteration clock) and its validation alone."""
     paths, facts = _apf_plan(start, goal, show)
-    move = _apf_move(name, start, goal, paths, facts, show)
+    move = _apf_move(name, start, goal, paths, facts, show, homes)
     check, _ = _move_check(move, show.limits)
     return move, check
 
@@ -288,7 +304,9 @@ def _min_spacing(points: np.ndarray) -> float:
     return float(d[:, 1].min())
 
 
-def _plan_move(name: str, start: np.ndarray, goal: np.ndarray, show: Show, objective: str) -> _Move:
+def _plan_move(
+    name: str, start: np.ndarray, goal: np.ndarray, show: Show, objective: str, homes: np.ndarray
+) -> _Move:
     """Paths and timing for one transition, with the configured planner."""
     limits, planner = show.limits, show.choreography.planner
     capt = capt_facts(start, goal, objective, limits.min_separation_m)
@@ -310,7 +328,7 @@ def _plan_move(name: str, start: np.ndarray, goal: np.ndarray, show: Show, objec
             )
             return move
         straight, straight_check = move, check
-    apf, apf_check = _best_apf(name, start, goal, show)
+    apf, apf_check = _best_apf(name, start, goal, show, homes)
     apf.details.update(capt)
     apf.details["apf_min_separation_m"] = apf_check.min_separation_m
     if planner == "apf":
@@ -375,6 +393,7 @@ def choreograph(show: Show, displays: tuple[DisplayFormation, ...]) -> Choreogra
     launch = launch_grid(lau, n)
     lifted = launch.copy()
     lifted[:, 2] = layered_heights(lau, n)
+    lifted = _on_wire(show, launch, lifted[:, None])[:, 0]
 
     # (move, hold after it, colours before, colours after, Transition fields)
     plan: list[tuple[_Move, float, np.ndarray, np.ndarray, dict]] = []
@@ -406,9 +425,9 @@ def choreograph(show: Show, displays: tuple[DisplayFormation, ...]) -> Choreogra
         form = disp.formation
         slots = np.asarray(form.positions, dtype=np.float64)
         a = assign(here, slots, ch.objective)
-        goal = slots[a.assignment]
+        goal = _on_wire(show, launch, slots[a.assignment][:, None])[:, 0]
         name = f"{here_name}->{form.name}"
-        move = _plan_move(name, here, goal, show, ch.objective)
+        move = _plan_move(name, here, goal, show, ch.objective, launch)
         move.details["assignment_method"] = a.method
         if a.certificate:
             move.details["assignment_certificate"] = a.certificate_summary()
@@ -454,9 +473,9 @@ def choreograph(show: Show, displays: tuple[DisplayFormation, ...]) -> Choreogra
             la.method,
         )
     landing_positions = launch[land_assign]
-    approach = lifted[land_assign]
+    approach = _on_wire(show, launch, lifted[land_assign][:, None])[:, 0]
     name = f"{here_name}->approach"
-    move = _plan_move(name, here, approach, show, objective)
+    move = _plan_move(name, here, approach, show, objective, launch)
     move.details["assignment_method"] = method
     if certificate:
         move.details["assignment_certificate"] = certificate
@@ -559,8 +578,15 @@ def _assemble(
         )
     traj = Trajectories(t=t_all, positions=pos, colors=col, segments=tuple(segments))
     scheduled = tuple(
-        moves.ScheduledMove(move.name, move.kind, starts[idx], move.legs, c_to)
-        for idx, (move, _, _, c_to, _) in enumerate(plan)
+        moves.ScheduledMove(
+            move.name,
+            move.kind,
+            starts[idx],
+            move.legs,
+            c_to,
+            rec["to_name"] if move.kind == "transition" and rec["to_name"] != "approach" else None,
+        )
+        for idx, (move, _, _, c_to, rec) in enumerate(plan)
     )
     return Choreography(
         launch_positions=launch,

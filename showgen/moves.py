@@ -22,7 +22,6 @@ their need plus 0.5 m/s, which never binds.
 
 from __future__ import annotations
 
-import math
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -43,7 +42,8 @@ from .errors import ShowgenError
 #: relative delay (a zero would wait for the next whole UTC second, AP_RTC::get_time_utc).
 PAUSE_DELAY_S = 0.1
 #: What ArduCopter waits for that NAV_DELAY (verify_nav_delay: the first tick after more).
-PAUSE_S = clock.nav_delay_end_s(0.0, int(PAUSE_DELAY_S * 1000), LOOP_DT_S)
+PAUSE_MS = int(PAUSE_DELAY_S * 1000)
+PAUSE_S = clock.nav_delay_end_s(0.0, PAUSE_MS, LOOP_DT_S)
 #: Every absolute NAV_DELAY is reached at least this long before its second by the slowest
 #: autopilot of the spread: a stated reserve for what the model does not see (position
 #: lag behind the target, GPS time jitter). A NAV_DELAY reached late waits a day.
@@ -72,15 +72,17 @@ def copter_params(show: Show) -> CopterParams:
 
 @dataclass(frozen=True)
 class MoveLegs:
-    """One move of the fleet as rest-to-rest legs.
+    """One move of the fleet as rest-to-rest legs, leg j of every drone in one time slot.
 
     ``waypoints_m`` (N, W+1, 3): drone i flies waypoint 0 -> 1 -> ... -> W; a zero-length
-    leg is skipped (no item, no pause). ``speed_xy_ms``/``speed_up_ms``/``speed_dn_ms``
-    (N, W) the commanded speeds (float32 values, as DO_CHANGE_SPEED stores them);
-    ``track_speed_ms`` (N, W) the along-track speed each leg is built with;
-    ``durations_s`` (N, W) nominal leg durations; ``arrival_s`` (N,) nominal arrival after
-    the move's start; ``duration_s`` the nominal move (the slowest drone);
-    ``worst_duration_s`` / ``worst_corner`` the slowest over the spread.
+    leg is not flown (no item). ``speed_xy_ms``/``speed_up_ms``/``speed_dn_ms`` (N, W) the
+    commanded speeds (float32 values, as DO_CHANGE_SPEED stores them); ``track_speed_ms``
+    (N, W) the along-track speed each leg is built with; ``durations_s`` (N, W) nominal leg
+    durations; ``wait_ms`` (N, W) the relative NAV_DELAY (whole ms, 0 = none) before each
+    flown leg, which starts each drone's leg j centred in the slot of the slowest;
+    ``arrival_s`` (N,) nominal arrival after the move's start; ``duration_s`` the nominal
+    move (the slowest drone); ``worst_duration_s`` / ``worst_corner`` the slowest over the
+    parameter spread.
     """
 
     waypoints_m: np.ndarray
@@ -89,11 +91,11 @@ class MoveLegs:
     speed_dn_ms: np.ndarray
     track_speed_ms: np.ndarray
     durations_s: np.ndarray
+    wait_ms: np.ndarray
     arrival_s: np.ndarray
     duration_s: float
     worst_duration_s: float
     worst_corner: str
-    start_delay_ms: np.ndarray  # (N,) int: a relative NAV_DELAY before the first leg (0: none)
     _legs: tuple[scurve.SCurveLegs, ...] = field(default=(), repr=False, compare=False)
 
     @property
@@ -102,21 +104,11 @@ class MoveLegs:
 
     def moving(self) -> np.ndarray:
         """(N, W) bool: legs with length (a zero-length leg is not flown)."""
-        d = np.diff(self.waypoints_m, axis=1)
-        return np.einsum("nwk,nwk->nw", d, d) > scurve.FLT_EPS
+        return _moving(self.waypoints_m)
 
     def leg_starts_s(self) -> np.ndarray:
         """(N, W) nominal start of each leg after the move's start."""
-        moving = self.moving()
-        spans = self.durations_s + np.where(moving, PAUSE_S, 0.0)
-        starts = np.cumsum(spans, axis=1) - spans
-        return starts + self.start_delay_s[:, None]
-
-    @property
-    def start_delay_s(self) -> np.ndarray:
-        """(N,) what ArduCopter waits for ``start_delay_ms`` (``clock.nav_delay_end_s``)."""
-        ms = self.start_delay_ms
-        return np.where(ms > 0, (np.floor(ms / (LOOP_DT_S * 1000.0) + 1e-9) + 1) * LOOP_DT_S, 0.0)
+        return _starts(self.durations_s, self.wait_ms, self.moving())
 
     def positions(self, t_local_s: np.ndarray) -> np.ndarray:
         """(N, k, 3) nominal positions at times after the move's start."""
@@ -135,6 +127,24 @@ class MoveLegs:
             p = self.waypoints_m[:, j, None, :] + s[..., None] * legs.unit[:, None, :]
             out = np.where(active[..., None], p, out)
         return out
+
+
+def delay_wait_s(wait_ms: np.ndarray) -> np.ndarray:
+    """What ArduCopter waits for relative NAV_DELAYs of ``wait_ms`` (0 = no NAV_DELAY):
+    ``verify_nav_delay`` completes at the first loop tick after more than that."""
+    ms = np.asarray(wait_ms, dtype=np.float64)
+    return np.where(ms > 0, (np.floor(ms / (LOOP_DT_S * 1000.0) + 1e-9) + 1) * LOOP_DT_S, 0.0)
+
+
+def _moving(waypoints: np.ndarray) -> np.ndarray:
+    d = np.diff(waypoints, axis=1)
+    return np.einsum("nwk,nwk->nw", d, d) > scurve.FLT_EPS
+
+
+def _starts(durations: np.ndarray, wait_ms: np.ndarray, moving: np.ndarray) -> np.ndarray:
+    """(N, W) each leg's start: after the previous flown leg and this leg's wait."""
+    spans = delay_wait_s(wait_ms) + np.where(moving, durations, 0.0)
+    return np.cumsum(spans, axis=1) - np.where(moving, durations, 0.0)
 
 
 def _unit_parts(delta: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
@@ -205,10 +215,38 @@ def _move_durations(
     return dur.sum(axis=1) + pauses
 
 
+def _solve_leg(
+    wp2: np.ndarray, show: Show, params: CopterParams
+) -> tuple[np.ndarray, np.ndarray, float]:
+    """Track speeds (N,) for one leg of every drone (N, 2, 3) so each lasts the slowest's
+    duration at the show's limits, or as near as ArduCopter allows; and that duration."""
+    lim = show.limits
+    delta = wp2[:, 1] - wp2[:, 0]
+    _, h, z = _unit_parts(delta[:, None, :])
+    limits_v = scurve.kinematic_limit(
+        delta[:, None, :], lim.max_speed_h_ms, lim.max_speed_v_ms, lim.max_speed_v_ms
+    )
+    fastest = np.where(limits_v[:, 0] > 0, limits_v[:, 0], 1.0)
+    target = float(_move_durations(wp2, fastest, params, limits_v).max(initial=0.0))
+    lo, hi = np.zeros(len(wp2)), fastest.copy()
+    safe_limits = np.maximum(limits_v, 1e-9)
+    for _ in range(48):  # bisection per drone: durations fall with the speed
+        mid = 0.5 * (lo + hi)
+        ok = _move_durations(wp2, np.maximum(mid, 1e-3), params, safe_limits) <= target
+        hi = np.where(ok, mid, hi)
+        lo = np.where(ok, lo, mid)
+    # ArduCopter ignores a horizontal speed under 20 cm/s: a flat leg is never slower
+    floor_v = np.where(np.abs(z) < FLAT_FRACTION, WP_SPEED_MIN_MS / np.where(h > 0, h, 1.0), 0.0)
+    v = np.maximum(
+        np.minimum(np.maximum(hi, 1e-3)[:, None], limits_v), np.minimum(floor_v, limits_v)
+    )
+    return v[:, 0], limits_v[:, 0], target
+
+
 def plan_legs(waypoints_m: np.ndarray, show: Show, params: CopterParams | None = None) -> MoveLegs:
-    """Time a move given as waypoints (N, W+1, 3): per-drone track speeds so that every drone
-    arrives with the slowest one at the show's speed limits (nominal autopilot), and the
-    slowest arrival over the parameter spread.
+    """Time a move given as waypoints (N, W+1, 3): leg j of every drone in one slot as long as
+    the slowest drone's leg j at the show's speed limits (nominal autopilot), each drone's
+    leg centred in its slot; and the slowest arrival over the parameter spread.
 
     Parameters
     ----------
@@ -221,49 +259,33 @@ def plan_legs(waypoints_m: np.ndarray, show: Show, params: CopterParams | None =
     MoveLegs
     """
     params = params or copter_params(show)
-    lim = show.limits
     wp = np.asarray(waypoints_m, dtype=np.float64)
+    n, w = wp.shape[0], wp.shape[1] - 1
     delta = np.diff(wp, axis=1)
-    length, h, z = _unit_parts(delta)
-    # the show's per-axis speed limits, along each leg (control.cpp kinematic_limit)
-    limits_v = scurve.kinematic_limit(
-        delta, lim.max_speed_h_ms, lim.max_speed_v_ms, lim.max_speed_v_ms
-    )
-    # ArduCopter ignores a horizontal speed under 20 cm/s: a mostly horizontal leg is never
-    # slower than that along the horizontal
-    floor_v = np.where(np.abs(z) < FLAT_FRACTION, WP_SPEED_MIN_MS / np.where(h > 0, h, 1.0), 0.0)
-    floor_v = np.minimum(floor_v, limits_v)
-    fastest = limits_v.max(axis=1, initial=0.0) if wp.shape[1] > 1 else np.zeros(len(wp))
-    fastest = np.where(fastest > 0, fastest, 1.0)
-    d_min = _move_durations(wp, fastest, params, limits_v)
-    target = float(d_min.max(initial=0.0))
-    # bisection per drone on the one track speed of its move (durations fall with speed)
-    lo = np.zeros(len(wp))
-    hi = fastest.copy()
-    for _ in range(48):
-        mid = 0.5 * (lo + hi)
-        ok = (
-            _move_durations(wp, np.maximum(mid, 1e-3), params, np.maximum(limits_v, 1e-9)) <= target
-        )
-        hi = np.where(ok, mid, hi)
-        lo = np.where(ok, lo, mid)
-    v = np.maximum(hi, 1e-3)
-    vv = np.maximum(np.minimum(v[:, None], limits_v), floor_v)
-    (xy, up, dn), legs, dur = _build(wp, vv.max(axis=1), params, vv)
+    vv = np.zeros((n, w))
+    slots = np.zeros(w)
+    for j in range(w):
+        vv[:, j], _, slots[j] = _solve_leg(wp[:, j : j + 2], show, params)
+    (xy, up, dn), legs, dur = _build(wp, vv.max(axis=1, initial=0.0), params, vv)
     track = scurve.kinematic_limit(delta, xy, up, dn)
-    moving = length > math.sqrt(scurve.FLT_EPS)
-    pauses = np.maximum(moving.sum(axis=1) - 1, 0) * PAUSE_S
-    arrival = dur.sum(axis=1) + pauses
-    # A one-leg drone that must arrive early (a flat leg at ArduCopter's least horizontal
-    # speed) starts late by half its spare time, centring its move on the others'.
-    delay_ms = np.zeros(len(wp), dtype=np.int64)
-    early = (moving.sum(axis=1) == 1) & (arrival < target - 2 * PAUSE_S)
-    delay_ms[early] = np.floor(0.5 * (target - arrival[early]) * 1000.0).astype(np.int64)
-    delay_s = np.where(
-        delay_ms > 0, (np.floor(delay_ms / (LOOP_DT_S * 1000.0) + 1e-9) + 1) * LOOP_DT_S, 0.0
-    )
-    arrival = arrival + delay_s
-    worst, corner = _worst_over_spread(wp, vv, params)
+    moving = _moving(wp)
+    dur = np.where(moving, dur, 0.0)
+    # slot j starts when slot j-1 ends plus the pause (DOs run while the drones stand still)
+    slot_start = np.concatenate([[0.0], np.cumsum(slots + PAUSE_S)[:-1]]) if w else np.zeros(0)
+    want = slot_start[None, :] + 0.5 * (slots[None, :] - dur)  # centred in the slot
+    wait_ms = np.zeros((n, w), dtype=np.int64)
+    end = np.zeros(n)  # where each drone's previous flown leg ends (nominal)
+    flown_before = np.zeros(n, dtype=bool)
+    for j in range(w):
+        ms = np.floor(np.maximum(want[:, j] - end, 0.0) * 1000.0).astype(np.int64)
+        # between two flown legs always a stop long enough for its speed commands
+        ms = np.where(flown_before, np.maximum(ms, PAUSE_MS), ms)
+        wait_ms[:, j] = np.where(moving[:, j], ms, 0)
+        end = np.where(moving[:, j], end + delay_wait_s(wait_ms[:, j]) + dur[:, j], end)
+        flown_before |= moving[:, j]
+    arrival = end
+    worst, corner = _worst_over_spread(wp, vv, wait_ms, params)
+    nominal = float(arrival.max(initial=0.0))
     return MoveLegs(
         waypoints_m=wp,
         speed_xy_ms=xy,
@@ -271,25 +293,31 @@ def plan_legs(waypoints_m: np.ndarray, show: Show, params: CopterParams | None =
         speed_dn_ms=dn,
         track_speed_ms=np.where(moving, track, 0.0),
         durations_s=dur,
+        wait_ms=wait_ms,
         arrival_s=arrival,
-        duration_s=float(arrival.max(initial=0.0)),
-        worst_duration_s=max(worst, float(arrival.max(initial=0.0))),
+        duration_s=nominal,
+        worst_duration_s=max(worst, nominal),
         worst_corner=corner,
-        start_delay_ms=delay_ms,
         _legs=legs,
     )
 
 
-def _worst_over_spread(wp: np.ndarray, vv: np.ndarray, params: CopterParams) -> tuple[float, str]:
-    """The slowest whole-move duration over the spread's corners (jerk and snap differ)."""
+def _worst_over_spread(
+    wp: np.ndarray, vv: np.ndarray, wait_ms: np.ndarray, params: CopterParams
+) -> tuple[float, str]:
+    """The slowest arrival over the spread's corners (their jerk and snap differ; the
+    relative NAV_DELAYs wait the same)."""
     worst, name = 0.0, "nominal"
     seen: set[tuple[float, float]] = set()
+    moving = _moving(wp)
     for corner in spread_corners(params):
         key = tracks.jerk_and_snap(corner.params)
         if key in seen:
             continue
         seen.add(key)
-        d = float(_move_durations(wp, vv.max(axis=1), corner.params, vv).max(initial=0.0))
+        _, _, dur = _build(wp, vv.max(axis=1, initial=0.0), corner.params, vv)
+        ends = _starts(dur, wait_ms, moving) + np.where(moving, dur, 0.0)
+        d = float(ends.max(initial=0.0))
         if d > worst:
             worst, name = d, corner.name
     return worst, name
@@ -391,10 +419,12 @@ def corners(show: Show) -> tuple[Corner, ...]:
 class ScheduledMove:
     """A move on the show's time line: it starts at ``t_start_s`` (a whole second after
     liftoff, where its absolute NAV_DELAY ends); ``colors`` (N, 3) uint8 the drones show on
-    arrival."""
+    arrival; ``display`` the display it reaches (None: the takeoff, the landing approach,
+    the landing)."""
 
     name: str
     kind: str  # "takeoff" | "transition" | "landing"
     t_start_s: float
     legs: MoveLegs | VerticalMove
     colors: np.ndarray
+    display: str | None = None

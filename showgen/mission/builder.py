@@ -141,7 +141,7 @@ class _Geo:
 
     x: np.ndarray  # (N, P) int64
     y: np.ndarray
-    z_rel: np.ndarray  # (N, P) float64 of float32 values: altitude above home
+    z_rel: np.ndarray  # (N, P) altitude above home sent (whole cm as ArduPilot keeps it)
     home_x: np.ndarray  # (N,) int64
     home_y: np.ndarray
     home_amsl: np.ndarray  # (N,) float32 values
@@ -152,7 +152,8 @@ def _geo(show: Show, home: np.ndarray, points: np.ndarray) -> _Geo:
     n, p = points.shape[:2]
     lat, lon, alt = geodesy.enu_to_geodetic(show.site, points.reshape(-1, 3))
     home_lat, home_lon, home_alt = geodesy.enu_to_geodetic(show.site, home)
-    rel = (alt.reshape(n, p) - home_alt[:, None]).astype(np.float32).astype(np.float64)
+    cm = geodesy.wire_altitude_cm(alt.reshape(n, p) - home_alt[:, None])
+    rel = geodesy.wire_altitude_param(cm)
     return _Geo(
         x=geodesy.to_e7(lat).reshape(n, p),
         y=geodesy.to_e7(lon).reshape(n, p),
@@ -337,18 +338,14 @@ def _drone(
         if flown.size:
             _leg_speeds(b, legs, i, int(flown[0]))
         _absolute_delay(b, show, mv.t_start_s)
-        if legs.start_delay_ms[i] > 0 and not b.px4:
-            wait = legs.start_delay_ms[i] / 1000.0
-            b.add(MAV_FRAME_MISSION, MAV_CMD_NAV_DELAY, (relative_delay_param(wait), -1, -1, -1))
         for n_leg, j in enumerate(flown):
             if n_leg > 0:
                 _leg_speeds(b, legs, i, int(j))
-                if not b.px4:
-                    b.add(
-                        MAV_FRAME_MISSION,
-                        MAV_CMD_NAV_DELAY,
-                        (relative_delay_param(moves_mod.PAUSE_DELAY_S), -1, -1, -1),
-                    )
+            if legs.wait_ms[i, j] > 0 and not b.px4:
+                wait = legs.wait_ms[i, j] / 1000.0
+                b.add(
+                    MAV_FRAME_MISSION, MAV_CMD_NAV_DELAY, (relative_delay_param(wait), -1, -1, -1)
+                )
             col = c0 + int(j) + 1
             arrive = mv.t_start_s + starts[j] + legs.durations_s[i, j]
             hold = 0.0

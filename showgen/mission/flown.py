@@ -20,6 +20,7 @@ from .. import moves
 from ..autopilot import auto
 from ..autopilot.params import Corner
 from ..config import Show
+from ..errors import ShowgenError
 from ..model import Choreography, DroneMission, MissionItem, Trajectories
 from . import canonical, geodesy
 
@@ -117,14 +118,53 @@ def reconstruct_trajectories(
     show: Show, missions: Sequence[DroneMission], choreo: Choreography
 ) -> Trajectories:
     """The trajectories the nominal autopilot flies from the missions alone, on the plan's
-    keyframes and with its colours."""
+    keyframes and with its colours. Refuses missions whose legs the autopilot would not
+    fly at the planned speeds (``check_legs``)."""
     traj = choreo.trajectories
     if show.mission.dialect == "px4":
         return traj  # not modelled: PX4 timing is unverified (the build says so)
     flights = fly_fleet(show, choreo, commands_of(show, missions), moves.corners(show)[0])
+    check_legs(choreo, flights)
     return Trajectories(
         t=traj.t, positions=positions(flights, traj.t), colors=traj.colors, segments=traj.segments
     )
+
+
+#: A leg's built track speed may differ from the plan's by this fraction (the stored
+#: waypoints are quantised: e7 degrees and whole centimetres).
+SPEED_MATCH_FRACTION = 0.005
+
+
+def check_legs(choreo: Choreography, flights: Sequence[auto.Flight]) -> None:
+    """Every leg flown with the speeds the plan commands for it, in force when ArduCopter
+    builds it; no speed change reaching a leg in flight; nothing the model flags. Raises a
+    ShowgenError naming the first drone and leg that breaks this."""
+    planned: list[list[float]] = [[] for _ in flights]
+    for mv in choreo.moves:
+        if not isinstance(mv.legs, moves.MoveLegs):
+            continue
+        moving = mv.legs.moving()
+        for i in range(len(flights)):
+            planned[i].extend(float(v) for v in mv.legs.track_speed_ms[i][moving[i]])
+    for i, f in enumerate(flights):
+        if f.problems:
+            raise ShowgenError(
+                f"drone {i + 1}: {f.problems[0]}; the mission is not flown as planned"
+            )
+        if len(f.legs) != len(planned[i]):
+            raise ShowgenError(
+                f"drone {i + 1}: the autopilot flies {len(f.legs)} legs, the plan has "
+                f"{len(planned[i])}; rebuild the missions"
+            )
+        for leg, want in zip(f.legs, planned[i], strict=True):
+            if leg.late_speed_change or abs(leg.track_speed_ms - want) > SPEED_MATCH_FRACTION * max(
+                want, 0.1
+            ):
+                raise ShowgenError(
+                    f"drone {i + 1}, item {leg.seq}: ArduCopter builds this leg at "
+                    f"{leg.track_speed_ms:.3f} m/s where the plan commands {want:.3f} m/s "
+                    "(the speed would not take); the missions are not flown as planned"
+                )
 
 
 @dataclass(frozen=True)
@@ -204,7 +244,7 @@ def _display_times(choreo: Choreography) -> list[tuple[float, float, float]]:
     out = []
     ms = choreo.moves
     for k, mv in enumerate(ms):
-        if mv.kind == "transition":
+        if mv.display is not None:
             t1 = ms[k + 1].t_start_s if k + 1 < len(ms) else math.inf
             out.append((mv.t_start_s, t1, mv.t_start_s + mv.legs.duration_s))
     return out

@@ -49,3 +49,29 @@ def from_e7(e7: np.ndarray) -> np.ndarray:
 def f32(v: float) -> float:
     """The float32 value of ``v`` as a Python float (the wire carries float32)."""
     return float(np.float32(v))
+
+
+def wire_altitude_cm(alt_rel_m: np.ndarray) -> np.ndarray:
+    """Whole centimetres nearest to relative altitudes (ArduPilot stores whole cm)."""
+    return np.rint(np.asarray(alt_rel_m, dtype=np.float64) * 100.0).astype(np.int64)
+
+
+def wire_altitude_param(cm: np.ndarray) -> np.ndarray:
+    """The z to send so ArduPilot stores exactly ``cm``: it keeps int(float32(z) * 100)
+    (truncated), so half a centimetre more keeps float32 from landing a hair below."""
+    return (np.asarray(cm, dtype=np.float64) + 0.5) / 100.0
+
+
+def quantize_to_wire(site: Site, homes: np.ndarray, points: np.ndarray) -> np.ndarray:
+    """(N, P, 3) show-frame points moved to where the wire puts them: latitude and
+    longitude on whole 1e-7 degrees, altitude above drone i's home ``homes[i]`` on whole
+    centimetres, as ArduPilot stores a mission item (AP_Mission: int32 e7, 24-bit cm).
+    Timing a plan on these points times exactly what the autopilot will fly."""
+    pts = np.asarray(points, dtype=np.float64)
+    n, p = pts.shape[:2]
+    lat, lon, alt = enu_to_geodetic(site, pts.reshape(-1, 3))
+    _, _, home_alt = enu_to_geodetic(site, np.asarray(homes, dtype=np.float64).reshape(-1, 3))
+    rel = alt.reshape(n, p) - home_alt[:, None]
+    alt_q = home_alt[:, None] + wire_altitude_cm(rel) / 100.0
+    enu = geodetic_to_enu(site, from_e7(to_e7(lat)), from_e7(to_e7(lon)), alt_q.reshape(-1))
+    return enu.reshape(n, p, 3)
