@@ -37,6 +37,20 @@ class FleetOptions:
     base_port: int = 14550
 
 
+_SIGNALS = (signal.SIGINT, signal.SIGTERM, signal.SIGHUP)
+
+
+def _hold_signals() -> set[signal.Signals] | None:
+    try:
+        return signal.pthread_sigmask(signal.SIG_BLOCK, _SIGNALS)
+    except (ValueError, OSError):  # not the main thread
+        return None
+
+
+def _release_signals() -> None:
+    signal.pthread_sigmask(signal.SIG_UNBLOCK, _SIGNALS)
+
+
 class FleetProcess:
     """``with FleetProcess(manifest, workdir, options) as fleet:`` -> fleet.fleet_yaml."""
 
@@ -92,6 +106,9 @@ class FleetProcess:
         with contextlib.suppress(FileNotFoundError):
             self.fleet_yaml.unlink()
         log = open(self.log_path, "wb")  # noqa: SIM115 (the child holds it)
+        # a signal between the fork and self.proc would leave a child nobody ends: the
+        # signals wait until the pid is kept (the child starts with them unblocked)
+        held = _hold_signals()
         try:
             self.proc = subprocess.Popen(
                 self.argv(),
@@ -99,9 +116,12 @@ class FleetProcess:
                 stdout=log,
                 stderr=subprocess.STDOUT,
                 start_new_session=True,  # its own process group: our Ctrl-C is ours to pass on
+                preexec_fn=_release_signals if held is not None else None,
             )
         finally:
             log.close()
+            if held is not None:
+                signal.pthread_sigmask(signal.SIG_SETMASK, held)
         self.started_s = time.monotonic()
         deadline = self.started_s + timeout_s
         while time.monotonic() < deadline:
