@@ -29,6 +29,7 @@ import numpy as np
 from .autopilot import clock, scurve, tracks, vertical
 from .autopilot.params import (
     LOOP_DT_S,
+    NOMINAL_LIFTOFF_S,
     SPREAD_LIFTOFF_S,
     WP_SPEED_MIN_MS,
     CopterParams,
@@ -178,14 +179,26 @@ def _build(
     waypoints: np.ndarray, v: np.ndarray, params: CopterParams, limits_v: np.ndarray
 ) -> tuple[tuple[np.ndarray, ...], tuple[scurve.SCurveLegs, ...], np.ndarray]:
     """Speeds, S-curves and durations (N, W) for per-drone track speeds ``v`` (N,)."""
-    jerk, snap = tracks.jerk_and_snap(params)
     delta = np.diff(waypoints, axis=1)
     _, h, z = _unit_parts(delta)
-    vv = np.minimum(v[:, None], limits_v)
-    xy, up, dn = _axis_speeds(vv, h, z)
+    xy, up, dn = _axis_speeds(np.minimum(v[:, None], limits_v), h, z)
+    legs, dur = _legs_for(waypoints, xy, up, dn, params)
+    return (xy, up, dn), legs, dur
+
+
+def _legs_for(
+    waypoints: np.ndarray,
+    xy: np.ndarray,
+    up: np.ndarray,
+    dn: np.ndarray,
+    params: CopterParams,
+) -> tuple[tuple[scurve.SCurveLegs, ...], np.ndarray]:
+    """Every leg's S-curve (``SCurve::calculate_track``) with the commanded speeds (N, W)
+    and the autopilot's accelerations, jerk and snap; durations (N, W)."""
+    jerk, snap = tracks.jerk_and_snap(params)
     legs = []
-    dur = np.zeros(vv.shape)
-    for j in range(delta.shape[1]):
+    dur = np.zeros(xy.shape)
+    for j in range(xy.shape[1]):
         lj = scurve.build_tracks(
             waypoints[:, j],
             waypoints[:, j + 1],
@@ -199,7 +212,7 @@ def _build(
         )
         legs.append(lj)
         dur[:, j] = lj.duration_s
-    return (xy, up, dn), tuple(legs), dur
+    return tuple(legs), dur
 
 
 def _move_durations(
@@ -216,16 +229,14 @@ def _move_durations(
 
 
 def _solve_leg(
-    wp2: np.ndarray, show: Show, params: CopterParams
+    wp2: np.ndarray, speed_h_ms: float, speed_v_ms: float, params: CopterParams
 ) -> tuple[np.ndarray, np.ndarray, float]:
     """Track speeds (N,) for one leg of every drone (N, 2, 3) so each lasts the slowest's
-    duration at the show's limits, or as near as ArduCopter allows; and that duration."""
-    lim = show.limits
+    duration at the given per-axis limits, or as near as ArduCopter allows; and that
+    duration."""
     delta = wp2[:, 1] - wp2[:, 0]
     _, h, z = _unit_parts(delta[:, None, :])
-    limits_v = scurve.kinematic_limit(
-        delta[:, None, :], lim.max_speed_h_ms, lim.max_speed_v_ms, lim.max_speed_v_ms
-    )
+    limits_v = scurve.kinematic_limit(delta[:, None, :], speed_h_ms, speed_v_ms, speed_v_ms)
     fastest = np.where(limits_v[:, 0] > 0, limits_v[:, 0], 1.0)
     target = float(_move_durations(wp2, fastest, params, limits_v).max(initial=0.0))
     lo, hi = np.zeros(len(wp2)), fastest.copy()
@@ -243,10 +254,20 @@ def _solve_leg(
     return v[:, 0], limits_v[:, 0], target
 
 
+#: The flight of every autopilot of the parameter spread stays this close to the plan (m):
+#: a faster autopilot (WPNAV_JERK 20 against the default 1) leads a slower one by about
+#: v x (its shorter speed-up) / 2, so a move is slowed until the spread fits (``plan_legs``).
+SPREAD_DEVIATION_M = 1.0
+#: Each retiming round lowers a move's speed limits by this factor.
+RETIME_FACTOR = 0.85
+RETIME_ROUNDS = 14
+
+
 def plan_legs(waypoints_m: np.ndarray, show: Show, params: CopterParams | None = None) -> MoveLegs:
     """Time a move given as waypoints (N, W+1, 3): leg j of every drone in one slot as long as
-    the slowest drone's leg j at the show's speed limits (nominal autopilot), each drone's
-    leg centred in its slot; and the slowest arrival over the parameter spread.
+    the slowest drone's leg j at the move's speed limits (nominal autopilot), each drone's
+    leg centred in its slot; the limits start at the show's and are lowered until every
+    autopilot of the parameter spread flies within ``SPREAD_DEVIATION_M`` of the plan.
 
     Parameters
     ----------
@@ -260,12 +281,58 @@ def plan_legs(waypoints_m: np.ndarray, show: Show, params: CopterParams | None =
     """
     params = params or copter_params(show)
     wp = np.asarray(waypoints_m, dtype=np.float64)
+    lim = show.limits
+    scale = 1.0
+    for _ in range(RETIME_ROUNDS):
+        legs = _plan_at(wp, lim.max_speed_h_ms * scale, lim.max_speed_v_ms * scale, params)
+        if spread_deviation_m(legs, params, show.choreography.sample_s) <= SPREAD_DEVIATION_M:
+            break
+        scale *= RETIME_FACTOR
+    return legs
+
+
+def corner_positions(legs: MoveLegs, params: CopterParams, t_local_s: np.ndarray) -> np.ndarray:
+    """(N, k, 3) where an autopilot with ``params`` flies the move's commands (the same
+    speeds and relative NAV_DELAYs; its own jerk and snap)."""
+    built, dur = _legs_for(
+        legs.waypoints_m, legs.speed_xy_ms, legs.speed_up_ms, legs.speed_dn_ms, params
+    )
+    dur = np.where(legs.moving(), dur, 0.0)
+    other = MoveLegs(
+        **{
+            **{f: getattr(legs, f) for f in legs.__dataclass_fields__ if f != "_legs"},
+            "durations_s": dur,
+        },
+        _legs=built,
+    )
+    return other.positions(t_local_s)
+
+
+def spread_deviation_m(legs: MoveLegs, params: CopterParams, sample_s: float) -> float:
+    """The farthest any autopilot of the spread (its jerk and snap) strays from the plan."""
+    t = np.arange(0.0, legs.worst_duration_s + sample_s, sample_s)
+    plan = legs.positions(t)
+    worst = 0.0
+    seen = {tracks.jerk_and_snap(params)}
+    for corner in spread_corners(params):
+        key = tracks.jerk_and_snap(corner.params)
+        if key in seen:
+            continue
+        seen.add(key)
+        flown = corner_positions(legs, corner.params, t)
+        worst = max(worst, float(np.linalg.norm(flown - plan, axis=2).max(initial=0.0)))
+    return worst
+
+
+def _plan_at(
+    wp: np.ndarray, speed_h_ms: float, speed_v_ms: float, params: CopterParams
+) -> MoveLegs:
     n, w = wp.shape[0], wp.shape[1] - 1
     delta = np.diff(wp, axis=1)
     vv = np.zeros((n, w))
     slots = np.zeros(w)
     for j in range(w):
-        vv[:, j], _, slots[j] = _solve_leg(wp[:, j : j + 2], show, params)
+        vv[:, j], _, slots[j] = _solve_leg(wp[:, j : j + 2], speed_h_ms, speed_v_ms, params)
     (xy, up, dn), legs, dur = _build(wp, vv.max(axis=1, initial=0.0), params, vv)
     track = scurve.kinematic_limit(delta, xy, up, dn)
     moving = _moving(wp)
@@ -284,7 +351,7 @@ def plan_legs(waypoints_m: np.ndarray, show: Show, params: CopterParams | None =
         end = np.where(moving[:, j], end + delay_wait_s(wait_ms[:, j]) + dur[:, j], end)
         flown_before |= moving[:, j]
     arrival = end
-    worst, corner = _worst_over_spread(wp, vv, wait_ms, params)
+    worst, corner = _worst_over_spread(wp, (xy, up, dn), wait_ms, params)
     nominal = float(arrival.max(initial=0.0))
     return MoveLegs(
         waypoints_m=wp,
@@ -303,10 +370,10 @@ def plan_legs(waypoints_m: np.ndarray, show: Show, params: CopterParams | None =
 
 
 def _worst_over_spread(
-    wp: np.ndarray, vv: np.ndarray, wait_ms: np.ndarray, params: CopterParams
+    wp: np.ndarray, speeds: tuple[np.ndarray, ...], wait_ms: np.ndarray, params: CopterParams
 ) -> tuple[float, str]:
     """The slowest arrival over the spread's corners (their jerk and snap differ; the
-    relative NAV_DELAYs wait the same)."""
+    commanded speeds and relative NAV_DELAYs are the same)."""
     worst, name = 0.0, "nominal"
     seen: set[tuple[float, float]] = set()
     moving = _moving(wp)
@@ -315,7 +382,7 @@ def _worst_over_spread(
         if key in seen:
             continue
         seen.add(key)
-        _, _, dur = _build(wp, vv.max(axis=1, initial=0.0), corner.params, vv)
+        _, dur = _legs_for(wp, *speeds, corner.params)
         ends = _starts(dur, wait_ms, moving) + np.where(moving, dur, 0.0)
         d = float(ends.max(initial=0.0))
         if d > worst:
@@ -371,8 +438,6 @@ def _vertical(
     longest = max((p.duration_s for p in profiles), default=0.0)
     if kind == "takeoff":
         spool = params.mot_spool_time_s
-        from .autopilot.params import NOMINAL_LIFTOFF_S
-
         delay = spool + NOMINAL_LIFTOFF_S
         worst = spool + max(SPREAD_LIFTOFF_S) + longest
     else:
@@ -400,8 +465,13 @@ def takeoff_move(launch_m: np.ndarray, lifted_m: np.ndarray, show: Show) -> Vert
             "a takeoff layer is less than 1 m above the ground; ArduCopter's takeoff climbs "
             "at least 1 m (ModeAuto::takeoff_start): raise launch.takeoff_altitude_m"
         )
-    climb = min(show.limits.max_speed_v_ms, params.wpnav_speed_up_ms)
-    return _vertical("takeoff", launch_m, dz, params, climb)
+    # liftoff is detected anywhere in the spread: climbing at most this fast keeps every
+    # drone within SPREAD_DEVIATION_M of the plan while it climbs
+    early_late = max(abs(s - NOMINAL_LIFTOFF_S) for s in SPREAD_LIFTOFF_S)
+    climb = min(
+        show.limits.max_speed_v_ms, params.wpnav_speed_up_ms, SPREAD_DEVIATION_M / early_late
+    )
+    return _vertical("takeoff", launch_m, dz, params, float(np.float32(climb)))
 
 
 def landing_move(approach_m: np.ndarray, landing_m: np.ndarray, show: Show) -> VerticalMove:

@@ -47,7 +47,7 @@ from __future__ import annotations
 
 import math
 from collections.abc import Sequence
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 
 import numpy as np
 
@@ -147,6 +147,7 @@ class Flight:
     legs: tuple[LegRecord, ...]
     end_s: float
     problems: tuple[str, ...] = ()
+    specs: tuple[tracks.TrackSpec, ...] = ()  # each leg's inputs to calculate_track
 
 
 @dataclass
@@ -251,6 +252,7 @@ def fly_missions(
     mission_start_s: float,
     epoch_ms: int,
     start: Start | None = None,
+    first_pass: Sequence[tracks.TrackSpec] | None = None,
 ) -> list[Flight]:
     """Fly many drones' stored missions (seq 0 = home is skipped) from ``mission_start_s``
     (AUTO entered, armed, on the ground at the home) with one autopilot ``corner``; t = 0
@@ -264,6 +266,9 @@ def fly_missions(
     mission_start_s, epoch_ms : when AUTO starts (s) and the UTC of t = 0 (ms since epoch).
     start : resume at another item, position or in the air (default: seq 1, on the ground
         at home), the same for every mission given.
+    first_pass : the legs' specs of an earlier call on the same missions and start with an
+        autopilot that differs only in jerk and snap (``Flight.specs``); they are given this
+        corner's jerk and snap and the first pass is skipped.
 
     Returns
     -------
@@ -275,9 +280,15 @@ def fly_missions(
     laid with those durations (a DO whose turn comes after its NAV ended is checked then).
     """
     homes = np.asarray(homes_m, dtype=np.float64).reshape(-1, 3)
-    specs: list[tracks.TrackSpec] = []
-    for cmds, home in zip(missions, homes, strict=True):
-        specs.extend(_fly(cmds, home, corner, mission_start_s, epoch_ms, None, start).legs_specs)
+    jerk, snap = tracks.jerk_and_snap(corner.params)
+    if first_pass is not None:
+        specs = [replace(s, jerk_msss=jerk, snap_mssss=snap) for s in first_pass]
+    else:
+        specs = []
+        for cmds, home in zip(missions, homes, strict=True):
+            specs.extend(
+                _fly(cmds, home, corner, mission_start_s, epoch_ms, None, start).legs_specs
+            )
     track_set = tracks.TrackSet.build(specs)
     durations = track_set.durations_s()
     out = []
@@ -294,6 +305,7 @@ def fly_missions(
                 legs=tuple(st.legs),
                 end_s=st.t,
                 problems=tuple(st.problems),
+                specs=tuple(st.leg_specs),
             )
         )
     return out

@@ -129,10 +129,12 @@ class Corner:
     liftoff_s: float
 
 
-#: Liftoff is detected this long after spool-up on a nominal drone: the throttle ramps at
-#: 1/TKOFF_SLEW_TIME per second (takeoff.cpp, _AutoTakeoff::run) to about the hover
-#: throttle (MOT_THST_HOVER 0.35 by default): 2 s x 0.35.
-NOMINAL_LIFTOFF_S = 0.7
+#: The nominal autopilot detects liftoff this long after spool-up: the middle of the
+#: spread, so the plan is never more than 0.75 s from a real drone's liftoff. (The
+#: firmware's own figure depends on thrust: the throttle ramps at 1/TKOFF_SLEW_TIME per
+#: second (takeoff.cpp, _AutoTakeoff::run) to about the hover throttle, MOT_THST_HOVER 0.35
+#: by default, about 0.7 s.)
+NOMINAL_LIFTOFF_S = 0.75
 
 #: The spread every show must hold for (issue 13): liftoff detected 0-1.5 s after spool-up,
 #: WPNAV_JERK 1-20 m/s³, ATC_INPUT_TC 0.15-0.25 s.

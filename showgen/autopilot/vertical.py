@@ -139,16 +139,23 @@ def takeoff_climb(climb_m: float, speed_up_ms: float, params: CopterParams) -> V
     """The climb of ``_AutoTakeoff::run`` after liftoff, from rest to ``climb_m`` above the
     ground at up to ``speed_up_ms`` (the position controller's climb limit: WPNAV_SPEED_UP, or
     a DO_CHANGE_SPEED climb speed in force)."""
-    return _takeoff_climb(round(climb_m, 4), round(speed_up_ms, 6), params)
-
-
-@lru_cache(maxsize=256)
-def _takeoff_climb(climb_m: float, speed_up_ms: float, params: CopterParams) -> VerticalProfile:
-    dt = LOOP_DT_S
     a_max = params.wpnav_accel_z_mss
+    return _takeoff_climb(
+        round(climb_m, 4),
+        round(speed_up_ms, 6),
+        a_max,
+        jerk_z_msss(params, a_max),
+        params.wpnav_speed_dn_ms,
+    )
+
+
+@lru_cache(maxsize=1024)
+def _takeoff_climb(
+    climb_m: float, speed_up_ms: float, a_max: float, jerk: float, speed_dn_ms: float
+) -> VerticalProfile:
+    dt = LOOP_DT_S
     a_min = -min(a_max, ACCEL_Z_DOWN_CAP_MSS)
-    jerk = jerk_z_msss(params, a_max)
-    v_dn = -params.wpnav_speed_dn_ms
+    v_dn = -speed_dn_ms
     stop = 0.5 * (0.1 * speed_up_ms) ** 2 / a_max
     p = v = a = 0.0
     ts, zs = [0.0], [0.0]
@@ -168,23 +175,30 @@ def _takeoff_climb(climb_m: float, speed_up_ms: float, params: CopterParams) -> 
 def land_descent(height_m: float, params: CopterParams) -> VerticalProfile:
     """``Mode::land_run_vertical_control`` from rest at ``height_m`` above the ground to
     touchdown; ``dz_m`` is negative (down)."""
-    return _land_descent(round(height_m, 4), params)
-
-
-@lru_cache(maxsize=256)
-def _land_descent(height_m: float, params: CopterParams) -> VerticalProfile:
-    dt = LOOP_DT_S
     a_max = params.wpnav_accel_z_mss
-    a_min = -min(a_max, ACCEL_Z_DOWN_CAP_MSS)
-    jerk = jerk_z_msss(params, a_max)
-    land = abs(params.land_speed_ms)
     high = params.land_speed_high_ms if params.land_speed_high_ms > 0 else params.wpnav_speed_dn_ms
+    return _land_descent(
+        round(height_m, 4),
+        a_max,
+        jerk_z_msss(params, a_max),
+        abs(params.land_speed_ms),
+        high,
+        max(params.land_alt_low_m, 1.0),
+        params.psc_posz_p,
+    )
+
+
+@lru_cache(maxsize=1024)
+def _land_descent(
+    height_m: float, a_max: float, jerk: float, land: float, high: float, alt_low: float, kp: float
+) -> VerticalProfile:
+    dt = LOOP_DT_S
+    a_min = -min(a_max, ACCEL_Z_DOWN_CAP_MSS)
     v_floor = min(-high, -land)
-    alt_low = max(params.land_alt_low_m, 1.0)
     z, v, a = height_m, 0.0, 0.0
     ts, zs = [0.0], [0.0]
     for tick in range(1, 2_000_000):
-        climb = sqrt_controller(alt_low - z, params.psc_posz_p, a_max, dt)
+        climb = sqrt_controller(alt_low - z, kp, a_max, dt)
         climb = min(max(climb, v_floor), -land)
         z += v * dt + 0.5 * a * dt * dt
         v += a * dt

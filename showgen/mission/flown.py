@@ -78,12 +78,19 @@ def commands_of(show: Show, missions: Sequence[DroneMission]) -> list[list[auto.
 
 
 def fly_fleet(
-    show: Show, choreo: Choreography, commands: Sequence[Sequence[auto.Command]], corner: Corner
+    show: Show,
+    choreo: Choreography,
+    commands: Sequence[Sequence[auto.Command]],
+    corner: Corner,
+    like: Sequence[auto.Flight] | None = None,
 ) -> list[auto.Flight]:
-    """Every drone's flight from its stored commands, starting AUTO at ``MISSION_START_S``."""
+    """Every drone's flight from its stored commands, starting AUTO at ``MISSION_START_S``;
+    ``like``: flights of the same missions by an autopilot differing in jerk and snap only,
+    whose legs' speeds are reused."""
     ep = epoch_ms(show)
     home = np.asarray(choreo.launch_positions, dtype=np.float64)
-    return auto.fly_missions(commands, home, corner, MISSION_START_S, ep)
+    first = [s for f in like for s in f.specs] if like is not None else None
+    return auto.fly_missions(commands, home, corner, MISSION_START_S, ep, first_pass=first)
 
 
 def positions(flights: Sequence[auto.Flight], t_s: np.ndarray) -> np.ndarray:
@@ -185,58 +192,65 @@ class CornerResult:
 def spread_check(
     show: Show, choreo: Choreography, missions: Sequence[DroneMission]
 ) -> tuple[CornerResult, ...]:
-    """Fly the missions at the nominal autopilot and every corner of the spread."""
-    from ..validate import validate
+    """Fly the missions at the nominal autopilot and every corner of the spread (the
+    corners in the machine's worker processes, ``showgen.parallel``)."""
+    from ..parallel import fork_map
 
     if show.mission.dialect == "px4":
         return ()
-    traj = choreo.trajectories
     commands = commands_of(show, missions)
+    corners = moves.corners(show)
+    nominal = fly_fleet(show, choreo, commands, corners[0])
+    payload = (show, choreo, commands, nominal)
+    return tuple(fork_map(_corner_result, payload, list(corners)))
+
+
+def _corner_result(payload: tuple, corner: Corner) -> CornerResult:
+    """One corner of the spread flying the whole show, judged."""
+    import os
+
+    from ..validate import validate
+
+    os.environ["SHOWGEN_WORKERS"] = "1"  # a worker does not fork workers of its own
+    show, choreo, commands, nominal = payload
+    traj = choreo.trajectories
+    flights = fly_fleet(show, choreo, commands, corner, like=nominal)
+    pos = positions(flights, traj.t)
+    check = validate(
+        Trajectories(t=traj.t, positions=pos, colors=traj.colors, segments=traj.segments),
+        show.limits,
+    )
+    missed, spare, late = 0, math.inf, -math.inf
+    problems: list[str] = []
     display_at = _display_times(choreo)
-    out = []
-    for corner in moves.corners(show):
-        flights = fly_fleet(show, choreo, commands, corner)
-        pos = positions(flights, traj.t)
-        check = validate(
-            Trajectories(t=traj.t, positions=pos, colors=traj.colors, segments=traj.segments),
-            show.limits,
-        )
-        sep, at = check.min_separation_m, check.min_separation_at
-        missed, spare = 0, math.inf
-        late = -math.inf
-        problems: list[str] = []
-        for d, f in enumerate(flights):
-            for rec in f.delays:
-                if rec.absolute and rec.t_start_s > MISSION_START_S + 1e-6:
-                    if rec.wait_s > MISSED_WAIT_S:
-                        missed += 1
-                    else:
-                        spare = min(spare, rec.wait_s)
-            for t0, t1, planned in display_at:
-                ends = [
-                    n.t_end_s
-                    for n in f.navs
-                    if n.command == auto.MAV_CMD_NAV_WAYPOINT and t0 - 1e-6 <= n.t_start_s < t1
-                ]
-                if ends:
-                    late = max(late, max(ends) - planned)
-            if f.problems and len(problems) < 5:
-                problems.extend(f"drone {d + 1}: {p}" for p in f.problems[:2])
-        dev = float(np.linalg.norm(pos - traj.positions, axis=2).max(initial=0.0))
-        out.append(
-            CornerResult(
-                corner=corner.name,
-                min_separation_m=sep,
-                min_separation_at=at,
-                violations=len(check.violations),
-                delays_missed=missed,
-                least_delay_spare_s=spare,
-                display_late_s=max(late, 0.0) if late > -math.inf else 0.0,
-                max_deviation_m=dev,
-                problems=tuple(problems),
-            )
-        )
-    return tuple(out)
+    for d, f in enumerate(flights):
+        for rec in f.delays:
+            if rec.absolute and rec.t_start_s > MISSION_START_S + 1e-6:
+                if rec.wait_s > MISSED_WAIT_S:
+                    missed += 1
+                else:
+                    spare = min(spare, rec.wait_s)
+        for t0, t1, planned in display_at:
+            ends = [
+                n.t_end_s
+                for n in f.navs
+                if n.command == auto.MAV_CMD_NAV_WAYPOINT and t0 - 1e-6 <= n.t_start_s < t1
+            ]
+            if ends:
+                late = max(late, max(ends) - planned)
+        if f.problems and len(problems) < 5:
+            problems.extend(f"drone {d + 1}: {p}" for p in f.problems[:2])
+    return CornerResult(
+        corner=corner.name,
+        min_separation_m=check.min_separation_m,
+        min_separation_at=check.min_separation_at,
+        violations=len(check.violations),
+        delays_missed=missed,
+        least_delay_spare_s=spare,
+        display_late_s=max(late, 0.0) if late > -math.inf else 0.0,
+        max_deviation_m=float(np.linalg.norm(pos - traj.positions, axis=2).max(initial=0.0)),
+        problems=tuple(problems),
+    )
 
 
 def _display_times(choreo: Choreography) -> list[tuple[float, float, float]]:
