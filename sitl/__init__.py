@@ -1,13 +1,14 @@
 """Fake MAVLink vehicles on loopback that ground software talks to as to ArduCopter.
 
-The independent other side of showgen's link: it never imports showgen.
+The independent other side of showgen's link: it never imports showgen.link; it flies
+showgen's one model of ArduCopter (``showgen.autopilot``, the only part of showgen it uses).
 
     from sitl import Fleet, VehicleSpec
     with Fleet([VehicleSpec(sysid=1, home=(30.75, 103.93, 500.0))]) as fleet:
         v = fleet.vehicle(1)          # v.port, v.mission(), v.state(), v.faults
 """
 
-from .autopilot import MODE, Snapshot, VehicleParams, ms_until_utc_time_of_day
+from .autopilot import MODE, Snapshot, VehicleParams
 from .clock import SimClock, parse_utc
 from .faults import FaultKind, Faults, ProtocolFault
 from .fleet import (
@@ -18,7 +19,6 @@ from .fleet import (
     manifest_specs,
     read_manifest,
 )
-from .kinematics import Limits, profile
 from .mission_server import FENCE, MISSION, RALLY, Item, MissionSettings
 from .vehicle import Vehicle, check_loopback, signing_key_from_hex
 
@@ -31,7 +31,6 @@ __all__ = [
     "Faults",
     "Fleet",
     "Item",
-    "Limits",
     "MissionSettings",
     "ProtocolFault",
     "SimClock",
@@ -43,9 +42,7 @@ __all__ = [
     "check_loopback",
     "grid_specs",
     "manifest_specs",
-    "ms_until_utc_time_of_day",
     "parse_utc",
-    "profile",
     "read_manifest",
     "signing_key_from_hex",
 ]

@@ -92,7 +92,7 @@ def _run(vehicle: Vehicle, cmd: int, p: tuple[float, ...], msg: Any, addr: Any) 
         problem = ap.set_current(t, int(p[0]))
         return _result(vehicle, problem), None
     if cmd == mavlink.MAV_CMD_DO_CHANGE_SPEED:
-        ap._change_speed(t, int(p[0]), float(p[1]))
+        ap.change_speed(t, int(p[0]), float(p[1]))
         return ACCEPTED, None
     if cmd == mavlink.MAV_CMD_REQUEST_AUTOPILOT_CAPABILITIES:
         if int(p[0]) != 1:

@@ -81,3 +81,14 @@ def local_models(homes: np.ndarray) -> list[LocalGeodetic]:
             )
         )
     return models
+
+
+def to_enu(
+    home: tuple[float, float, float], lat_deg: np.ndarray, lon_deg: np.ndarray
+) -> tuple[np.ndarray, np.ndarray]:
+    """(east, north) metres from ``home`` (lat deg, lon deg, alt AMSL m) of points on
+    home's altitude: one vectorised ``pymap3d.geodetic2enu`` call."""
+    lat = np.asarray(lat_deg, dtype=float)
+    lon = np.asarray(lon_deg, dtype=float)
+    e, n, _ = pymap3d.geodetic2enu(lat, lon, np.full(lat.shape, home[2]), *home)
+    return np.asarray(e, dtype=float), np.asarray(n, dtype=float)

@@ -23,7 +23,6 @@ from .clock import SimClock
 from .commands import handle_command, handle_set_mode
 from .faults import Faults
 from .geodesy import LocalGeodetic
-from .kinematics import Limits
 from .mavlink import mavlink
 from .mission_server import MISSION, Item, MissionServer, MissionSettings
 from .params import FLIGHT, ParamTable, param_name
@@ -225,10 +224,9 @@ class Vehicle:
             self.clock.to_utc_s,
             t_s=self.boot_s,
             geo=self.geo,
+            param_table=self.param_table,  # the flight reads it when it starts
         )
         self.geo = self.autopilot.geo
-        # the flight logic may read the vehicle's parameters (name -> value) from here
-        self.autopilot.param_table = self.param_table  # type: ignore[attr-defined]
         self._intervals = {_ID["HEARTBEAT"]: 1.0}
         if self.streams == "default":
             # periods in wall seconds; a ground station may change them
@@ -634,46 +632,24 @@ class Vehicle:
     # ---- parameters (GCS_MAVLink/GCS_Param.cpp) --------------------------------------
     @staticmethod
     def _table_overrides(p: VehicleParams) -> dict[str, float]:
-        """The parameter values a VehicleParams stands for (ArduPilot units: cm, cm/s)."""
-        lim = p.limits
-        return {
-            "WPNAV_SPEED": lim.speed_h * 100.0,
-            "WPNAV_SPEED_UP": lim.speed_up * 100.0,
-            "WPNAV_SPEED_DN": lim.speed_down * 100.0,
-            "WPNAV_ACCEL": lim.accel_h * 100.0,
-            "WPNAV_ACCEL_Z": lim.accel_z * 100.0,
-            "WPNAV_RADIUS": p.wp_radius_m * 100.0,
-            "LAND_SPEED": round(p.land_speed * 100.0),
-            "LAND_ALT_LOW": round(p.land_alt_low_m * 100.0),
-            "RTL_ALT": round(p.rtl_alt_m * 100.0),
+        """The parameter values a VehicleParams stands for (ArduPilot names and units)."""
+        values = {
             "AUTO_OPTIONS": 1 if p.arm_in_auto else 0,
             "BATT_CAPACITY": round(p.battery_capacity_mah),
         }
+        values.update(dict(p.parameters))
+        return values
 
     def _apply_flight_params(self) -> None:
-        """Hand the table's flight parameters to the flight model (a PARAM_SET takes at once)."""
+        """A PARAM_SET reaches the vehicle at once: arming in AUTO and the battery here; the
+        flight reads the table itself each time it starts (AUTO, LAND, RTL, takeoff)."""
         t = self.param_table
-        old = self.params
-        lim = Limits(
-            speed_h=t["WPNAV_SPEED"] / 100.0,
-            speed_up=t["WPNAV_SPEED_UP"] / 100.0,
-            speed_down=abs(t["WPNAV_SPEED_DN"]) / 100.0,
-            accel_h=t["WPNAV_ACCEL"] / 100.0,
-            accel_z=t["WPNAV_ACCEL_Z"] / 100.0,
-        )
-        new = dataclass_replace(
-            old,
-            limits=lim,
-            wp_radius_m=t["WPNAV_RADIUS"] / 100.0,
-            land_speed=t["LAND_SPEED"] / 100.0,
-            land_alt_low_m=t["LAND_ALT_LOW"] / 100.0,
-            rtl_alt_m=t["RTL_ALT"] / 100.0,
+        self.params = dataclass_replace(
+            self.params,
             arm_in_auto=bool(int(t["AUTO_OPTIONS"]) & 1),
             battery_capacity_mah=max(1.0, t["BATT_CAPACITY"]),
         )
-        self.params = new
-        self.autopilot.params = new
-        self.autopilot.limits = lim
+        self.autopilot.params = self.params
 
     def _param_value(self, name: str, index: int) -> Any:
         t = self.param_table
