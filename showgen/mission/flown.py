@@ -10,6 +10,7 @@ the flight strays from the plan.
 
 from __future__ import annotations
 
+import datetime as dt
 import math
 from collections.abc import Sequence
 from dataclasses import dataclass
@@ -18,8 +19,8 @@ import numpy as np
 
 from .. import moves
 from ..autopilot import auto
-from ..autopilot.params import Corner
-from ..config import Show
+from ..autopilot.params import NOMINAL_LIFTOFF_S, CopterParams, Corner
+from ..config import Show, Site
 from ..errors import ShowgenError
 from ..model import Choreography, DroneMission, MissionItem, Trajectories
 from . import canonical, geodesy
@@ -37,12 +38,16 @@ def epoch_ms(show: Show) -> int:
 
 def commands_of(show: Show, missions: Sequence[DroneMission]) -> list[list[auto.Command]]:
     """Every drone's stored commands (ArduPilot canonical form), locations in the show frame."""
+    return _commands(show.site, missions)
+
+
+def _commands(site: Site, missions: Sequence[DroneMission]) -> list[list[auto.Command]]:
     stored = [[canonical.canonical_item(it, "ardupilot").item for it in m.items] for m in missions]
     # homes (seq 0, AMSL) and every located item, converted in one pymap3d call
     lat, lon, alt, where = [], [], [], []
     home_alt = []
     for d, items in enumerate(stored):
-        home_alt.append(items[0].z if items and items[0].seq == 0 else show.site.alt_amsl_m)
+        home_alt.append(items[0].z if items and items[0].seq == 0 else site.alt_amsl_m)
         for k, it in enumerate(items):
             if it.x == 0 and it.y == 0 and it.seq > 0:
                 continue
@@ -53,7 +58,7 @@ def commands_of(show: Show, missions: Sequence[DroneMission]) -> list[list[auto.
             alt.append(it.z if it.frame == 0 else home_alt[d] + it.z)
             where.append((d, k))
     enu = (
-        geodesy.geodetic_to_enu(show.site, np.array(lat), np.array(lon), np.array(alt))
+        geodesy.geodetic_to_enu(site, np.array(lat), np.array(lon), np.array(alt))
         if lat
         else np.zeros((0, 3))
     )
@@ -99,24 +104,26 @@ def positions(flights: Sequence[auto.Flight], t_s: np.ndarray) -> np.ndarray:
 
 
 def fly_items(
-    show: Show,
+    site: Site,
+    start_utc: dt.datetime,
     items: Sequence[Sequence[MissionItem]],
     homes_m: np.ndarray,
     t_s: np.ndarray,
-    corner: Corner | None = None,
+    params: CopterParams,
 ) -> np.ndarray:
-    """(N, K, 3) where the nominal autopilot (or ``corner``) flies missions given as items
-    (e.g. read from the mission files), drone i from its launch slot ``homes_m[i]``."""
+    """(N, K, 3) where the nominal autopilot with ``params`` flies missions given as items
+    (read from the mission files, say), drone i from its launch slot ``homes_m[i]``; t = 0
+    is ``start_utc``."""
     missions = [
         DroneMission(i + 1, 0, 1, np.zeros(0), np.zeros((0, 3)), tuple(it))
         for i, it in enumerate(items)
     ]
     flights = auto.fly_missions(
-        commands_of(show, missions),
+        _commands(site, missions),
         homes_m,
-        corner or moves.corners(show)[0],
+        Corner("nominal", params, NOMINAL_LIFTOFF_S),
         MISSION_START_S,
-        epoch_ms(show),
+        int(round(start_utc.timestamp() * 1000.0)),
     )
     return positions(flights, t_s)
 

@@ -295,16 +295,30 @@ def _wind_of(report: dict[str, Any]) -> float:
 
 
 def fly_mission_files(folder: Path, manifest: Any, show: Any, t: np.ndarray) -> np.ndarray:
-    """(N, K, 3): every drone's mission file flown by the builder's autopilot model."""
-    from ..mission import fly_mission, read_waypoints
+    """(N, K, 3): every drone's mission file flown by the one ArduCopter model
+    (``showgen.autopilot``, nominal autopilot), each from its launch slot."""
+    from ..mission import fly_items, geodesy, read_waypoints
 
-    positions = np.empty((len(manifest.drones), len(t), 3))
+    items, homes = [], []
     for i, d in enumerate(manifest.drones):
         if d.id != i + 1:
             raise ShowgenError(f"{folder}: manifest drones are not numbered 1..N; rebuild")
-        items = read_waypoints(folder / d.files["waypoints"])
-        positions[i] = fly_mission(show, items).positions(t)
-    return positions
+        items.append(read_waypoints(folder / d.files["waypoints"]))
+        homes.append((d.launch.lat_deg, d.launch.lon_deg, d.launch.alt_amsl_m))
+    h = np.asarray(homes, dtype=np.float64).reshape(-1, 3)
+    enu = geodesy.geodetic_to_enu(show.site, h[:, 0], h[:, 1], h[:, 2])
+    return fly_items(show.site, manifest.start_utc, items, enu, t, _folder_params(folder, manifest))
+
+
+def _folder_params(folder: Path, manifest: Any) -> Any:
+    """The parameters the drones fly with: the folder's params.parm (ArduCopter's defaults
+    where a parameter is not on it, or for a folder built before the sheet existed)."""
+    from ..autopilot.params import from_sheet
+    from ..mission.paramsheet import read_param_sheet
+
+    if manifest.params is None:
+        return from_sheet({})
+    return from_sheet(read_param_sheet(folder / manifest.params.file))
 
 
 def load_plan(target: str | Path, quiet: bool = False, allow_past_start: bool = False) -> Plan:
