@@ -160,6 +160,7 @@ def cmd_build(args: argparse.Namespace) -> int:
                 missions,
                 wind,
                 progress.timings,
+                spread=flight["spread"],
             )
             from .rehearse.run import settings_for_report
 

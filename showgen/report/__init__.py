@@ -147,6 +147,7 @@ def run_report_cli(args: Any) -> int:
         missions,
         wind,
         progress.timings,
+        spread=flight["spread"],
     )
     with progress.stage("report"), staged_folder(show.output / "report") as stage:
         write_report(stage, show, planned["displays"], choreo, summary)

@@ -199,6 +199,58 @@ def memo_blocks(s: Mapping[str, Any], figures: Sequence[FigureRef]) -> list[Bloc
         )
     )
 
+    ap = s.get("autopilot")
+    if ap:
+        b.append(Block("h2", "How the autopilots fly it"))
+        b.append(
+            Block(
+                "p",
+                f"The timing rests on one model: {ap['model']}; {ap['note']}. Every move starts "
+                f"at an absolute UTC second that the slowest autopilot reaches at least "
+                f"{num(ap['delay_reserve_s'], 1)} s early. The parameters the model assumes are "
+                "set on every drone at upload (params.parm):",
+            )
+        )
+        b.append(
+            Block(
+                "table",
+                header=("Parameter", "value"),
+                rows=tuple((k, str(v)) for k, v in sorted(ap["params"].items())),
+            )
+        )
+        if ap["spread"]:
+            b.append(
+                Block(
+                    "p",
+                    "The missions flown by every autopilot of the spread (liftoff 0-1.5 s after "
+                    "spool-up, WPNAV_JERK 1-20 m/s³, ATC_INPUT_TC 0.15-0.25 s):",
+                )
+            )
+            b.append(
+                Block(
+                    "table",
+                    header=(
+                        "Autopilot",
+                        "closest pair (m)",
+                        "NAV_DELAYs missed",
+                        "least NAV_DELAY margin (s)",
+                        "latest display (s)",
+                        "off the plan (m)",
+                    ),
+                    rows=tuple(
+                        (
+                            c["corner"],
+                            num(c["min_separation_m"], 2),
+                            str(c["delays_missed"]),
+                            num(c["least_delay_spare_s"], 2),
+                            num(c["display_late_s"], 2),
+                            num(c["max_deviation_m"], 2),
+                        )
+                        for c in ap["spread"]
+                    ),
+                )
+            )
+
     b.append(Block("h2", "How they are assigned and flown"))
     ch = s["choreography"]
     b.append(

@@ -445,6 +445,42 @@ def network_count(networks: Any) -> int:
     return 0
 
 
+def _autopilot(show: Any, spread: Sequence[Any]) -> dict:
+    """The model the timing rests on, the parameter sheet it assumes, and every autopilot
+    of the spread flying the missions."""
+    from ..autopilot.params import to_sheet
+    from ..moves import DELAY_RESERVE_S, SPREAD_DEVIATION_M, copter_params
+    from ..pipeline import DISPLAY_LATE_MAX_S
+
+    px4 = show.mission.dialect == "px4"
+    return {
+        "model": "ArduCopter 4.5 AUTO (Copter-4.5.5 source; the SCurve legs are the same in 4.6)",
+        "verified": not px4,
+        "note": (
+            "PX4 missions are timed on ArduCopter's model: their timing is unverified against "
+            "PX4's own controller"
+            if px4
+            else "every leg flown from rest as SCurve builds it, speeds in force when it is built"
+        ),
+        "params": to_sheet(copter_params(show)),
+        "delay_reserve_s": DELAY_RESERVE_S,
+        "display_late_max_s": DISPLAY_LATE_MAX_S,
+        "deviation_max_m": SPREAD_DEVIATION_M,
+        "spread": [
+            {
+                "corner": c.corner,
+                "min_separation_m": _r(c.min_separation_m, 3),
+                "violations": c.violations,
+                "delays_missed": c.delays_missed,
+                "least_delay_spare_s": _r(c.least_delay_spare_s, 3),
+                "display_late_s": _r(c.display_late_s, 3),
+                "max_deviation_m": _r(c.max_deviation_m, 3),
+            }
+            for c in spread
+        ],
+    }
+
+
 # ---------------------------------------------------------------- the recommendation
 
 
@@ -468,6 +504,22 @@ def recommend(s: Mapping[str, Any]) -> dict:
                 f"{count} {'limit is' if count == 1 else 'limits are'} broken {label}; "
                 f"the worst: {describe_violation(worst)}"
             )
+
+    ap = s.get("autopilot", {})
+    for c in ap.get("spread", []):
+        why = []
+        if c["min_separation_m"] is not None and c["min_separation_m"] < lim["min_separation_m"]:
+            why.append(f"drones come {num(c['min_separation_m'], 2)} m apart")
+        if c["delays_missed"]:
+            why.append(
+                f"{c['delays_missed']} absolute NAV_DELAYs are reached late (each waits a day)"
+            )
+        if c["display_late_s"] is not None and c["display_late_s"] > ap["display_late_max_s"]:
+            why.append(f"a display is reached {num(c['display_late_s'], 2)} s late")
+        if why:
+            blockers.append(f"an autopilot with {c['corner']}: " + "; ".join(why))
+    if ap and not ap.get("verified", True):
+        notes.append(ap["note"])
 
     bat = s["battery"]
     if bat["margin_s"] is not None and bat["margin_s"] < 0:
@@ -586,8 +638,11 @@ def summarize(
     missions: Sequence[DroneMission],
     wind: Mapping[str, Any],
     stage_timings: Mapping[str, float],
+    spread: Sequence[Any] = (),
 ) -> dict:
-    """report.json as a dict: JSON-ready (no NaN), with a ``version`` and a recommendation."""
+    """report.json as a dict: JSON-ready (no NaN), with a ``version`` and a recommendation.
+    ``spread``: the missions flown by every autopilot of the parameter spread
+    (``mission.spread_check``)."""
     traj = choreo.trajectories
     n = int(len(choreo.launch_positions))
     duration = float(traj.t[-1]) if len(traj.t) else 0.0
@@ -657,6 +712,7 @@ def summarize(
     }
     s.update(_mission_figures(missions, show))
     s["network_count"] = network_count(s["networks"])
+    s["autopilot"] = _autopilot(show, spread)
     s["margins"] = {"planned": _margins(planned, limits), "flown": _margins(flown, limits)}
     s["recommendation"] = recommend(s)
     return jsonable(s)
