@@ -271,10 +271,10 @@ def fly_show(
 
     with progress.stage("missions"):
         missions = mission.build_missions(show, choreo)
-        flown = mission.reconstruct_trajectories(show, missions, choreo)
+        flown, flights = mission.fly_nominal(show, missions, choreo)
         check_flown = validate.validate(flown, show.limits)
     with progress.stage("parameter spread"):
-        spread = mission.spread_check(show, choreo, missions)
+        spread = mission.spread_check(show, choreo, missions, flights)
     out: dict[str, Any] = {
         "missions": missions,
         "flown": flown,

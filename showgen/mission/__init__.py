@@ -11,7 +11,7 @@ from __future__ import annotations
 
 from .builder import build_missions, mission_stats
 from .export import read_fence, write_mission_set
-from .flown import CornerResult, fly_items, reconstruct_trajectories, spread_check
+from .flown import CornerResult, fly_items, fly_nominal, reconstruct_trajectories, spread_check
 from .manifest import (
     MANIFEST_VERSION,
     DroneEntry,
@@ -41,6 +41,7 @@ __all__ = [
     "build_missions",
     "fence_items",
     "fly_items",
+    "fly_nominal",
     "mission_stats",
     "format_waypoints",
     "network_of",

@@ -134,14 +134,22 @@ def reconstruct_trajectories(
     """The trajectories the nominal autopilot flies from the missions alone, on the plan's
     keyframes and with its colours. Refuses missions whose legs the autopilot would not
     fly at the planned speeds (``check_legs``)."""
+    return fly_nominal(show, missions, choreo)[0]
+
+
+def fly_nominal(
+    show: Show, missions: Sequence[DroneMission], choreo: Choreography
+) -> tuple[Trajectories, list[auto.Flight]]:
+    """``reconstruct_trajectories`` and the flights it samples (for ``spread_check``)."""
     traj = choreo.trajectories
     if show.mission.dialect == "px4":
-        return traj  # not modelled: PX4 timing is unverified (the build says so)
+        return traj, []  # not modelled: PX4 timing is unverified (the build says so)
     flights = fly_fleet(show, choreo, commands_of(show, missions), moves.corners(show)[0])
     check_legs(choreo, flights)
-    return Trajectories(
+    flown = Trajectories(
         t=traj.t, positions=positions(flights, traj.t), colors=traj.colors, segments=traj.segments
     )
+    return flown, flights
 
 
 #: A leg's built track speed may differ from the plan's by this fraction (the stored
@@ -197,17 +205,22 @@ class CornerResult:
 
 
 def spread_check(
-    show: Show, choreo: Choreography, missions: Sequence[DroneMission]
+    show: Show,
+    choreo: Choreography,
+    missions: Sequence[DroneMission],
+    nominal: Sequence[auto.Flight] | None = None,
 ) -> tuple[CornerResult, ...]:
     """Fly the missions at the nominal autopilot and every corner of the spread (the
-    corners in the machine's worker processes, ``showgen.parallel``)."""
+    corners in the machine's worker processes, ``showgen.parallel``); ``nominal``: the
+    nominal flights if already flown (``fly_nominal``)."""
     from ..parallel import fork_map
 
     if show.mission.dialect == "px4":
         return ()
     commands = commands_of(show, missions)
     corners = moves.corners(show)
-    nominal = fly_fleet(show, choreo, commands, corners[0])
+    if not nominal:
+        nominal = fly_fleet(show, choreo, commands, corners[0])
     payload = (show, choreo, commands, nominal)
     return tuple(fork_map(_corner_result, payload, list(corners)))
 
