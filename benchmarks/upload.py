@@ -44,7 +44,7 @@ from showgen.mission.manifest import (  # noqa: E402
     networks_of,
 )
 from showgen.mission.qgcplan import format_plan, plan_to_dict  # noqa: E402
-from showgen.mission.wpl import format_waypoints  # noqa: E402
+from showgen.mission.wpl import MissionIdentity, format_waypoints  # noqa: E402
 from showgen.model import MissionItem  # noqa: E402
 
 ORIGIN = GeoPoint(30.7503, 103.9306, 500.0)
@@ -69,11 +69,17 @@ def write_set(folder: Path, drones: int, n: int) -> None:
     for did in range(1, drones + 1):
         items = mission(did, n)
         stem = f"drone_{did:04d}"
+        ident = MissionIdentity(did, *network_of(did, 250))
         texts = {
-            f"{stem}.waypoints": format_waypoints(items),
+            f"{stem}.waypoints": format_waypoints(items, ident),
             f"{stem}.plan": format_plan(
                 plan_to_dict(
-                    items, dialect="ardupilot", home=ORIGIN, cruise_speed_ms=5.0, hover_speed_ms=5.0
+                    items,
+                    dialect="ardupilot",
+                    home=ORIGIN,
+                    cruise_speed_ms=5.0,
+                    hover_speed_ms=5.0,
+                    identity=ident,
                 )
             ),
         }

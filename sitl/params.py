@@ -44,6 +44,12 @@ DEFAULTS: dict[str, tuple[float, int]] = {
     "WPNAV_JERK": (1.0, REAL32),
     "WPNAV_TER_MARGIN": (10.0, REAL32),
     "WPNAV_ACCEL_C": (0.0, REAL32),
+    # AC_PosControl.cpp (Copter: POSCONTROL_POS_Z_P 1, POSCONTROL_JERK_Z 5 m/s^3,
+    # _pid_accel_z's filt_E_hz POSCONTROL_ACC_Z_FILT_HZ 20)
+    "PSC_POSZ_P": (1.0, REAL32),
+    "PSC_JERK_Z": (5.0, REAL32),
+    "PSC_JERK_XY": (5.0, REAL32),
+    "PSC_ACCZ_FLTE": (20.0, REAL32),
     # AC_AttitudeControl.cpp (Copter)
     "ATC_SLEW_YAW": (6000.0, REAL32),
     "ATC_ACCEL_Y_MAX": (27000.0, REAL32),
@@ -72,6 +78,7 @@ DEFAULTS: dict[str, tuple[float, int]] = {
     "FRAME_CLASS": (1, INT8),  # quad (the SITL default; the firmware's own default is 0)
     "FRAME_TYPE": (1, INT8),  # X
     "PILOT_TKOFF_ALT": (0.0, REAL32),
+    "TKOFF_SLEW_TIME": (2.0, REAL32),  # ParametersG2 takeoff_throttle_slew_time
     "PILOT_SPEED_UP": (250, INT16),
     "PILOT_SPEED_DN": (0, INT16),
     "RTL_ALT": (1500, INT16),

@@ -159,6 +159,13 @@ def test_mission_set_reads_back_exactly(tmp_path, dialect):
 
 
 def test_pymavlink_loads_every_waypoints_file_unchanged(tmp_path):
+    """MAVProxy's ``wp load`` (pymavlink mavwp) reads each file, identity line included (a
+    ``#`` comment to it), with every item unchanged."""
+    from pymavlink import mavutil
+
+    # mavwp builds MISSION_ITEM with mission_type when MAVLINK20 is set (showgen.link and sitl
+    # set it on import): the dialect module must then be the MAVLink 2 one
+    mavutil.set_dialect("ardupilotmega")
     show = _show()
     missions = _missions(3, 250)
     write_mission_set(tmp_path, show, missions)
@@ -341,4 +348,75 @@ def test_manifest_fields_match_the_missions(built_sets):
     assert plan["mission"]["plannedHomePosition"][:2] == [
         missions[0].items[0].x / 1e7,
         missions[0].items[0].y / 1e7,
+    ]
+
+
+def test_each_mission_file_names_its_drone(tmp_path):
+    """The .waypoints' line after the header and the .plan's top-level "showgen" key name the
+    drone and its address; each has a version that is checked on read."""
+    from showgen.mission.wpl import (
+        MissionIdentity,
+        identity_line,
+        parse_mission_file,
+        read_identity,
+        read_mission_file,
+    )
+
+    show = _show(per_net=2)
+    missions = _missions(3, 2)
+    write_mission_set(tmp_path, show, missions)
+    man = read_manifest(tmp_path)
+    for m, e in zip(missions, man.drones, strict=True):
+        want = MissionIdentity(m.drone_id, m.network, m.sysid)
+        path = tmp_path / e.files["waypoints"]
+        lines = path.read_text().splitlines()
+        assert lines[0] == "QGC WPL 110"
+        assert lines[1] == (
+            f"# showgen mission version 1: drone {m.drone_id} network {m.network} sysid {m.sysid}"
+        )
+        ident, items = read_mission_file(path)
+        assert ident == want and read_identity(path) == want
+        assert len(items) == len(m.items)
+        plan = read_plan(tmp_path / e.files["plan"])
+        assert plan.identity == want
+        raw = json.loads((tmp_path / e.files["plan"]).read_text())
+        assert raw["showgen"] == {
+            "drone": m.drone_id,
+            "network": m.network,
+            "sysid": m.sysid,
+            "version": 1,
+        }
+    # a file without the line reads (foreign files, older sets): no identity
+    assert parse_mission_file("QGC WPL 110\n")[0] is None
+    text = (tmp_path / "drone_0001.waypoints").read_text()
+    for bad, word in (
+        (text.replace("version 1:", "version 2:"), "version 2, this showgen reads version 1"),
+        (text.replace("drone 1 network", "drone one network"), "malformed identity"),
+        (text + identity_line(MissionIdentity(1, 0, 1)) + "\n", "once, right after"),
+    ):
+        with pytest.raises(ShowgenError, match=word):
+            parse_mission_file(bad, "x.waypoints")
+    plan_path = tmp_path / "drone_0001.plan"
+    raw = json.loads(plan_path.read_text())
+    raw["showgen"]["version"] = 2
+    plan_path.write_text(json.dumps(raw))
+    with pytest.raises(ShowgenError, match=r"showgen.version is 2, this showgen reads version 1"):
+        read_plan(plan_path)
+
+
+def test_bulk_writers_name_the_drones_as_the_single_ones_do():
+    from showgen.mission.manifest import GeoPoint
+    from showgen.mission.qgcplan import format_plan, format_plans, plan_to_dict
+    from showgen.mission.wpl import ItemTexts, MissionIdentity
+
+    ms = [_items(k) for k in (1, 2)]
+    ids = [MissionIdentity(1, 0, 1), MissionIdentity(2, 1, 2)]
+    home = [GeoPoint(30.0, 100.0, 5.0)] * 2
+    kw = {"dialect": "ardupilot", "cruise_speed_ms": 5.0, "hover_speed_ms": 5.0}
+    assert format_plans(ms, home, identities=ids, **kw) == [
+        format_plan(plan_to_dict(m, home=home[0], identity=i, **kw))
+        for m, i in zip(ms, ids, strict=True)
+    ]
+    assert ItemTexts.of(ms).waypoints(ids) == [
+        format_waypoints(m, i) for m, i in zip(ms, ids, strict=True)
     ]

@@ -90,8 +90,43 @@ def test_manifest_with_swapped_entries_is_refused(tmp_path: Path) -> None:
         a["files"], b["files"] = b["files"], a["files"]
         a["sha256"], b["sha256"] = b["sha256"], a["sha256"]
         path.write_text(json.dumps(data))
-        with pytest.raises(ShowgenError, match="digest does not match"):
+        with pytest.raises(ShowgenError, match="digest does not match") as err:
             read_manifest(folder)
+        # the files name their drones: the error says which entries hold whose file
+        msg = str(err.value)
+        assert "drone 1 (network 0, sysid 1) is given drone_0002.waypoints" in msg, msg
+        assert "drone 2 (network 0, sysid 2) is given drone_0001.waypoints" in msg, msg
+
+
+def test_swapped_entries_with_a_recomputed_digest_are_refused_naming_both(
+    tmp_path: Path,
+) -> None:
+    """A digest is no secret (anyone can recompute it): the identity inside each mission file
+    still ties it to its drone, and nothing is sent."""
+    from showgen.mission.manifest import _parse, manifest_digest
+
+    with sitl_show(tmp_path, drones=3) as (folder, fleet_yaml, fleet):
+        path = folder / "manifest.json"
+        data = json.loads(path.read_text())
+        a, b = data["drones"][0], data["drones"][2]
+        a["files"], b["files"] = b["files"], a["files"]
+        a["sha256"], b["sha256"] = b["sha256"], a["sha256"]
+        data["digest"] = "0" * 64
+        try:
+            _parse(data)
+        except Exception as exc:  # the digest mismatch, carrying the parsed manifest
+            data["digest"] = manifest_digest(exc.manifest)  # type: ignore[attr-defined]
+        path.write_text(json.dumps(data))
+        read_manifest(folder)  # the digest itself now agrees
+        with pytest.raises(ShowgenError) as err:
+            prepare_upload(folder, fleet_yaml)
+        msg = str(err.value)
+        assert "drone 1 (network 0, sysid 1) is given drone_0003.waypoints" in msg, msg
+        assert "drone 3 (network 0, sysid 3) is given drone_0001.waypoints" in msg, msg
+        assert "drone 2" not in msg.replace("drone_0002", ""), msg
+        assert "Nothing was sent" in msg
+        for d in (1, 2, 3):
+            assert fleet.vehicle(d).mission() == ()
 
 
 def test_armed_before_mission_count_is_never_written(tmp_path: Path) -> None:

@@ -26,7 +26,7 @@ from showgen.mission.manifest import (
     networks_of,
 )
 from showgen.mission.qgcplan import FencePolygon, fence_items, format_plan, plan_to_dict
-from showgen.mission.wpl import format_waypoints
+from showgen.mission.wpl import MissionIdentity, format_waypoints
 from showgen.model import MissionItem
 
 # the fields of a mission item that a vehicle keeps as uploaded (``current`` is its state)
@@ -125,11 +125,17 @@ def write_mission_set(
     for did in sorted(missions):
         items = missions[did]
         stem = f"drone_{did:04d}"
+        ident = MissionIdentity(did, *network_of(did, drones_per_network))
         texts = {
-            f"{stem}.waypoints": format_waypoints(items),
+            f"{stem}.waypoints": format_waypoints(items, ident),
             f"{stem}.plan": format_plan(
                 plan_to_dict(
-                    items, dialect="ardupilot", home=ORIGIN, cruise_speed_ms=5.0, hover_speed_ms=5.0
+                    items,
+                    dialect="ardupilot",
+                    home=ORIGIN,
+                    cruise_speed_ms=5.0,
+                    hover_speed_ms=5.0,
+                    identity=ident,
                 )
             ),
         }

@@ -102,7 +102,8 @@ def prepare_upload(
     """Check the mission set and the fleet; ShowgenError names the first problem.
 
     ``params_mode`` "set" / "check" needs the manifest's parameter sheet (params.parm)."""
-    from ..mission import read_fence, read_manifest, read_waypoints, verify_files
+    from ..mission import read_fence, read_manifest, verify_files
+    from ..mission.wpl import read_mission_file
 
     folder = Path(missions)
     if not folder.is_dir():
@@ -154,9 +155,16 @@ def prepare_upload(
             )
         params = tuple(sorted(read_param_sheet(folder / entry.file).items()))
     jobs = []
+    wrong: list[str] = []
     for d in entries:
         path = folder / d.files["waypoints"]
-        items = read_waypoints(path)
+        identity, items = read_mission_file(path)
+        problem = identity_problem(d, d.files["waypoints"], identity)
+        if problem is None and "plan" in d.files:
+            problem = identity_problem(d, d.files["plan"], read_plan_identity(folder, d))
+        if problem is not None:
+            wrong.append(problem)
+            continue
         if len(items) != d.items:
             raise ShowgenError(
                 f"{path}: {len(items)} items, the manifest says {d.items}; rebuild the mission set"
@@ -174,9 +182,39 @@ def prepare_upload(
                 params_mode=params_mode,
             )
         )
+    if wrong:
+        more = f"; and {len(wrong) - 4} more" if len(wrong) > 4 else ""
+        raise ShowgenError(
+            f"{folder}: mission files are not the drones' the manifest lists them for: "
+            + "; ".join(wrong[:4])
+            + more
+            + ". Nothing was sent; rebuild or re-copy the whole mission folder"
+        )
     return UploadPlan(
         folder, manifest.show, tuple(jobs), fleet, None if fence_items is None else len(fence_items)
     )
+
+
+def identity_problem(entry: Any, name: str, identity: Any) -> str | None:
+    """Why the file ``name`` does not belong to the manifest's ``entry`` (None if it does):
+    the drone (id, network, sysid) it names must be the entry's."""
+    want = f"drone {entry.id} (network {entry.network}, sysid {entry.sysid})"
+    if identity is None:
+        return f"{want}: {name} names no drone (written by an older showgen, or edited)"
+    if (identity.drone_id, identity.network, identity.sysid) != (
+        entry.id,
+        entry.network,
+        entry.sysid,
+    ):
+        return f"{want} is given {name}, which is {identity.describe()}'s"
+    return None
+
+
+def read_plan_identity(folder: Path, entry: Any) -> Any:
+    """The drone a ``.plan`` names (its top-level ``showgen`` key), or None."""
+    from ..mission.qgcplan import read_plan
+
+    return read_plan(folder / entry.files["plan"]).identity
 
 
 def _dry_run_text(plan: UploadPlan, signed: bool) -> str:

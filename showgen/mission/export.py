@@ -31,7 +31,7 @@ from .manifest import (
     networks_of,
 )
 from .qgcplan import FencePolygon, fence_items, format_plan, format_plans_of, plan_to_dict
-from .wpl import ItemTexts
+from .wpl import ItemTexts, MissionIdentity
 
 FENCE_FILE = "fence.plan"
 #: Missions formatted at a time (their texts are held in memory until written).
@@ -218,7 +218,9 @@ def _write_drones(payload: tuple, rng: tuple[int, int]) -> list[DroneEntry]:
         chunk = missions[c0:c1]
         homes = launches[c0:c1]
         item_texts = ItemTexts.of([m.items for m in chunk])
-        wpl_texts = item_texts.waypoints()
+        # each file names its drone: the uploader checks it against the manifest entry
+        identities = [MissionIdentity(m.drone_id, m.network, m.sysid) for m in chunk]
+        wpl_texts = item_texts.waypoints(identities)
         plan_texts = format_plans_of(
             item_texts,
             homes,
@@ -226,6 +228,7 @@ def _write_drones(payload: tuple, rng: tuple[int, int]) -> list[DroneEntry]:
             cruise_speed_ms=speed,
             hover_speed_ms=speed,
             fence_polygons=polygons,
+            identities=identities,
         )
         for m, launch, wpl_text, plan_text in zip(chunk, homes, wpl_texts, plan_texts, strict=True):
             stem = drone_file_stem(m.drone_id)

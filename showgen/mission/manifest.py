@@ -281,6 +281,14 @@ class _Bad(Exception):
     pass
 
 
+class _DigestMismatch(_Bad):
+    """The stated digest is not the entries' (the parsed manifest kept, to say which)."""
+
+    def __init__(self, manifest: Manifest, message: str) -> None:
+        super().__init__(message)
+        self.manifest = manifest
+
+
 def _get(obj: Any, key: str, kind: type | tuple[type, ...], where: str) -> Any:
     if not isinstance(obj, dict) or key not in obj:
         raise _Bad(f"{where}: '{key}' is missing")
@@ -442,10 +450,11 @@ def _parse(data: Any) -> Manifest:
             "rebuild the mission set"
         )
     if stated != manifest_digest(m):
-        raise _Bad(
+        raise _DigestMismatch(
+            m,
             "the digest does not match the drone entries (ids, networks, sysids, launch slots, "
             "file hashes): entries were swapped or edited after the build; rebuild or re-copy "
-            "the whole mission folder"
+            "the whole mission folder",
         )
     return m
 
@@ -470,8 +479,37 @@ def read_manifest(folder: str | Path) -> Manifest:
         ) from None
     try:
         return _parse(data)
+    except _DigestMismatch as exc:
+        swapped = misplaced_files(Path(folder), exc.manifest)
+        named = ""
+        if swapped:
+            more = f"; and {len(swapped) - 4} more" if len(swapped) > 4 else ""
+            named = " (" + "; ".join(swapped[:4]) + more + ")"
+        raise ShowgenError(f"{path}: {exc}{named}") from None
     except _Bad as exc:
         raise ShowgenError(f"{path}: {exc}") from None
+
+
+def misplaced_files(folder: Path, manifest: Manifest) -> list[str]:
+    """Each drone entry whose ``.waypoints`` file names another drone (its identity line),
+    said as "drone 1 (network 0, sysid 1) is given drone_0002.waypoints, which is drone 2
+    (...)'s": why a digest does not match, when entries were swapped."""
+    from .wpl import read_identity
+
+    out = []
+    for d in manifest.drones:
+        name = d.files.get("waypoints")
+        if name is None:
+            continue
+        ident = read_identity(folder / name)
+        if ident is None:
+            continue
+        if (ident.drone_id, ident.network, ident.sysid) != (d.id, d.network, d.sysid):
+            out.append(
+                f"drone {d.id} (network {d.network}, sysid {d.sysid}) is given {name}, "
+                f"which is {ident.describe()}'s"
+            )
+    return out
 
 
 def verify_files(folder: str | Path, manifest: Manifest) -> None:

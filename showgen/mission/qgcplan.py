@@ -10,6 +10,11 @@ On ArduPilot the home item (seq 0) is not an item of the plan: it is
 ``plannedHomePosition``, which QGC (and MAVSDK's import) put back at seq 0 on upload.
 NaN parameters are written as ``null`` (as QGC does). Lat/lon are ``x / 1e7`` as JSON
 doubles, which round back to the same int32.
+
+A drone's plan names its drone in a top-level key QGroundControl ignores (its
+``PlanMasterController`` validates only the keys it knows)::
+
+    "showgen": {"drone": 17, "network": 0, "sysid": 17, "version": 1}
 """
 
 from __future__ import annotations
@@ -25,11 +30,14 @@ import numpy as np
 from ..errors import ShowgenError
 from ..model import MissionItem
 from .manifest import GeoPoint
+from .wpl import MissionIdentity
 
 PLAN_VERSION = 1
 PLAN_MISSION_VERSION = 2
 PLAN_GEOFENCE_VERSION = 2
 PLAN_RALLY_VERSION = 2
+PLAN_IDENTITY_KEY = "showgen"
+PLAN_IDENTITY_VERSION = 1
 GROUND_STATION = "showgen"
 MAV_AUTOPILOT_ARDUPILOTMEGA = 3
 MAV_AUTOPILOT_PX4 = 12
@@ -66,6 +74,7 @@ class QgcPlan:
     items: tuple[MissionItem, ...]
     fence_polygons: tuple[FencePolygon, ...]
     fence_circles: tuple[FenceCircle, ...]
+    identity: MissionIdentity | None = None  # the drone the plan was written for
 
 
 def _jf(v: float) -> float | None:
@@ -130,8 +139,10 @@ def plan_to_dict(
     hover_speed_ms: float,
     fence_polygons: tuple[FencePolygon, ...] = (),
     fence_circles: tuple[FenceCircle, ...] = (),
+    identity: MissionIdentity | None = None,
 ) -> dict[str, Any]:
-    """The QGC plan JSON object of one drone's mission (``items`` as on the wire)."""
+    """The QGC plan JSON object of one drone's mission (``items`` as on the wire), naming
+    its drone under ``"showgen"`` if ``identity`` is given."""
     if dialect not in FIRMWARE_TYPE:
         raise ShowgenError(f"dialect {dialect!r} must be one of {', '.join(FIRMWARE_TYPE)}")
     body = list(items)
@@ -142,7 +153,7 @@ def plan_to_dict(
         body = body[1:]
     else:
         planned = [home.lat_deg, home.lon_deg, _jf(home.alt_amsl_m)]
-    return {
+    plan = {
         "fileType": "Plan",
         "geoFence": {
             "circles": [
@@ -173,6 +184,30 @@ def plan_to_dict(
         "rallyPoints": {"points": [], "version": PLAN_RALLY_VERSION},
         "version": PLAN_VERSION,
     }
+    if identity is not None:
+        plan[PLAN_IDENTITY_KEY] = _identity_dict(identity)
+    return plan
+
+
+def _identity_dict(identity: MissionIdentity) -> dict[str, int]:
+    return {
+        "drone": identity.drone_id,
+        "network": identity.network,
+        "sysid": identity.sysid,
+        "version": PLAN_IDENTITY_VERSION,
+    }
+
+
+def _parse_identity(raw: Any) -> MissionIdentity:
+    where = PLAN_IDENTITY_KEY
+    _version(raw, PLAN_IDENTITY_VERSION, where)
+    vals = []
+    for key in ("drone", "network", "sysid"):
+        v = _need(raw, key, where)
+        if type(v) is not int or v < 0:
+            raise _Bad(f"{where}.{key} is {v!r}, not a whole number")
+        vals.append(v)
+    return MissionIdentity(*vals)
 
 
 def format_plan(plan: dict[str, Any]) -> str:
@@ -284,6 +319,8 @@ def parse_plan(data: Any) -> QgcPlan:
         for c in fence.get("circles", [])
     )
     _version(_need(data, "rallyPoints", "plan"), PLAN_RALLY_VERSION, "rallyPoints")
+    raw_identity = data.get(PLAN_IDENTITY_KEY)
+    identity = None if raw_identity is None else _parse_identity(raw_identity)
     return QgcPlan(
         dialect=dialect,
         vehicle_type=int(mission.get("vehicleType", MAV_TYPE_QUADROTOR)),
@@ -293,6 +330,7 @@ def parse_plan(data: Any) -> QgcPlan:
         items=tuple(items),
         fence_polygons=polygons,
         fence_circles=circles,
+        identity=identity,
     )
 
 
@@ -400,6 +438,20 @@ _ITEM_GLOBAL = _ITEM_HEAD_GLOBAL + _ITEM_BODY
 _ITEM_LOCAL = _IND * 3 + "{\n" + _ITEM_BODY
 _ITEMS_MARK = "@@showgen-items@@"
 _HOME_MARK = "@@showgen-home@@"
+_IDENTITY_MARK = "@@showgen-identity@@"
+_IDENTITY_TEXT = (
+    "{\n"
+    + _IND * 2
+    + '"drone": %d,\n'
+    + _IND * 2
+    + '"network": %d,\n'
+    + _IND * 2
+    + '"sysid": %d,\n'
+    + _IND * 2
+    + f'"version": {PLAN_IDENTITY_VERSION}\n'
+    + _IND
+    + "}"
+)
 
 
 def _json_num(v: float | None) -> str:
@@ -419,6 +471,7 @@ def format_plans(
     hover_speed_ms: float,
     fence_polygons: tuple[FencePolygon, ...] = (),
     fence_circles: tuple[FenceCircle, ...] = (),
+    identities: list[MissionIdentity] | None = None,
 ) -> list[str]:
     """``format_plan(plan_to_dict(items, ...))`` of many missions at once (the same text)."""
     from .wpl import ItemTexts
@@ -432,6 +485,7 @@ def format_plans(
         hover_speed_ms=hover_speed_ms,
         fence_polygons=fence_polygons,
         fence_circles=fence_circles,
+        identities=identities,
     )
 
 
@@ -444,6 +498,7 @@ def format_plans_of(
     hover_speed_ms: float,
     fence_polygons: tuple[FencePolygon, ...] = (),
     fence_circles: tuple[FenceCircle, ...] = (),
+    identities: list[MissionIdentity] | None = None,
 ) -> list[str]:
     """The plans of the missions ``texts`` holds (``wpl.ItemTexts``): the text
     ``json.dumps(indent=4, sort_keys=True)`` writes, from a template per item, since Python's
@@ -459,12 +514,20 @@ def format_plans_of(
     )
     skeleton["mission"]["items"] = [_ITEMS_MARK]
     skeleton["mission"]["plannedHomePosition"] = [_HOME_MARK]
+    if identities is not None:
+        skeleton[PLAN_IDENTITY_KEY] = _IDENTITY_MARK
     text = format_plan(skeleton)
     items_at = _IND * 3 + json.dumps(_ITEMS_MARK)
     home_at = _IND * 3 + json.dumps(_HOME_MARK)
     closing = "\n" + _IND * 2 + "]"
     pre_items, rest = text.split(items_at)
     pre_home, post = rest.split(home_at)
+    posts = [post] * len(homes)
+    if identities is not None:
+        post_a, post_b = post.split(json.dumps(_IDENTITY_MARK))
+        posts = [
+            post_a + _IDENTITY_TEXT % (i.drone_id, i.network, i.sysid) + post_b for i in identities
+        ]
     from .wpl import _texts
 
     t = texts
@@ -531,8 +594,8 @@ def format_plans_of(
             planned = [home.lat_deg, home.lon_deg, _jf(home.alt_amsl_m)]
         home_text = ",\n".join(_IND * 3 + _json_num(v) for v in planned)
         if b > a:
-            doc = pre_items + ",\n".join(parts[a:b]) + pre_home + home_text + post
+            doc = pre_items + ",\n".join(parts[a:b]) + pre_home + home_text + posts[d]
         else:  # an empty list is "[]" on the key's line
-            doc = pre_items[:-1] + "]" + pre_home[len(closing) :] + home_text + post
+            doc = pre_items[:-1] + "]" + pre_home[len(closing) :] + home_text + posts[d]
         out.append(doc)
     return out

@@ -5,11 +5,27 @@ One line per item, 12 tab-separated columns:
 printed with exactly 7 decimals from the int32 the wire carries (pymavlink's own writer
 cuts to 6, about 0.1 m), p1..p4 and z as the shortest text of the float32 value's double,
 so every field reads back exactly after the float32 / int32 cast.
+
+A mission file names its drone on the line after the header (``identity_line``)::
+
+    QGC WPL 110
+    # showgen mission version 1: drone 17 network 0 sysid 17
+
+so a file handed to the wrong drone (a manifest whose entries were swapped, files renamed)
+is caught by the uploader before anything is sent. The line is a ``#`` comment: MAVProxy's
+``wp load`` (pymavlink ``mavwp._read_waypoints_v110``) skips lines starting with ``#`` and
+Mission Planner reads the items after it. QGroundControl's text loader
+(``MissionController::_loadTextMissionFile``) takes every line after the header as a
+12-column item and calls the file corrupted otherwise -- no line can be added that it
+accepts -- so QGroundControl opens the drone's ``.plan``, which names the drone in its
+top-level ``showgen`` key.
 """
 
 from __future__ import annotations
 
 import math
+import re
+from dataclasses import dataclass
 from decimal import Decimal, InvalidOperation
 from pathlib import Path
 
@@ -19,6 +35,62 @@ from ..errors import ShowgenError
 from ..model import MissionItem
 
 WPL_HEADER = "QGC WPL 110"
+#: The version of showgen's identity line (``identity_line``); checked on read.
+WPL_IDENTITY_VERSION = 1
+_IDENTITY_PREFIX = "# showgen mission"
+_IDENTITY = re.compile(
+    r"^# showgen mission version (\d+): drone (\d+) network (\d+) sysid (\d+)\s*$"
+)
+_IDENTITY_VERSION = re.compile(r"^# showgen mission version (\S+?):?(\s|$)")
+
+
+@dataclass(frozen=True)
+class MissionIdentity:
+    """The drone a mission file was written for: its id and its address (network, sysid)."""
+
+    drone_id: int
+    network: int
+    sysid: int
+
+    def describe(self) -> str:
+        return f"drone {self.drone_id} (network {self.network}, sysid {self.sysid})"
+
+
+def identity_line(identity: MissionIdentity) -> str:
+    """The comment line (no newline) that names the drone of a ``.waypoints`` file."""
+    return (
+        f"{_IDENTITY_PREFIX} version {WPL_IDENTITY_VERSION}: drone {identity.drone_id} "
+        f"network {identity.network} sysid {identity.sysid}"
+    )
+
+
+def parse_identity_line(line: str, where: str) -> MissionIdentity | None:
+    """The identity a ``# showgen mission`` line states; None for any other line.
+    ShowgenError for a showgen line of another version or malformed."""
+    line = line.strip()
+    if not line.startswith(_IDENTITY_PREFIX):
+        return None
+    m = _IDENTITY.match(line)
+    if m is None:
+        v = _IDENTITY_VERSION.match(line)
+        if v is not None and v.group(1) != str(WPL_IDENTITY_VERSION):
+            raise ShowgenError(
+                f"{where}: mission identity version {v.group(1)}, this showgen reads version "
+                f"{WPL_IDENTITY_VERSION}; rebuild the mission set"
+            )
+        raise ShowgenError(
+            f"{where}: malformed identity line {line[:80]!r}; expected "
+            f"'{_IDENTITY_PREFIX} version {WPL_IDENTITY_VERSION}: drone N network N sysid N'"
+        )
+    version, drone, network, sysid = (int(g) for g in m.groups())
+    if version != WPL_IDENTITY_VERSION:
+        raise ShowgenError(
+            f"{where}: mission identity version {version}, this showgen reads version "
+            f"{WPL_IDENTITY_VERSION}; rebuild the mission set"
+        )
+    return MissionIdentity(drone, network, sysid)
+
+
 _COLUMNS = 12
 _INT32 = (-(2**31), 2**31 - 1)
 
@@ -38,9 +110,14 @@ def format_degrees_e7(v: int) -> str:
     return f"{sign}{whole}.{frac:07d}"
 
 
-def format_waypoints(items: tuple[MissionItem, ...] | list[MissionItem]) -> str:
-    """The text of a QGC WPL 110 file holding ``items`` in order."""
+def format_waypoints(
+    items: tuple[MissionItem, ...] | list[MissionItem], identity: MissionIdentity | None = None
+) -> str:
+    """The text of a QGC WPL 110 file holding ``items`` in order (naming its drone on the
+    second line if ``identity`` is given)."""
     lines = [WPL_HEADER]
+    if identity is not None:
+        lines.append(identity_line(identity))
     for it in items:
         cols = (
             str(int(it.seq)),
@@ -90,6 +167,14 @@ def _parse_int(text: str, where: str) -> int:
 
 def parse_waypoints(text: str, source: str = "<waypoints>") -> tuple[MissionItem, ...]:
     """Items of a QGC WPL 110 text; ShowgenError names the file and line of any problem."""
+    return parse_mission_file(text, source)[1]
+
+
+def parse_mission_file(
+    text: str, source: str = "<waypoints>"
+) -> tuple[MissionIdentity | None, tuple[MissionItem, ...]]:
+    """The identity line (None if the file has none) and the items of a QGC WPL 110 text."""
+    identity: MissionIdentity | None = None
     lines = text.splitlines()
     if not lines or lines[0].strip() != WPL_HEADER:
         first = lines[0].strip() if lines else ""
@@ -100,7 +185,16 @@ def parse_waypoints(text: str, source: str = "<waypoints>") -> tuple[MissionItem
     items: list[MissionItem] = []
     for n, raw in enumerate(lines[1:], start=2):
         line = raw.strip()
-        if not line or line.startswith("#"):
+        if not line:
+            continue
+        if line.startswith("#"):
+            found = parse_identity_line(line, f"{source}:{n}")
+            if found is not None:
+                if identity is not None or items:
+                    raise ShowgenError(
+                        f"{source}:{n}: the identity line must come once, right after the header"
+                    )
+                identity = found
             continue
         cols = line.split("\t") if "\t" in line else line.split()
         where = f"{source}:{n}"
@@ -128,7 +222,7 @@ def parse_waypoints(text: str, source: str = "<waypoints>") -> tuple[MissionItem
                 autocontinue=_parse_int(cols[11], where),
             )
         )
-    return tuple(items)
+    return identity, tuple(items)
 
 
 def read_waypoints(path: str | Path) -> tuple[MissionItem, ...]:
@@ -139,6 +233,30 @@ def read_waypoints(path: str | Path) -> tuple[MissionItem, ...]:
     except (OSError, UnicodeDecodeError) as exc:
         raise ShowgenError(f"{path}: cannot be read ({exc}); rebuild the mission set") from None
     return parse_waypoints(text, str(path))
+
+
+def read_mission_file(path: str | Path) -> tuple[MissionIdentity | None, tuple[MissionItem, ...]]:
+    """``read_waypoints`` with the identity line the file carries (None if it has none)."""
+    path = Path(path)
+    try:
+        text = path.read_text(encoding="utf-8")
+    except (OSError, UnicodeDecodeError) as exc:
+        raise ShowgenError(f"{path}: cannot be read ({exc}); rebuild the mission set") from None
+    return parse_mission_file(text, str(path))
+
+
+def read_identity(path: str | Path) -> MissionIdentity | None:
+    """The identity line of a ``.waypoints`` file, reading only its first lines (None if it
+    has none, or the file cannot be read)."""
+    try:
+        with open(path, encoding="utf-8", errors="replace") as f:
+            head = [f.readline() for _ in range(2)]
+    except OSError:
+        return None
+    try:
+        return parse_identity_line(head[1], str(path)) if len(head) > 1 else None
+    except ShowgenError:
+        return None
 
 
 _FIELDS = (
@@ -205,8 +323,8 @@ class ItemTexts:
             out.append(["null" if v == "nan" else v for v in col])
         return out
 
-    def waypoints(self) -> list[str]:
-        """``format_waypoints`` of every mission."""
+    def waypoints(self, identities: list[MissionIdentity] | None = None) -> list[str]:
+        """``format_waypoints`` of every mission (naming each its drone, if given)."""
         ints = [
             _texts(list(map(int, c))) for c in (self.seq, self.current, self.frame, self.command)
         ]
@@ -216,9 +334,14 @@ class ItemTexts:
         lines = list(map("\t".join, zip(*ints, *f[:4], *degrees, f[4], auto, strict=True)))
         head = WPL_HEADER + "\n"
         s = self.start
+        heads = (
+            [head] * (len(s) - 1)
+            if identities is None
+            else [head + identity_line(i) + "\n" for i in identities]
+        )
         return [
-            head + "\n".join(lines[a:b]) + "\n" if b > a else head
-            for a, b in zip(s[:-1], s[1:], strict=True)
+            h + "\n".join(lines[a:b]) + "\n" if b > a else h
+            for h, a, b in zip(heads, s[:-1], s[1:], strict=True)
         ]
 
 
@@ -278,8 +401,9 @@ def format_waypoints_many(
     z: list,
     autocontinue: list,
     start: list[int],
+    identities: list[MissionIdentity] | None = None,
 ) -> list[str]:
     """``format_waypoints`` of many missions at once, from their fields as columns (mission d
     is rows start[d]:start[d+1]); the same text, built column by column."""
     rows = list(zip(seq, current, frame, command, *params, x, y, z, autocontinue, strict=True))
-    return ItemTexts(rows, list(start)).waypoints()
+    return ItemTexts(rows, list(start)).waypoints(identities)
