@@ -43,7 +43,10 @@ K_CANDIDATES = 12  # lowest reduced costs kept per start and per goal
 KD_PRICING_ROUNDS = 5  # lifted KD-tree pricing rounds before the full certificate
 COARSE_BF_PASSES = 150  # Bellman–Ford passes on coarse levels (their duals only seed)
 K_COARSE_DISTANCE = 16  # distance duals spread less well: measured 10.5 -> 5.9 s at 5k
-K_COARSE = 8  # the same on the coarser levels, which only seed duals
+# the same on the coarser levels, which seed the duals: at 8 a coarse level's restricted
+# optimum can miss its true optimum and spread bad duals (16,000 disk -> rings, 1 input order
+# in 10: 11 sparse solves, 53 s); at 16 every order took 1 solve (2.3-5.1 s at load 3)
+K_COARSE = 16
 PRICE_TOL = 1e-12  # violations below this (normalised units, costs ~1) are rounding
 COL_CANDIDATES = False  # goal-side candidates on coarse levels too
 TOP_COL = True  # goal-side candidates on the full-size level
