@@ -1,198 +1,442 @@
-"""The fake vehicle flies: closed-form kinematics, ArduCopter mission semantics, and a real
-showgen mission (issue 4's builder) rehearsed over UDP at 20x time, telemetry vs plan."""
+"""The fake vehicle flies showgen's one ArduCopter model: what it reports (positions, events,
+texts) is ``showgen.autopilot.auto`` flown on the commands it stores, with the parameters in
+its table when AUTO starts; interruptions; a real showgen mission over UDP.
+
+The reference commands are built here from the stored items with pymap3d, apart from sitl's
+own conversion, so the test does not check sitl with itself.
+"""
 
 from __future__ import annotations
 
 import datetime as dt
 import math
+import re
 
 import numpy as np
 import pymap3d
 import pytest
-from hypothesis import given, settings
-from hypothesis import strategies as st
 from test_sitl_support import Ground, free_udp_port, mavlink
 
-from sitl import Fleet, Item, Limits, SimClock, VehicleParams, VehicleSpec, profile
-from sitl.autopilot import Autopilot, ms_until_utc_time_of_day
+from showgen.autopilot import auto, vertical
+from showgen.autopilot.params import NOMINAL_LIFTOFF_S, CopterParams, Corner, from_sheet
+from sitl import Fleet, Item, SimClock, VehicleParams, VehicleSpec
+from sitl.autopilot import MODE, Autopilot
+from sitl.mission_server import stored_form
+from sitl.params import ParamTable
 
 HOME = (30.7503, 103.9306, 500.0)
+START = dt.datetime(2026, 12, 31, 19, 59, 50, tzinfo=dt.UTC)  # t = 0
+T_ABS = 10.0  # 20:00:00 UTC
+EPOCH_MS = int(START.timestamp() * 1000)
 
 
-# ---- kinematics ------------------------------------------------------------------------
-def test_rest_to_rest_leg_times():
-    # L >= v^2 / a: L / v + v / a; else 2 sqrt(L / a)
-    assert profile(40.0, 0.0, 4.0, 2.5).duration_s == pytest.approx(40 / 4 + 4 / 2.5)
-    assert profile(4.0, 0.0, 4.0, 2.5).duration_s == pytest.approx(2 * math.sqrt(4 / 2.5))
-
-
-@settings(max_examples=150, deadline=None)
-@given(
-    length=st.floats(0.01, 500.0),
-    v0=st.floats(0.0, 12.0),
-    v_max=st.floats(0.2, 12.0),
-    accel=st.floats(0.3, 5.0),
-    v_end=st.floats(0.0, 12.0),
-)
-def test_profile_respects_its_limits(length, v0, v_max, accel, v_end):
-    p = profile(length, v0, v_max, accel, v_end)
-    t = np.linspace(0.0, p.duration_s, 400)
-    s = np.array([p.at(x)[0] for x in t])
-    v = np.array([p.at(x)[1] for x in t])
-    assert s[-1] == pytest.approx(length, abs=1e-6)
-    assert np.all(np.diff(s) >= -1e-9)  # never backwards
-    assert v.max() <= max(v0, v_max) + 1e-6
-    if len(t) > 2 and p.duration_s > 0:
-        a = np.abs(np.diff(v) / np.diff(t))
-        braking = v0 * v0 - min(v_end, v_max) ** 2 > 2 * accel * length  # must brake harder
-        if not braking:
-            assert a.max() <= accel * (1 + 1e-6) + 1e-6
-
-
-def test_sloped_leg_takes_the_tighter_limit():
-    lim = Limits(speed_h=10.0, speed_up=2.5, speed_down=1.5, accel_h=2.5, accel_z=1.0)
-    v, a = lim.along(np.array([0.6, 0.0, 0.8]))
-    assert v == pytest.approx(min(10 / 0.6, 2.5 / 0.8))
-    assert a == pytest.approx(min(2.5 / 0.6, 1.0 / 0.8))
-    v, _ = lim.along(np.array([0.0, 0.6, -0.8]))
-    assert v == pytest.approx(1.5 / 0.8)
-
-
-@settings(max_examples=300, deadline=None)
-@given(
-    now=st.integers(1_700_000_000, 1_800_000_000),
-    frac=st.sampled_from([0.0, 0.25, 0.999]),
-    pattern=st.sampled_from(["hms", "ms", "s"]),
-    h=st.integers(0, 23),
-    m=st.integers(0, 59),
-    s=st.integers(0, 59),
-)
-def test_nav_delay_time_of_day_as_ap_rtc(now, frac, pattern, h, m, s):
-    """AP_RTC::get_time_utc: wait until the next whole second whose specified fields
-    (hour:min:sec, or min:sec with hour -1, or sec alone) match; now itself counts."""
-    t = now + frac
-    cur = dt.datetime.fromtimestamp(t, dt.UTC)
-    if pattern == "hms":
-        want = cur.replace(hour=h, minute=m, second=s, microsecond=0)
-        step = dt.timedelta(days=1)
-        args = (h, m, s)
-    elif pattern == "ms":
-        want = cur.replace(minute=m, second=s, microsecond=0)
-        step = dt.timedelta(hours=1)
-        args = (-1, m, s)
-    else:
-        want = cur.replace(second=s, microsecond=0)
-        step = dt.timedelta(minutes=1)
-        args = (-1, -1, s)
-    if want < cur:
-        want += step
-    assert ms_until_utc_time_of_day(t, *args) == pytest.approx(
-        (want - cur).total_seconds() * 1000.0, abs=1e-3
-    )
-
-
-# ---- ArduCopter mission semantics, no sockets ------------------------------------------
+# ---- missions and the reference -------------------------------------------------------
 def _item(seq, cmd, frame=3, p1=0.0, p2=0.0, p3=0.0, p4=0.0, x=0, y=0, z=0.0) -> Item:
     return Item(seq, frame, cmd, 0, 1, p1, p2, p3, p4, x, y, z)
 
 
-def _enu_e7(e: float, n: float) -> tuple[int, int]:
+def _e7(e: float, n: float) -> tuple[int, int]:
     lat, lon, _ = pymap3d.enu2geodetic(e, n, 0.0, *HOME)
     return round(float(lat) * 1e7), round(float(lon) * 1e7)
 
 
-def test_mission_timing_follows_arducopter_rules():
-    """takeoff 10 m (climb 2.5 m/s, accel_z 1) -> DO_CHANGE_SPEED 4 -> waypoint 40 m east,
-    hold 2 s -> NAV_DELAY to an absolute UTC time -> waypoint 40 m north -> land."""
-    start = dt.datetime(2026, 12, 31, 19, 59, 0, tzinfo=dt.UTC)
-    t_abs = 60.0  # 20:00:00
-    ax, ay = _enu_e7(40.0, 0.0)
-    bx, by = _enu_e7(40.0, 40.0)
-    mission = [
-        _item(0, 16, frame=0, x=_enu_e7(0, 0)[0], y=_enu_e7(0, 0)[1], z=500.0),
-        _item(1, 22, z=10.0),
-        _item(2, 178, frame=2, p1=1.0, p2=4.0, p3=-1.0),
-        _item(3, 16, p1=2.0, x=ax, y=ay, z=10.0),
-        _item(4, 93, frame=2, p1=-1.0, p2=20.0, p3=0.0, p4=0.0),
-        _item(5, 16, p1=0.0, x=bx, y=by, z=10.0),
-        _item(6, 21, x=bx, y=by, z=0.0),
-    ]
-    start_s = start.timestamp()
-    ap = Autopilot(HOME, VehicleParams(), lambda: mission, lambda t: start_s + t, t_s=0.0)
-    assert ap.set_mode(0.0, 4) is None and ap.arm(0.0) is None
-    assert ap.mission_start(0.0) is None
-    ap.advance(400.0)
-    reached = dict((seq, t) for t, seq in ap.reached)
-    takeoff = 10 / 2.5 + 2.5 / 1.0
-    leg = 40 / 4 + 4 / 2.5
-    assert reached[1] == pytest.approx(takeoff)
-    # (legs are 40 m to within the 1e-7 degree rounding of the items: 1 cm)
-    assert reached[3] == pytest.approx(takeoff + leg + 2.0, abs=0.01)  # whole-second hold
-    assert reached[4] == pytest.approx(t_abs, abs=1e-6)  # departs exactly at 20:00:00 UTC
-    assert reached[5] == pytest.approx(t_abs + leg, abs=0.01)
-    # land from 10 m: LAND_ALT_LOW is 10 m, so all of it at LAND_SPEED 0.5 m/s (accel 1)
-    assert reached[6] == pytest.approx(t_abs + leg + 10 / 0.5 + 0.5 / 1.0, abs=0.01)
+def _stored(items: list[Item]) -> list[Item]:
+    """As the vehicle stores them (ArduPilot's canonical form)."""
+    out = []
+    for it in items:
+        s = stored_form(it)
+        assert not isinstance(s, int), (it, s)
+        out.append(s)
+    return out
+
+
+def hand_mission() -> list[Item]:
+    """NAV_DELAY to 20:00:00 UTC, takeoff 10 m, horizontal speed 4 m/s, 40 m east with a 2 s
+    hold, 40 m north climbing 2 m, NAV_DELAY 3 s, back home at that altitude, land."""
+    a, b = _e7(40.0, 0.0), _e7(40.0, 40.0)
+    return _stored(
+        [
+            _item(0, 16, frame=0, x=_e7(0, 0)[0], y=_e7(0, 0)[1], z=HOME[2]),
+            _item(1, 93, frame=2, p1=-1.0, p2=20.0, p3=0.0, p4=0.0),
+            _item(2, 22, z=10.0),
+            _item(3, 178, frame=2, p1=1.0, p2=4.0, p3=-1.0),
+            _item(4, 16, p1=2.0, x=a[0], y=a[1], z=10.0),
+            _item(5, 16, x=b[0], y=b[1], z=12.0),
+            _item(6, 93, frame=2, p1=3.0, p2=-1.0, p3=-1.0, p4=-1.0),
+            _item(7, 16, x=_e7(0, 0)[0], y=_e7(0, 0)[1], z=0.0),  # z 0: the current altitude
+            _item(8, 21),
+        ]
+    )
+
+
+def reference_commands(items) -> list[auto.Command]:
+    """The stored items as the model's commands, metres from HOME (pymap3d), z up."""
+    out = []
+    for it in items:
+        pos = (math.nan, math.nan, math.nan)
+        if it.seq > 0 and (it.x or it.y or it.z):
+            e = n = math.nan
+            if it.x or it.y:
+                e, n, _ = pymap3d.geodetic2enu(it.x / 1e7, it.y / 1e7, HOME[2], *HOME)
+            u = math.nan if it.z == 0 else (it.z - HOME[2] if it.frame == 0 else it.z)
+            pos = (float(e), float(n), float(u))
+        p = (it.param1, it.param2, it.param3, it.param4)
+        out.append(auto.Command(it.seq, it.command, *p, position_m=pos))
+    return out
+
+
+def reference(
+    items,
+    t_start: float,
+    params: CopterParams | None = None,
+    start: auto.Start | None = None,
+) -> auto.Flight:
+    corner = Corner("ref", params or CopterParams(), NOMINAL_LIFTOFF_S)
+    (flight,) = auto.fly_missions(
+        [reference_commands(items)], np.zeros((1, 3)), corner, t_start, EPOCH_MS, start
+    )
+    return flight
+
+
+def autopilot(items, table: ParamTable | None = None, **kw) -> Autopilot:
+    return Autopilot(
+        HOME,
+        VehicleParams(**kw),
+        lambda: items,
+        lambda t: START.timestamp() + t,
+        t_s=0.0,
+        param_table=table if table is not None else ParamTable(),
+    )
+
+
+def started(items, t: float = 3.0, table: ParamTable | None = None, **kw) -> Autopilot:
+    ap = autopilot(items, table, **kw)
+    assert ap.set_mode(t, MODE["GUIDED"]) is None and ap.arm(t) is None
+    assert ap.mission_start(t) is None
+    return ap
+
+
+def _texts(ap: Autopilot) -> list[str]:
+    return [e[2] for e in ap.outbox if e[0] == "STATUSTEXT"]
+
+
+# ---- AUTO is the model ------------------------------------------------------------------
+def test_auto_flies_the_model_of_its_stored_commands():
+    items = hand_mission()
+    ap = started(items, t=3.0)
+    ref = reference(items, 3.0)
+    assert not ref.problems
+    ts = np.arange(0.0, ref.end_s + 5.0, 0.05)
+    want = auto.positions_at([ref], ts)[0]
+    got = np.array([ap.snapshot(float(t)).position_enu for t in ts])
+    assert np.abs(got - want).max() < 1e-5
+    # the velocity is the model's: its derivative, checked by a difference of positions
+    ap2 = started(items, t=3.0)
+    speeds = []
+    for t in (12.0, 15.5, 22.0, 24.0, 40.0):
+        v = ap2.snapshot(t).velocity_enu
+        p = auto.positions_at([ref], np.array([t - 1e-3, t + 1e-3]))[0]
+        assert v == pytest.approx((p[1] - p[0]) / 2e-3, abs=2e-3)
+        speeds.append(float(np.linalg.norm(v)))
+    assert max(speeds) > 3.0  # it does move
+    # every NAV's MISSION_CURRENT when it starts and MISSION_ITEM_REACHED when it completes
+    navs = [n.seq for n in ref.navs]
+    assert navs == [1, 2, 4, 5, 6, 7, 8]
+    assert [s for _, s in ap.reached] == navs
+    assert [t for t, _ in ap.reached] == pytest.approx([n.t_end_s for n in ref.navs], abs=1e-6)
+    cur = [e[1] for e in ap.outbox if e[0] == "MISSION_CURRENT"]
+    assert cur == navs
+    # the absolute NAV_DELAY completes at the first 400 Hz tick after 20:00:00 UTC
+    assert T_ABS < ap.reached[0][0] <= T_ABS + 0.0035
+    # "Delaying N sec" as the model announces it: 7 s from 19:59:53, then the 3 s delay
+    assert [d.announced for d in ref.delays] == ["Delaying 7 sec", "Delaying 3 sec"]
+    assert [t for t in _texts(ap) if t.startswith("Delaying")] == [d.announced for d in ref.delays]
+    # landed and disarmed where it took off, the mission over
+    assert _texts(ap)[-2:] == ["Mission complete", "Disarming motors"]
     assert not ap.armed and ap.landed and not ap.mission_running
-    snap = ap.snapshot(400.0)
-    assert snap.position_enu == pytest.approx([40.0, 40.0, 0.0], abs=0.05)
+    assert ap.snapshot(ref.end_s + 10).position_enu == pytest.approx([0, 0, 0], abs=0.02)
 
 
-def test_fast_waypoints_fly_through_and_do_commands_run_between():
-    mission = [
-        _item(0, 16, frame=0, x=_enu_e7(0, 0)[0], y=_enu_e7(0, 0)[1], z=500.0),
-        _item(1, 22, z=10.0),
-        _item(2, 16, x=_enu_e7(30, 0)[0], y=_enu_e7(30, 0)[1], z=10.0),
-        _item(3, 178, frame=2, p1=1.0, p2=2.0, p3=-1.0),
-        _item(4, 16, x=_enu_e7(60, 0)[0], y=_enu_e7(60, 0)[1], z=10.0),
-    ]
-    ap = Autopilot(HOME, VehicleParams(), lambda: mission, lambda t: t, t_s=0.0)
-    ap.set_mode(0.0, 4)
-    ap.arm(0.0)
-    ap.mission_start(0.0)
+def test_liftoff_and_landed_follow_the_model():
+    items = hand_mission()
+    ap = started(items, t=3.0)
+    p = CopterParams()
+    ref = reference(items, 3.0)
+    climb = [x for x in ref.pieces if x.kind == "climb"][0]
+    # spool-up (MOT_SPOOL_TIME) and liftoff detection after the NAV_DELAY
+    delay_end = ref.navs[0].t_end_s
+    assert climb.t0_s == pytest.approx(delay_end + p.mot_spool_time_s + NOMINAL_LIFTOFF_S)
+    assert ap.snapshot(climb.t0_s - 0.01).landed
+    assert not ap.snapshot(climb.t0_s + 0.01).landed
+
+
+def test_param_set_before_auto_changes_the_flight_as_the_model_says():
+    """WPNAV_JERK 5 (table, as a PARAM_SET stores it) before AUTO: the legs are the model's
+    with jerk 5, shorter than with the default 1 m/s³."""
+    items = hand_mission()
+    table = ParamTable()
+    assert table.set("WPNAV_JERK", 5.0) == 5.0
+    ap = started(items, t=3.0, table=table)
     ap.advance(200.0)
-    reached = dict((seq, t) for t, seq in ap.reached)
-    # the DO_CHANGE_SPEED between waypoints 2 and 4 ran when 2 was reached
-    do_t = [t for t, seq, cmd, _ in ap.events if cmd == 178][0]
-    assert do_t == pytest.approx(reached[2])
-    assert ap.limits.speed_h == 2.0
-    # takeoff 6.5 s; waypoint 2 flown through at 10 m/s (straight on): 0 -> 10 m/s over
-    # 20 m, 10 m cruising: 5 s
-    assert reached[2] == pytest.approx(6.5 + 5.0, abs=0.01)
-    # then it brakes to the new 2 m/s at 2.5 m/s^2 (3.2 s, 19.2 m), cruises 10 m (5 s) and
-    # stops (0.8 s): 9 s
-    assert reached[4] == pytest.approx(reached[2] + 9.0, abs=0.01)
+    fast = reference(items, 3.0, from_sheet({"WPNAV_JERK": 5.0}))
+    slow = reference(items, 3.0)
+    # (the table holds float32 values, as AP_Param: ATC_INPUT_TC 0.15 is 0.150000006)
+    assert [t for t, _ in ap.reached] == pytest.approx([n.t_end_s for n in fast.navs], abs=1e-6)
+    assert fast.navs[3].t_end_s < slow.navs[3].t_end_s - 0.5
+    # a change once AUTO runs does not reach the flight already computed (nor ModeAuto's legs)
+    ap2 = started(items, t=3.0)
+    ap2.param_table.set("WPNAV_JERK", 5.0)  # type: ignore[attr-defined]
+    ap2.advance(200.0)
+    assert [t for t, _ in ap2.reached] == pytest.approx([n.t_end_s for n in slow.navs], abs=1e-6)
 
 
-# ---- a showgen mission, over UDP, telemetry vs plan ------------------------------------
-def _telemetry_positions(msgs, start_utc_s: float, site) -> tuple[np.ndarray, np.ndarray]:
-    st_msgs = [m for m in msgs if m.get_type() == "SYSTEM_TIME"]
-    assert st_msgs, "no SYSTEM_TIME from the vehicle"
-    s0 = st_msgs[0]
-    utc_at_boot = s0.time_unix_usec / 1e6 - s0.time_boot_ms / 1000.0
+def test_nav_delay_to_a_passed_time_of_day_waits_until_tomorrow():
+    items = hand_mission()
+    ap = started(items, t=12.0)  # 20:00:02: the 20:00:00 of the mission has passed
+    ap.advance(13.0)
+    assert "Delaying 86398 sec" in _texts(ap)
+    assert ap.snapshot(600.0).landed and ap.current_seq == 1
+
+
+def test_missing_takeoff_refused_on_the_ground():
+    a = _e7(10.0, 0.0)
+    items = _stored(
+        [
+            _item(0, 16, frame=0, z=HOME[2]),
+            _item(1, 93, frame=2, p1=5.0, p2=-1.0, p3=-1.0, p4=-1.0),
+            _item(2, 16, x=a[0], y=a[1], z=10.0),
+        ]
+    )
+    ap = autopilot(items)
+    ap.set_mode(0.0, MODE["GUIDED"])
+    ap.arm(0.0)
+    assert ap.mission_start(0.0) == "Auto: Missing Takeoff Cmd"
+    assert ap.custom_mode == MODE["GUIDED"] and not ap.mission_running
+
+
+def test_do_jump_is_followed_as_ap_mission_does():
+    a = _e7(10.0, 0.0)
+    items = _stored(
+        [
+            _item(0, 16, frame=0, z=HOME[2]),
+            _item(1, 22, z=5.0),
+            _item(2, 16, p1=1.0, x=a[0], y=a[1], z=5.0),
+            _item(3, 16, p1=1.0, x=_e7(0, 0)[0], y=_e7(0, 0)[1], z=5.0),
+            _item(4, 177, frame=2, p1=2.0, p2=1.0),  # back to 2, once
+            _item(5, 21),
+        ]
+    )
+    ap = started(items, t=0.0)
+    ap.advance(300.0)
+    assert [s for _, s in ap.reached] == [1, 2, 3, 2, 3, 5]
+    assert not ap.armed
+
+
+# ---- interruptions ----------------------------------------------------------------------
+T_LEG = 24.0  # on the leg 40 m east (item 4)
+
+
+def _flying() -> tuple[Autopilot, list[Item]]:
+    items = hand_mission()
+    ap = started(items, t=3.0)
+    ap.advance(T_LEG)
+    assert ap.current_seq == 4 and not ap.landed
+    return ap, items
+
+
+def test_loiter_holds_where_it_is_and_auto_resumes_the_current_item_from_there():
+    ap, items = _flying()
+    here = ap.snapshot(T_LEG).position_enu
+    assert ap.set_mode(T_LEG, MODE["LOITER"]) is None
+    assert not ap.mission_running
+    assert ap.snapshot(30.0).position_enu == pytest.approx(here, abs=1e-9)
+    assert ap.next_event_s() is None
+    assert ap.set_mode(30.0, MODE["AUTO"]) is None and ap.mission_running
+    # ModeAuto::init resumes item 4: the model from here, in the air, at item 5
+    ref = reference(items, 30.0, start=auto.Start(4, tuple(here), airborne=True))
+    ap.advance(300.0)
+    resumed = [(t, s) for t, s in ap.reached if t >= 30.0]
+    assert [s for _, s in resumed] == [n.seq for n in ref.navs]
+    assert [t for t, _ in resumed] == pytest.approx([n.t_end_s for n in ref.navs], abs=1e-6)
+    # wp_and_spline_init on AUTO entry: the leg is rebuilt at WPNAV_SPEED, not the 4 m/s
+    assert ref.legs[0].speed_xy_ms == pytest.approx(10.0)
+
+
+def test_set_current_restarts_the_model_at_that_item():
+    ap, items = _flying()
+    here = ap.snapshot(T_LEG).position_enu
+    assert ap.set_current(T_LEG, 7) is None
+    ref = reference(items, T_LEG, start=auto.Start(7, tuple(here), airborne=True))
+    ap.advance(300.0)
+    after = [(t, s) for t, s in ap.reached if t >= T_LEG]
+    assert [s for _, s in after] == [7, 8]
+    assert [t for t, _ in after] == pytest.approx([n.t_end_s for n in ref.navs], abs=1e-6)
+    assert ap.set_current(300.0, 42) == "Set current: item 42 out of range"
+
+
+def test_new_mission_while_flying_stops_it_where_it_is():
+    items = hand_mission()
+    store = {"items": items}
+    ap = Autopilot(
+        HOME, VehicleParams(), lambda: store["items"], lambda t: START.timestamp() + t,
+        param_table=ParamTable(),
+    )  # fmt: skip
+    ap.set_mode(3.0, MODE["GUIDED"])
+    ap.arm(3.0)
+    ap.mission_start(3.0)
+    here = ap.snapshot(T_LEG).position_enu
+    store["items"] = items[:4]
+    ap.mission_changed(T_LEG)
+    assert not ap.mission_running and ap.current_seq == 1 and ap.armed
+    assert ap.snapshot(40.0).position_enu == pytest.approx(here, abs=1e-9)
+
+
+def test_land_mode_descends_in_place_on_the_model_and_disarms():
+    ap, _ = _flying()
+    here = ap.snapshot(T_LEG).position_enu
+    assert ap.set_mode(T_LEG, MODE["LAND"]) is None
+    prof = vertical.land_descent(float(here[2]), CopterParams())
+    touchdown = T_LEG + prof.duration_s + auto.LAND_DETECT_S
+    mid = ap.snapshot(T_LEG + 5.0).position_enu
+    assert mid[:2] == pytest.approx(here[:2], abs=1e-9)
+    assert mid[2] == pytest.approx(here[2] + prof.at(np.array([5.0]))[0], abs=1e-6)
+    assert ap.snapshot(touchdown - 0.01).armed
+    snap = ap.snapshot(touchdown + 0.01)
+    # (vertical.land_descent keys its cache on the height to 0.1 mm)
+    assert not snap.armed and snap.landed and snap.position_enu[2] == pytest.approx(0.0, abs=1e-4)
+
+
+def test_rtl_climbs_flies_home_waits_and_lands():
+    ap, _ = _flying()
+    assert ap.set_mode(T_LEG, MODE["RTL"]) is None
+    t = T_LEG
+    peak = 0.0
+    while ap.armed and t < 400.0:
+        t += 0.5
+        peak = max(peak, float(ap.snapshot(t).position_enu[2]))
+    assert not ap.armed and ap.landed
+    assert peak == pytest.approx(15.0, abs=0.05)  # RTL_ALT 1500 cm
+    assert ap.snapshot(t).position_enu == pytest.approx([0.0, 0.0, 0.0], abs=0.02)
+
+
+def test_mission_rtl_item_is_flown_and_reached():
+    a = _e7(20.0, 0.0)
+    items = _stored(
+        [
+            _item(0, 16, frame=0, z=HOME[2]),
+            _item(1, 22, z=20.0),
+            _item(2, 16, x=a[0], y=a[1], z=20.0),
+            _item(3, 20),
+        ]
+    )
+    ap = started(items, t=0.0)
+    ap.advance(400.0)
+    assert [s for _, s in ap.reached] == [1, 2, 3]
+    assert not ap.armed and ap.snapshot(400.0).position_enu == pytest.approx([0, 0, 0], abs=0.02)
+
+
+def test_guided_takeoff_is_the_models_auto_takeoff():
+    ap = autopilot([])
+    ap.set_mode(0.0, MODE["GUIDED"])
+    ap.arm(0.0)
+    assert ap.takeoff(0.0, 8.0) is None
+    climb = vertical.takeoff_climb(8.0, CopterParams().wpnav_speed_up_ms, CopterParams())
+    lift = CopterParams().mot_spool_time_s + NOMINAL_LIFTOFF_S
+    snap = ap.snapshot(lift + climb.duration_s + 1.0)
+    assert snap.position_enu[2] == pytest.approx(climb.dz_m[-1], abs=1e-6)
+    assert not snap.landed and snap.armed
+    assert ap.disarm(30.0) == "Disarm: vehicle is flying"
+
+
+def test_wind_is_an_offset_within_its_bound_and_the_events_keep_the_models_times():
+    items = hand_mission()
+    windy = started(items, t=3.0, wind_max_accel_ms2=1.0, wind_seed=3)
+    calm = started(items, t=3.0)
+    offsets = [
+        np.linalg.norm(windy.snapshot(t).position_enu - calm.snapshot(t).position_enu)
+        for t in np.arange(14.0, 60.0, 0.25)
+    ]
+    assert max(offsets) > 0.01
+    assert max(offsets) <= 1.0 / 1.5**2 * 1.05 * math.sqrt(2) + 1e-6  # a / w^2 on each axis
+    windy.advance(300.0)
+    calm.advance(300.0)
+    assert windy.reached == calm.reached
+
+
+# ---- over UDP ---------------------------------------------------------------------------
+def _positions(msgs, v, site: tuple[float, float, float]) -> tuple[np.ndarray, np.ndarray]:
+    """GLOBAL_POSITION_INT as (sim times, ENU metres from ``site``); time_boot_ms is whole
+    ms of simulated time since the vehicle booted (its boot_s)."""
     ts, ps = [], []
     for m in msgs:
         if m.get_type() == "GLOBAL_POSITION_INT":
-            t = utc_at_boot + m.time_boot_ms / 1000.0 - start_utc_s
-            e, n, u = pymap3d.geodetic2enu(
-                m.lat / 1e7, m.lon / 1e7, m.alt / 1000.0, site.lat_deg, site.lon_deg,
-                site.alt_amsl_m,
-            )  # fmt: skip
-            ts.append(t)
+            ts.append(v.boot_s + (m.time_boot_ms + 0.5) / 1000.0)
+            e, n, u = pymap3d.geodetic2enu(m.lat / 1e7, m.lon / 1e7, m.alt / 1000.0, *site)
             ps.append((float(e), float(n), float(u)))
     return np.array(ts), np.array(ps)
 
 
-def test_showgen_mission_rehearsed_follows_the_plan(tmp_path):
+def test_telemetry_over_udp_is_the_model_after_a_param_set():
+    speed = 20.0
+    clock = SimClock(START, speed=speed)
+    clock.jump_to(2.0)
+    port = free_udp_port()
+    items = hand_mission()
+    with (
+        Fleet([VehicleSpec(1, HOME)], base_port=port, clock=clock, telemetry_hz=50.0) as fleet,
+        Ground(port) as ground,
+    ):
+        v = fleet.vehicle(1)
+        ground.peers[0] = v.address
+        ground.send(ground.mav.param_set_encode(1, 1, b"WPNAV_JERK", 5.0, 9))
+        pv = ground.wait("PARAM_VALUE", 2.0, lambda m: m.param_id == "WPNAV_JERK")
+        assert pv is not None and pv.param_value == 5.0
+        assert ground.upload(items)[0] == mavlink.MAV_MISSION_ACCEPTED
+        assert ground.command(mavlink.MAV_CMD_DO_SET_MODE, 1, 4).result == 0
+        assert ground.command(mavlink.MAV_CMD_COMPONENT_ARM_DISARM, 1).result == 0
+        assert ground.command(mavlink.MAV_CMD_MISSION_START).result == 0
+        stored, _ = ground.download()
+        ref = reference(stored, 5.0, from_sheet({"WPNAV_JERK": 5.0}))
+        msgs = ground.collect(clock.wall_delay_until(ref.end_s + 3.0))
+        disarmed = ground.wait(
+            "HEARTBEAT", 2.5, lambda m: not m.base_mode & mavlink.MAV_MODE_FLAG_SAFETY_ARMED
+        )
+    t, p = _positions(msgs, v, HOME)
+    flying = (t > T_ABS) & (t < ref.end_s)
+    assert flying.sum() > 100  # 50 Hz wall at 20x: a position every 0.4 simulated s
+    want = auto.positions_at([ref], t)[0]
+    dev = np.linalg.norm(p - want, axis=1)
+    # 1e-7 degree (1.1 cm) and 1 ms (at most 4 mm at 4 m/s) of the message's resolution
+    assert dev[flying].max() < 0.03, f"max deviation {dev[flying].max():.3f} m"
+    # the parameter mattered: with the default jerk the flight is elsewhere
+    slow = auto.positions_at([reference(stored, 5.0)], t)[0]
+    assert np.linalg.norm(p - slow, axis=1)[flying].max() > 0.5
+    reached = [m.seq for m in msgs if m.get_type() == "MISSION_ITEM_REACHED"]
+    assert reached == [n.seq for n in ref.navs if n.t_end_s > 5.0]
+    texts = [m.text for m in msgs if m.get_type() == "STATUSTEXT"]
+    delaying = [x for x in texts if x.startswith("Delaying")]
+    assert delaying[-1] == "Delaying 3 sec"
+    assert v.autopilot.reached[0][0] == pytest.approx(T_ABS, abs=0.0035)
+    assert disarmed is not None  # a heartbeat after the landing says disarmed
+
+
+def test_showgen_mission_over_udp_flies_as_the_builders_model(tmp_path):
+    """A mission from showgen's builder, uploaded and flown at 20x: the telemetry is the
+    model the builder validates (``mission.flown``) within the message's resolution."""
     choreo_helpers = pytest.importorskip("choreo_helpers")
     from showgen import choreograph, mission
+    from showgen.mission import flown as mflown
     from showgen.mission.export import launch_point
 
     show = choreo_helpers.small_show(tmp_path, n=4, rows=2, cols=2)
     choreo = choreograph.choreograph(show, choreo_helpers.small_displays(4))
     missions = mission.build_missions(show, choreo)
-    flown = mission.reconstruct_trajectories(show, missions, choreo)
     drone = 1
     dm = missions[drone]
+    flights = mflown.fly_fleet(
+        show, choreo, mflown.commands_of(show, missions), mflown.moves.corners(show)[0]
+    )
+    ref = flights[drone]
     lp = launch_point(show, dm)
     speed, lead = 20.0, 8.0
     clock = SimClock(show.timing.start_utc, speed=speed)
@@ -205,91 +449,45 @@ def test_showgen_mission_rehearsed_follows_the_plan(tmp_path):
     ):
         v = fleet.vehicle(dm.sysid, dm.network)
         ground.peers[0] = v.address
-        items = [
-            Item(
-                i.seq,
-                i.frame,
-                i.command,
-                i.current,
-                i.autocontinue,
-                i.param1,
-                i.param2,
-                i.param3,
-                i.param4,
-                i.x,
-                i.y,
-                i.z,
-            )  # fmt: skip
-            for i in dm.items
-        ]
         sid = dm.sysid
-        # as a ground station would: ask for the battery at 10 Hz (default 0.5 Hz)
-        ack = ground.command(
-            mavlink.MAV_CMD_SET_MESSAGE_INTERVAL, mavlink.MAVLINK_MSG_ID_SYS_STATUS, 100_000,
-            sysid=sid,
-        )  # fmt: skip
-        assert ack.result == mavlink.MAV_RESULT_ACCEPTED
+        items = [
+            Item(i.seq, i.frame, i.command, i.current, i.autocontinue, i.param1, i.param2,
+                 i.param3, i.param4, i.x, i.y, i.z)
+            for i in dm.items
+        ]  # fmt: skip
         assert ground.upload(items, sysid=sid)[0] == mavlink.MAV_MISSION_ACCEPTED
-        guided = ground.command(mavlink.MAV_CMD_DO_SET_MODE, 1, 4, sysid=sid)
-        assert guided.result == mavlink.MAV_RESULT_ACCEPTED
+        assert ground.command(mavlink.MAV_CMD_DO_SET_MODE, 1, 4, sysid=sid).result == 0
         assert ground.command(mavlink.MAV_CMD_COMPONENT_ARM_DISARM, 1, sysid=sid).result == 0
         assert ground.command(mavlink.MAV_CMD_MISSION_START, sysid=sid).result == 0
-        end_s = float(flown.t[-1]) + 25.0
-        msgs = ground.collect(clock.wall_delay_until(end_s))
-    t, p = _telemetry_positions(msgs, show.timing.start_utc.timestamp(), show.site)
-    landing = [s for s in choreo.trajectories.segments if s.kind == "landing"][0]
-    before = (t >= 0.0) & (t < landing.t_start_s)
-    assert before.sum() > 60  # 50 Hz wall at 20x: a position every 0.4 simulated s
-    plan = np.stack([np.interp(t, flown.t, flown.positions[drone, :, k]) for k in range(3)], 1)
-    dev = np.linalg.norm(p - plan, axis=1)
-    # the fake ArduCopter and the builder's autopilot model agree to within 0.3 m up to landing
-    assert dev[before].max() < 0.3, f"max deviation {dev[before].max():.2f} m"
-    # every NAV item was reached in order, the absolute NAV_DELAYs at their exact second
+        msgs = ground.collect(clock.wall_delay_until(ref.end_s + 3.0))
+        disarmed = ground.wait(
+            "HEARTBEAT", 2.5, lambda m: not m.base_mode & mavlink.MAV_MODE_FLAG_SAFETY_ARMED
+        )
+    site = (show.site.lat_deg, show.site.lon_deg, show.site.alt_amsl_m)
+    t, p = _positions(msgs, v, site)
+    after = (t >= 0.0) & (t < ref.end_s)
+    assert after.sum() > 100
+    want = auto.positions_at([ref], t)[0]
+    dev = np.linalg.norm(p - want, axis=1)
+    assert dev[after].max() < 0.05, f"max deviation {dev[after].max():.3f} m"
     reached = [m.seq for m in msgs if m.get_type() == "MISSION_ITEM_REACHED"]
-    nav = [i.seq for i in dm.items if i.command < 95 and i.seq > 0]
-    assert reached == nav
+    assert reached == [n.seq for n in ref.navs]
+    # the absolute NAV_DELAYs complete on their UTC second (the first 400 Hz tick after it)
     start_s = show.timing.start_utc.timestamp()
+    by_seq = {it.seq: it for it in dm.items}
     for t_r, seq in v.autopilot.reached:
-        it = dm.items[seq]
+        it = by_seq[seq]
         if it.command == 93 and it.param1 < 0:
-            target = dt.datetime.fromtimestamp(start_s + t_r, dt.UTC)
-            assert (target.hour, target.minute, target.second) == (
-                int(it.param2),
-                int(it.param3),
-                int(it.param4),
+            when = dt.datetime.fromtimestamp(start_s + t_r, dt.UTC)
+            assert (when.hour, when.minute, when.second) == tuple(
+                int(x) for x in (it.param2, it.param3, it.param4)
             )
-            assert abs((start_s + t_r) % 1.0) < 1e-6 or abs((start_s + t_r) % 1.0 - 1) < 1e-6
-    # it lands at its slot and disarms
-    assert np.linalg.norm(p[-1][:2] - flown.positions[drone, -1, :2]) < 0.3
-    assert abs(p[-1][2] - choreo.landing_positions[drone, 2]) < 0.05
-    hb = [m for m in msgs if m.get_type() == "HEARTBEAT"][-1]
-    assert not hb.base_mode & mavlink.MAV_MODE_FLAG_SAFETY_ARMED
-    bats = [m.battery_remaining for m in msgs if m.get_type() == "SYS_STATUS"]
-    assert len(bats) > 30  # the 10 Hz asked for
-    assert bats[0] > bats[-1]  # the battery drained in flight
-
-
-def test_wind_pushes_within_bounds_and_waypoints_still_reached():
-    mission = [
-        _item(0, 16, frame=0, x=_enu_e7(0, 0)[0], y=_enu_e7(0, 0)[1], z=500.0),
-        _item(1, 22, z=10.0),
-        _item(2, 16, p1=3.0, p2=1.0, x=_enu_e7(20, 0)[0], y=_enu_e7(20, 0)[1], z=10.0),
-        _item(3, 21),
-    ]
-    params = VehicleParams(wind_max_accel_ms2=1.0, wind_seed=3)
-    ap = Autopilot(HOME, params, lambda: mission, lambda t: t, t_s=0.0)
-    calm = Autopilot(HOME, VehicleParams(), lambda: mission, lambda t: t, t_s=0.0)
-    for a in (ap, calm):
-        a.set_mode(0.0, 4)
-        a.arm(0.0)
-        a.mission_start(0.0)
-    offsets = []
-    for x in np.arange(8.0, 20.0, 0.25):
-        offsets.append(np.linalg.norm(ap.snapshot(x).position_enu - calm.snapshot(x).position_enu))
-    assert max(offsets) > 0.01  # it does push
-    assert max(offsets) <= 1.0 / 1.5**2 * 1.05 * math.sqrt(2) + 1e-6  # bounded: a / w^2
-    ap.advance(300.0)
-    assert [seq for _, seq in ap.reached] == [1, 2, 3]
+            assert when.microsecond <= 3500
+    texts = [m.text for m in msgs if m.get_type() == "STATUSTEXT"]
+    assert [x for x in texts if re.fullmatch(r"Delaying \d+ sec", x)][1:] == [
+        d.announced for d in ref.delays
+    ][1:]  # the first depends on when AUTO started
+    assert disarmed is not None  # a heartbeat after the landing says disarmed
 
 
 def test_local_geodetic_model_matches_pymap3d():
