@@ -115,10 +115,23 @@ def write_set(folder: Path, drones: int, n: int) -> None:
 
 
 def proc_cpu(pid: int) -> tuple[float, float]:
-    """(user, system) CPU seconds of a process (Linux /proc)."""
-    fields = Path(f"/proc/{pid}/stat").read_text().rsplit(")", 1)[1].split()
+    """(user, system) CPU seconds of a process and its live children (the fleet's worker
+    processes with --processes), from Linux /proc."""
     ticks = os.sysconf("SC_CLK_TCK")
-    return int(fields[11]) / ticks, int(fields[12]) / ticks
+    user = system = 0.0
+    pids = [pid]
+    try:
+        pids += [int(c) for c in Path(f"/proc/{pid}/task/{pid}/children").read_text().split()]
+    except OSError:
+        pass
+    for p in pids:
+        try:
+            fields = Path(f"/proc/{p}/stat").read_text().rsplit(")", 1)[1].split()
+        except OSError:
+            continue
+        user += int(fields[11]) / ticks
+        system += int(fields[12]) / ticks
+    return user, system
 
 
 def codec_costs(samples: int = 20000) -> tuple[float, float]:
@@ -135,7 +148,13 @@ def codec_costs(samples: int = 20000) -> tuple[float, float]:
 
 
 def run_size(
-    drones: int, n: int, concurrency: int, profile: bool, base_port: int, streams: str
+    drones: int,
+    n: int,
+    concurrency: int,
+    profile: bool,
+    base_port: int,
+    streams: str,
+    processes: int = 1,
 ) -> dict[str, float]:
     with tempfile.TemporaryDirectory(prefix="showgen-bench-") as tmp:
         folder = Path(tmp) / "missions"
@@ -156,6 +175,8 @@ def run_size(
                 str(base_port),
                 "--streams",
                 streams,
+                "--processes",
+                str(processes),
             ],
             cwd=ROOT,
             stdout=subprocess.DEVNULL,
@@ -245,6 +266,12 @@ def main() -> int:
         default="default",
         help="the fleet's telemetry: default streams, or heartbeats only (the upload alone)",
     )
+    ap.add_argument(
+        "--processes",
+        type=int,
+        default=1,
+        help="the fake fleet's worker processes (python -m sitl --processes P)",
+    )
     args = ap.parse_args()
     enc_us, dec_us = codec_costs()
     print(
@@ -253,13 +280,21 @@ def main() -> int:
         f"encode {enc_us:.1f} us, decode {dec_us:.1f} us per MISSION_ITEM_INT"
     )
     print(
-        f"fleet streams: {args.streams}; "
+        f"fleet streams: {args.streams}; fleet in {args.processes} process(es); "
         f"missions of {args.items} items, concurrency {args.concurrency} per network, "
         "spec timeouts (1.5 s / 0.25 s, 5 retries), no loss"
     )
     rows = []
     for size in (int(s) for s in args.sizes.split(",")):
-        r = run_size(size, args.items, args.concurrency, args.profile, args.base_port, args.streams)
+        r = run_size(
+            size,
+            args.items,
+            args.concurrency,
+            args.profile,
+            args.base_port,
+            args.streams,
+            args.processes,
+        )
         rows.append(r)
         per_item_ground_us = r["ground_cpu_s"] / max(r["items"], 1) * 1e6
         print(

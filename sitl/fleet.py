@@ -134,6 +134,33 @@ def manifest_specs(
     return specs
 
 
+def fleet_yaml_of(specs: Iterable[VehicleSpec], host: str, base_port: int) -> dict[str, Any]:
+    """The fleet.yaml that reaches these vehicles: network k's ground port is base_port + k
+    (whichever process runs them)."""
+    nets: dict[int, list[int]] = {}
+    for s in specs:
+        nets.setdefault(s.network, []).append(s.sysid)
+    return {
+        "version": FLEET_YAML_VERSION,
+        "networks": [
+            {
+                "network": net,
+                "connection": f"udpin:{host}:{base_port + net}",
+                "sysids": sorted(sysids),
+            }
+            for net, sysids in sorted(nets.items())
+        ],
+    }
+
+
+def write_fleet_yaml(
+    path: str | Path, specs: Iterable[VehicleSpec], host: str, base_port: int
+) -> Path:
+    path = Path(path)
+    _atomic_write_text(path, yaml.safe_dump(fleet_yaml_of(specs, host, base_port), sort_keys=False))
+    return path
+
+
 def _atomic_write_text(path: Path, text: str) -> None:
     path.parent.mkdir(parents=True, exist_ok=True)
     fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".tmp", dir=path.parent)
@@ -253,22 +280,10 @@ class Fleet:
         return {k: sorted(s) for k, s in sorted(out.items())}
 
     def fleet_yaml(self) -> dict[str, Any]:
-        return {
-            "version": FLEET_YAML_VERSION,
-            "networks": [
-                {
-                    "network": net,
-                    "connection": f"udpin:{self.host}:{self.ground_port(net)}",
-                    "sysids": sysids,
-                }
-                for net, sysids in self.networks().items()
-            ],
-        }
+        return fleet_yaml_of(self.specs, self.host, self.base_port)
 
     def write_fleet_yaml(self, path: str | Path) -> Path:
-        path = Path(path)
-        _atomic_write_text(path, yaml.safe_dump(self.fleet_yaml(), sort_keys=False))
-        return path
+        return write_fleet_yaml(path, self.specs, self.host, self.base_port)
 
     # ---- running -------------------------------------------------------------------------
     def start(self, timeout_s: float = 60.0) -> Fleet:

@@ -109,3 +109,38 @@ def test_bad_input_gets_one_clear_error(tmp_path):
     proc = _run("--count", "1", "--loss", "1.5", "--duration", "1")
     _, err = proc.communicate(timeout=30)
     assert proc.returncode == 2 and "--loss" in err
+
+
+def test_processes_share_the_fleet_and_end_with_it(tmp_path):
+    """--processes 2: every vehicle heard, each network from two processes' sockets; the
+    fleet.yaml written once all are up; SIGTERM ends the workers (no orphan)."""
+    manifest = _manifest(tmp_path / "manifest.json")
+    fleet_yaml = tmp_path / "fleet.yaml"
+    port = free_udp_port()
+    with Ground(port) as g0, Ground(port + 1) as g1:
+        proc = _run(
+            "--manifest", str(manifest), "--fleet-out", str(fleet_yaml),
+            "--base-port", str(port), "--processes", "2", "--duration", "60",
+        )  # fmt: skip
+        try:
+            deadline = time.monotonic() + 30
+            while not fleet_yaml.exists() and time.monotonic() < deadline:
+                assert proc.poll() is None, proc.stderr.read()
+                time.sleep(0.05)
+            data = yaml.safe_load(fleet_yaml.read_text())
+            assert [n["sysids"] for n in data["networks"]] == [[1, 2], [1]]
+            children = Path(f"/proc/{proc.pid}/task/{proc.pid}/children").read_text().split()
+            assert len(children) == 2
+            seen0 = {m.get_srcSystem() for m in g0.collect(2.2) if m.get_type() == "HEARTBEAT"}
+            seen1 = {m.get_srcSystem() for m in g1.collect(1.2) if m.get_type() == "HEARTBEAT"}
+            assert seen0 == {1, 2} and seen1 == {1}
+            proc.send_signal(signal.SIGTERM)
+            out, err = proc.communicate(timeout=15)
+        finally:
+            if proc.poll() is None:
+                proc.kill()
+    assert proc.returncode == 0, err
+    assert "3 vehicles on 2 network(s) in 2 processes" in out and "stopped" in out
+    for pid in children:
+        assert not Path(f"/proc/{pid}").exists() or "Z" in Path(f"/proc/{pid}/stat").read_text()
+    assert "Traceback" not in err
