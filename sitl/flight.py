@@ -49,8 +49,10 @@ from .mission_server import Item
 
 #: The longest command list one start of the model lays out (a DO_JUMP loop is cut there).
 MAX_COMMANDS = 5000
-#: Half the step of the central difference that gives the velocity (s).
-VELOCITY_H_S = 0.01
+#: The grid (s) on which a leg is sampled from the model and read between samples, and
+#: the window (s) sampled in one call (see ``ModelFlight``).
+GRID_S = 0.02
+WINDOW_S = 20.0
 
 _DO_JUMP = mavlink.MAV_CMD_DO_JUMP
 _RTL = mavlink.MAV_CMD_NAV_RETURN_TO_LAUNCH
@@ -206,7 +208,14 @@ class Hold:
 
 
 class ModelFlight:
-    """One start of the model: its ``auto.Flight`` and the events it makes, in time order."""
+    """One start of the model: its ``auto.Flight`` and the events it makes, in time order.
+
+    Positions are ``auto.positions_at`` of the flight. On a leg, the model is sampled once
+    on a grid of ``GRID_S`` over a window of ``WINDOW_S`` (one vectorised call) and read
+    between the samples linearly: within ``accel * GRID_S**2 / 8`` (0.13 mm at 2.5 m/s²)
+    of the model, ten times finer than GLOBAL_POSITION_INT's 1e-7 degree, at a few
+    microseconds a read instead of a fraction of a millisecond.
+    """
 
     def __init__(self, flight: auto.Flight, layout: Layout, announce: bool) -> None:
         self.flight = flight
@@ -215,23 +224,54 @@ class ModelFlight:
         self.end_s = flight.end_s
         self.ends_landed = bool(flight.navs and flight.navs[-1].command == auto.MAV_CMD_NAV_LAND)
         self.events = tuple(_events(flight, layout, announce))
+        self._windows: dict[tuple[int, int], tuple[np.ndarray, np.ndarray]] = {}
 
-    def positions(self, t_s: np.ndarray) -> np.ndarray:
-        """(K, 3) positions at sorted times ``t_s``: ``auto.positions_at`` on the pieces
-        those times fall in."""
+    def _piece_flight(self, i: int) -> auto.Flight:
+        return replace(self.flight, pieces=(self.flight.pieces[i],))
+
+    def _window(self, i: int, t: float) -> tuple[np.ndarray, np.ndarray]:
+        """(times, positions) of leg piece ``i`` on its grid, the window holding ``t``."""
+        piece = self.flight.pieces[i]
+        per = int(round(WINDOW_S / GRID_S))
+        w = max(0, int((t - piece.t0_s) // (per * GRID_S)))
+        hit = self._windows.get((i, w))
+        if hit is None:
+            last = int(math.ceil((piece.t1_s - piece.t0_s) / GRID_S)) + 1
+            k = np.arange(w * per, max(w * per + 2, min((w + 1) * per + 2, last + 1)), dtype=float)
+            ts = np.minimum(piece.t0_s + k * GRID_S, piece.t1_s)
+            hit = (ts, auto.positions_at([self._piece_flight(i)], ts)[0])
+            if len(self._windows) >= 2:
+                self._windows.pop(next(iter(self._windows)))
+            self._windows[(i, w)] = hit
+        return hit
+
+    def position(self, t: float) -> np.ndarray:
+        """Where the model is at ``t`` (before the flight: its start; after: its end)."""
         pieces = self.flight.pieces
         if not pieces:
-            return np.zeros((len(t_s), 3))
-        lo = max(0, bisect.bisect_right(self._t0, float(t_s[0])) - 1)
-        hi = max(lo + 1, bisect.bisect_right(self._t0, float(t_s[-1])))
-        sub = replace(self.flight, pieces=pieces[lo:hi])
-        return auto.positions_at([sub], t_s)[0]
+            return np.zeros(3)
+        i = bisect.bisect_right(self._t0, t) - 1
+        if i < 0:
+            return np.array(pieces[0].start_m, dtype=float)
+        piece = pieces[i]
+        if t >= piece.t1_s and i == len(pieces) - 1:
+            return np.array(piece.end_m, dtype=float)
+        if piece.kind == "leg":
+            ts, ps = self._window(i, t)
+            k = min(max(int((t - ts[0]) / GRID_S), 0), len(ts) - 2)
+            span = ts[k + 1] - ts[k]
+            f = min(max((t - ts[k]) / span, 0.0), 1.0) if span > 0.0 else 0.0
+            return ps[k] + f * (ps[k + 1] - ps[k])
+        if piece.kind == "hold":  # Piece: a hold stays at its start
+            return np.array(piece.start_m, dtype=float)
+        return auto.positions_at([self._piece_flight(i)], np.array([t]))[0, 0]
 
     def state(self, t: float) -> tuple[np.ndarray, np.ndarray]:
-        """(position, velocity) at ``t``; velocity by central difference."""
-        h = VELOCITY_H_S
-        p = self.positions(np.array([t - h, t, t + h]))
-        return p[1], (p[2] - p[0]) / (2.0 * h)
+        """(position, velocity) at ``t``; velocity by central difference over ``GRID_S``
+        (on the grid that is the model's velocity interpolated between samples)."""
+        h = GRID_S
+        p0, p1, p2 = self.position(t - h), self.position(t), self.position(t + h)
+        return p1, (p2 - p0) / (2.0 * h)
 
     def final_position(self) -> np.ndarray:
         pieces = self.flight.pieces

@@ -129,7 +129,8 @@ def test_auto_flies_the_model_of_its_stored_commands():
     ts = np.arange(0.0, ref.end_s + 5.0, 0.05)
     want = auto.positions_at([ref], ts)[0]
     got = np.array([ap.snapshot(float(t)).position_enu for t in ts])
-    assert np.abs(got - want).max() < 1e-5
+    # (legs are read between 50 Hz samples of the model: within a * dt^2 / 8, 0.13 mm)
+    assert np.abs(got - want).max() < 3e-4
     # the velocity is the model's: its derivative, checked by a difference of positions
     ap2 = started(items, t=3.0)
     speeds = []
