@@ -569,41 +569,45 @@ def _fly_leg(
 
 
 def positions_at(flights: Sequence[Flight], t_s: np.ndarray) -> np.ndarray:
-    """(N, K, 3) show-frame positions of flights at times ``t_s`` (K,); before the first
-    piece at its start, after the last at its end. The legs of every flight are sampled in
-    one vectorised call per shared ``TrackSet``."""
+    """(N, K, 3) show-frame positions of flights at times ``t_s`` (K,, increasing); before
+    the first piece at its start, after the last at its end. Every piece's keyframe range
+    is found in one vectorised search and the legs of all flights are sampled in one call
+    per shared ``TrackSet``."""
     t_s = np.asarray(t_s, dtype=np.float64)
     out = np.full((len(flights), len(t_s), 3), np.nan)
+    rows = [(d, p) for d, f in enumerate(flights) for p in f.pieces]
+    if not rows:
+        return out
+    t0 = np.array([p.t0_s for _, p in rows])
+    t1 = np.array([p.t1_s for _, p in rows])
+    los = np.searchsorted(t_s, t0, side="left")
+    his = np.searchsorted(t_s, t1, side="right")
+    for d, f in enumerate(flights):
+        if f.pieces:
+            out[d] = f.pieces[0].start_m
+            out[d, t_s > f.pieces[-1].t1_s] = f.pieces[-1].end_m
     legs: dict[int, list[tuple[int, int, int, float, int]]] = {}
     sets: dict[int, tracks.TrackSet] = {}
-    for d, flight in enumerate(flights):
-        if not flight.pieces:
+    for (d, piece), lo, hi in zip(rows, los.tolist(), his.tolist(), strict=True):
+        if hi <= lo:
             continue
-        out[d] = flight.pieces[0].start_m
-        for piece in flight.pieces:
-            lo = int(np.searchsorted(t_s, piece.t0_s, side="left"))
-            hi = int(np.searchsorted(t_s, piece.t1_s, side="right"))
-            if hi <= lo:
-                continue
-            if piece.kind == "hold":
-                out[d, lo:hi] = piece.start_m
-            elif piece.kind == "leg":
-                key = id(flight.tracks)
-                sets[key] = flight.tracks
-                legs.setdefault(key, []).append((d, lo, hi, piece.t0_s, piece.track))
-            else:
-                assert piece.profile is not None
-                out[d, lo:hi] = piece.start_m
-                out[d, lo:hi, 2] = piece.start_m[2] + piece.profile.at(t_s[lo:hi] - piece.t0_s)
-        last = flight.pieces[-1]
-        out[d, t_s > last.t1_s] = last.end_m
-    for key, rows in legs.items():
-        width = max(hi - lo for _, lo, hi, _, _ in rows)
-        index = np.array([r[4] for r in rows])
-        tau = np.zeros((len(rows), width))
-        for m, (_, lo, hi, t0, _) in enumerate(rows):
-            tau[m, : hi - lo] = t_s[lo:hi] - t0
+        if piece.kind == "hold":
+            out[d, lo:hi] = piece.start_m
+        elif piece.kind == "leg":
+            key = id(flights[d].tracks)
+            sets[key] = flights[d].tracks
+            legs.setdefault(key, []).append((d, lo, hi, piece.t0_s, piece.track))
+        else:
+            assert piece.profile is not None
+            out[d, lo:hi] = piece.start_m
+            out[d, lo:hi, 2] = piece.start_m[2] + piece.profile.at(t_s[lo:hi] - piece.t0_s)
+    for key, found in legs.items():
+        width = max(hi - lo for _, lo, hi, _, _ in found)
+        index = np.array([r[4] for r in found])
+        tau = np.zeros((len(found), width))
+        for m, (_, lo, hi, t0_leg, _) in enumerate(found):
+            tau[m, : hi - lo] = t_s[lo:hi] - t0_leg
         pts = sets[key].points(index, tau)
-        for m, (d, lo, hi, _, _) in enumerate(rows):
+        for m, (d, lo, hi, _, _) in enumerate(found):
             out[d, lo:hi] = pts[m, : hi - lo]
     return out

@@ -34,23 +34,24 @@ class TrackSpec:
 
 
 def _arrays(specs: Sequence[TrackSpec]) -> scurve.SCurveLegs:
-    o = np.array([s.origin_m for s in specs], dtype=np.float64).reshape(-1, 3)
-    d = np.array([s.destination_m for s in specs], dtype=np.float64).reshape(-1, 3)
-
-    def col(name: str) -> np.ndarray:
-        return np.array([getattr(s, name) for s in specs], dtype=np.float64)
-
-    return scurve.build_tracks(
-        o,
-        d,
-        col("speed_xy_ms"),
-        col("speed_up_ms"),
-        col("speed_dn_ms"),
-        col("accel_xy_mss"),
-        col("accel_z_mss"),
-        col("jerk_msss"),
-        col("snap_mssss"),
-    )
+    rows = np.array(
+        [
+            (
+                *s.origin_m,
+                *s.destination_m,
+                s.speed_xy_ms,
+                s.speed_up_ms,
+                s.speed_dn_ms,
+                s.accel_xy_mss,
+                s.accel_z_mss,
+                s.jerk_msss,
+                s.snap_mssss,
+            )
+            for s in specs
+        ],
+        dtype=np.float64,
+    ).reshape(-1, 13)
+    return scurve.build_tracks(rows[:, 0:3], rows[:, 3:6], *(rows[:, k] for k in range(6, 13)))
 
 
 @dataclass(frozen=True)
@@ -64,7 +65,9 @@ class TrackSet:
     def build(cls, specs: Sequence[TrackSpec]) -> TrackSet:
         if not specs:
             return cls(None, np.zeros((0, 3)))
-        return cls(_arrays(specs), np.array([s.origin_m for s in specs], dtype=np.float64))
+        return cls(
+            _arrays(specs), np.array([s.origin_m for s in specs], dtype=np.float64).reshape(-1, 3)
+        )
 
     def durations_s(self) -> np.ndarray:
         """(M,) ``SCurve::time_end`` of every leg."""
