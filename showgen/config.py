@@ -179,7 +179,6 @@ class MissionSettings:
     wp_accel_ms2: float  # the autopilot's horizontal acceleration (ArduPilot WPNAV_ACCEL)
     acceptance_radius_m: float
     end: str  # "land" | "rtl"
-    simplify_tolerance_m: float | None  # None = derived from the separation margin
     lights: Lights
     wp_accel_z_ms2: float = 1.0  # the autopilot's vertical acceleration (ArduPilot WPNAV_ACCEL_Z)
     land_speed_ms: float = 0.5  # the autopilot's final descent (ArduCopter LAND_SPEED, below 10 m)
@@ -780,7 +779,6 @@ def _mission(root: _Node, firmware: str) -> MissionSettings:
             "land_speed_ms",
             "acceptance_radius_m",
             "end",
-            "simplify_tolerance_m",
             "lights",
         },
     )
@@ -799,7 +797,6 @@ def _mission(root: _Node, firmware: str) -> MissionSettings:
             f"gives one servo output to two colours ({channels}); R, G and B need three "
             "different outputs, e.g. [9, 10, 11]"
         )
-    tol = m.child("simplify_tolerance_m").value
     pwm_min = li.integer("pwm_min", 1000, ge=500, le=2500)
     pwm_max = li.integer("pwm_max", 2000, ge=500, le=2500)
     if pwm_min >= pwm_max:
@@ -816,11 +813,10 @@ def _mission(root: _Node, firmware: str) -> MissionSettings:
         wp_accel_ms2=m.number("wp_accel_ms2", 2.5, ge=ACCEL_BOUNDS[0], le=ACCEL_BOUNDS[1]),
         wp_accel_z_ms2=m.number("wp_accel_z_ms2", 1.0, ge=ACCEL_BOUNDS[0], le=ACCEL_BOUNDS[1]),
         land_speed_ms=m.number("land_speed_ms", 0.5, ge=0.1, le=10.0),
-        acceptance_radius_m=m.number("acceptance_radius_m", 0.5, ge=0.01, le=10.0),
+        # WPNAV_RADIUS on every drone: ArduCopter drops a waypoint's own radius (param2);
+        # WPNAV_WP_RADIUS_MIN is 5 cm (AC_WPNav::wp_and_spline_init)
+        acceptance_radius_m=m.number("acceptance_radius_m", 0.5, ge=0.05, le=10.0),
         end=m.choice("end", ("land", "rtl"), "land"),
-        simplify_tolerance_m=None
-        if tol is None
-        else m.number("simplify_tolerance_m", ge=0.001, le=100.0),
         lights=Lights(
             mode=li.choice("mode", ("off", "servo", "script"), "off"),
             servo_channels=(int(channels[0]), int(channels[1]), int(channels[2])),

@@ -66,6 +66,7 @@ def copter_params(show: Show) -> CopterParams:
         wpnav_accel_mss=m.wp_accel_ms2,
         wpnav_accel_z_mss=m.wp_accel_z_ms2,
         land_speed_ms=m.land_speed_ms,
+        wpnav_radius_m=m.acceptance_radius_m,
         auto_options=3,
         wp_yaw_behavior=0,
     )
