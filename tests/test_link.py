@@ -389,3 +389,62 @@ def test_home_tolerance_from_the_launch_spacing(mission_set: Path, tmp_path: Pat
     assert home_tolerance_m(read_manifest(mission_set)) == pytest.approx(0.5)
     fleet = write_fleet(tmp_path / "f.yaml", [(0, "udpin:127.0.0.1:14550", [1, 2, 3, 4])])
     assert prepare_upload(mission_set, fleet).jobs[0].home_tolerance_m == pytest.approx(0.5)
+
+
+def test_fast_codec_frames_and_reads_as_pymavlink_does() -> None:
+    """The unsigned fast path (wire.Codec.frame / decode_fast) writes the bytes pymavlink
+    writes, reads what pymavlink reads, and refuses a bad CRC."""
+    import math
+
+    from pymavlink.generator.mavcrc import x25crc_slow
+
+    from showgen.link.wire import (
+        MISSION_ITEM_INT_CRC_EXTRA,
+        MSG_ID_MISSION_ITEM_INT,
+        Codec,
+        item_payload,
+        item_to_message,
+        mavlink,
+        x25_crc,
+    )
+    from showgen.model import MissionItem
+
+    for data in (b"", b"\x00", bytes(range(256)), b"\xfd\x09" * 31):
+        assert x25_crc(data) == x25crc_slow(data).crc
+    it = MissionItem(5, 3, 16, 0, 1, 0.5, 0.0, -0.0, float("nan"), 307503000, -1039306000, 12.25)
+    fast, ref = Codec(), Codec()
+    msg = item_to_message(it, 7, 1)
+    ref.mav.send(msg)
+    assert (
+        fast.frame(
+            MSG_ID_MISSION_ITEM_INT, MISSION_ITEM_INT_CRC_EXTRA, item_payload(fast, it, 7, 1)
+        )
+        == ref._sink.data
+    )
+    for m in (
+        msg,
+        mavlink.MAVLink_mission_request_message(255, 190, 17, 0),
+        mavlink.MAVLink_mission_request_int_message(255, 190, 0, 1),
+        mavlink.MAVLink_mission_ack_message(255, 190, 0, 0),
+        mavlink.MAVLink_mission_count_message(1, 1, 200, 0),
+        mavlink.MAVLink_mission_request_list_message(1, 1, 0),
+        mavlink.MAVLink_heartbeat_message(2, 3, 81, 4, 3, 3),
+    ):
+        packet = fast.encode(m)
+        ref.mav.send(m)
+        assert packet == ref._sink.data, m.get_type()
+        got, want = Codec().decode_fast(packet), Codec().decode_packet(packet)
+        assert got is not None and got.get_type() == want.get_type()
+        assert (got.get_seq(), got.get_srcSystem(), got.get_srcComponent()) == (
+            want.get_seq(),
+            want.get_srcSystem(),
+            want.get_srcComponent(),
+        )
+        for f in m.fieldnames:
+            a, b = getattr(got, f), getattr(want, f)
+            assert a == b or (isinstance(a, float) and math.isnan(a) and math.isnan(b)), f
+    bad = bytearray(packet)
+    bad[12] ^= 1
+    assert Codec().decode_fast(bytes(bad)).get_type() == "BAD_DATA"
+    # signed links keep pymavlink (signature and replay rules)
+    assert Codec(signing_key=bytes(32)).decode_fast(packet) is None

@@ -29,9 +29,11 @@ from .fleet import Connection
 from .wire import (
     GCS_COMPID,
     GCS_SYSID,
+    MISSION_ITEM_INT_CRC_EXTRA,
     MISSION_TYPE_NAMES,
+    MSG_ID_MISSION_ITEM_INT,
     Codec,
-    item_to_message,
+    item_payload,
     mavlink,
     message_to_item,
     mission_result_name,
@@ -222,6 +224,8 @@ class Vehicle:
         self.other_addresses: set[tuple[Any, ...]] = set()  # the same sysid from elsewhere
         self.armed_at: float | None = None  # loop time of the first armed heartbeat seen
         self.heartbeat_at = -1e9  # loop time of the last autopilot heartbeat
+        # (items, target, packed MISSION_ITEM_INT payloads) of the upload in progress
+        self._payloads: tuple[Any, tuple[int, int], list[bytes | None]] | None = None
 
     def link_loss(self) -> float:
         """The fraction of this vehicle's packets that did not reach us (0 until we have a
@@ -230,6 +234,8 @@ class Vehicle:
         return self.rx_lost / total if self.rx_packets >= 12 else 0.0
 
     def retries(self, policy: RetryPolicy) -> int:
+        if self.rx_lost == 0:
+            return policy.retries  # a clean link: the devguide's count (no log to take)
         return policy.retries_at(self.link_loss())
 
     def stall_s(self, policy: RetryPolicy) -> float:
@@ -316,6 +322,23 @@ class Vehicle:
         if msg.get_msgId() == mavlink.MAVLINK_MSG_ID_MISSION_ITEM_INT:
             self.last_item_sent_at = asyncio.get_running_loop().time()
         self.link.send(self, msg)
+
+    def send_item(self, items: tuple[MissionItem, ...], seq: int) -> None:
+        """MISSION_ITEM_INT ``seq`` of ``items``: each item packed once (re-sends, restarts
+        and every vehicle's later re-requests frame the same payload again)."""
+        target = self._target()
+        cache = self._payloads
+        if cache is None or cache[0] is not items or cache[1] != target:
+            cache = self._payloads = (items, target, [None] * len(items))
+        payloads = cache[2]
+        p = payloads[seq]
+        if p is None:
+            p = payloads[seq] = item_payload(self.link.codec, items[seq], *target)
+        self.stats.sent += 1
+        self.last_item_sent_at = asyncio.get_running_loop().time()
+        self.link.send_frame(
+            self, self.link.codec.frame(MSG_ID_MISSION_ITEM_INT, MISSION_ITEM_INT_CRC_EXTRA, p)
+        )
 
     def _target(self) -> tuple[int, int]:
         return (
@@ -429,7 +452,7 @@ class Vehicle:
             if last_sent is None:
                 self.send(count_msg)
             else:
-                self.send(item_to_message(items[last_sent], ts, tc))
+                self.send_item(items, last_sent)
 
         while True:
             self.check_live()
@@ -497,7 +520,7 @@ class Vehicle:
                     self.stats.rerequests += 1
                 if last_sent is None:
                     tries = 0
-                self.send(item_to_message(items[seq], ts, tc))
+                self.send_item(items, seq)
                 last_sent = seq
                 sent_at = loop.time()
             elif mtype == "MISSION_ACK":
@@ -857,7 +880,7 @@ class NetworkLink:
                 # the address is pinned at the first valid heartbeat: another source of this
                 # sysid is noted (the drone then fails) and never answered
                 if msgid == mavlink.MAVLINK_MSG_ID_HEARTBEAT:
-                    msg = self.codec.decode_packet(data[i : i + size])
+                    msg = self.decode_one(data[i : i + size])
                     if msg is not None and msg.autopilot != mavlink.MAV_AUTOPILOT_INVALID:
                         v.other_addresses.add(addr)
                     elif msg is None and self.codec.signed and not signed:
@@ -865,7 +888,7 @@ class NetworkLink:
             elif msgid in self.decoded_ids:
                 if signed:
                     v.signed_seen += 1
-                msg = self.codec.decode_packet(data[i : i + size])
+                msg = self.decode_one(data[i : i + size])
                 if msg is not None:
                     if self.codec.signed and not signed:
                         v.unsigned_accepted += 1
@@ -904,6 +927,23 @@ class NetworkLink:
         if addr is None or self.sock is None:
             return
         self._sendto(self.codec.encode(msg), addr)
+
+    def send_frame(self, vehicle: Vehicle, packet: bytes) -> None:
+        """A packet already framed by ``codec.frame``."""
+        addr = self.remote if self.remote is not None else vehicle.address
+        if addr is None or self.sock is None:
+            return
+        self._sendto(packet, addr)
+
+    def decode_one(self, packet: bytes) -> Any | None:
+        """One framed packet: the fast reader for the mission protocol and the heartbeat on
+        unsigned links, pymavlink for the rest (and every signed packet); None if bad."""
+        msg = self.codec.decode_fast(packet)
+        if msg is None:
+            return self.codec.decode_packet(packet)
+        if msg._type == "BAD_DATA":
+            return None
+        return msg
 
     def _sendto(self, data: bytes, addr: tuple[Any, ...]) -> None:
         assert self.sock is not None

@@ -6,6 +6,7 @@ station that talks to many vehicles through one socket.
 
 from __future__ import annotations
 
+import binascii
 import math
 import os
 import struct
@@ -63,6 +64,67 @@ def read_signing_key(path: str | Path) -> bytes:
         ) from None
 
 
+# ---- a fast path for the mission protocol's messages --------------------------------------
+# pymavlink packs and parses in pure Python with its own CRC loop (~10-15 us a packet); a
+# fleet upload moves four packets an item. For unsigned links the mission-protocol messages
+# and the heartbeat are framed and read here: CRC-16/MCRF4XX (MAVLink's X.25) computed by
+# binascii's C CRC-CCITT on bit-reversed bytes, payloads packed and unpacked with the
+# dialect's own struct layouts. Signed links keep pymavlink (its signature and replay rules).
+
+_REV8 = bytes(int(f"{i:08b}"[::-1], 2) for i in range(256))
+
+
+def x25_crc(data: bytes | bytearray | memoryview) -> int:
+    """MAVLink's CRC-16/MCRF4XX of ``data`` (init 0xFFFF): the reflected CRC-CCITT, by
+    ``binascii.crc_hqx`` over the bit-reversed bytes, the result reversed back."""
+    c = binascii.crc_hqx(bytes(data).translate(_REV8), 0xFFFF)
+    return (_REV8[c & 0xFF] << 8) | _REV8[c >> 8]
+
+
+class FastMessage:
+    """A decoded mission-protocol message with the pymavlink accessors the client uses."""
+
+    __slots__ = ("__dict__", "_type", "_msgid", "_src_system", "_src_component", "_seq")
+
+    def __init__(self, mtype: str, msgid: int, seq: int, sysid: int, compid: int) -> None:
+        self._type = mtype
+        self._msgid = msgid
+        self._seq = seq
+        self._src_system = sysid
+        self._src_component = compid
+
+    def get_type(self) -> str:
+        return self._type
+
+    def get_msgId(self) -> int:  # noqa: N802 (pymavlink's name)
+        return self._msgid
+
+    def get_srcSystem(self) -> int:  # noqa: N802
+        return self._src_system
+
+    def get_srcComponent(self) -> int:  # noqa: N802
+        return self._src_component
+
+    def get_seq(self) -> int:
+        return self._seq
+
+
+_FAST_CLASSES = (
+    mavlink.MAVLink_heartbeat_message,
+    mavlink.MAVLink_mission_item_int_message,
+    mavlink.MAVLink_mission_item_message,
+    mavlink.MAVLink_mission_request_message,
+    mavlink.MAVLink_mission_request_int_message,
+    mavlink.MAVLink_mission_ack_message,
+    mavlink.MAVLink_mission_count_message,
+    mavlink.MAVLink_mission_request_list_message,
+)
+# msgid -> (name, crc_extra, struct, field names in wire order)
+_FAST: dict[int, tuple[str, int, struct.Struct, tuple[str, ...]]] = {
+    c.id: (c.msgname, c.crc_extra, c.unpacker, tuple(c.ordered_fieldnames)) for c in _FAST_CLASSES
+}
+
+
 class _Sink:
     """pymavlink's MAVLink object writes packed bytes to a file; this one keeps the last."""
 
@@ -111,8 +173,79 @@ class Codec:
 
     def encode(self, msg: Any) -> bytes:
         """Pack (and sign) one message, advancing the packet sequence number."""
+        if not self.signed:
+            spec = _FAST.get(msg.id)
+            if spec is not None:
+                values = [getattr(msg, name) for name in spec[3]]
+                return self.frame(msg.id, spec[1], spec[2].pack(*values))
         self.mav.send(msg)
         return self._sink.data
+
+    def payload(self, msgid: int, values: tuple[Any, ...] | list[Any]) -> bytes:
+        """The packed payload of message ``msgid`` (fields in wire order), to frame later,
+        any number of times: a mission item is packed once however often it is sent."""
+        return _FAST[msgid][2].pack(*values)
+
+    def frame(self, msgid: int, crc_extra: int, payload: bytes) -> bytes:
+        """One MAVLink 2 packet around a packed ``payload`` (trailing zeros cut, as MAVLink 2
+        does), with the next sequence number; signed links go through pymavlink."""
+        if self.signed:
+            cls = mavlink.mavlink_map[msgid]
+            values = cls.unpacker.unpack(payload)
+            msg = cls(**dict(zip(cls.ordered_fieldnames, values, strict=True)))
+            self.mav.send(msg)
+            return self._sink.data
+        n = len(payload)
+        while n > 1 and payload[n - 1] == 0:
+            n -= 1
+        mav = self.mav
+        head = bytes(
+            (
+                0xFD,
+                n,
+                0,
+                0,
+                mav.seq,
+                mav.srcSystem,
+                mav.srcComponent,
+                msgid & 0xFF,
+                (msgid >> 8) & 0xFF,
+                msgid >> 16,
+            )
+        )
+        body = head + payload[:n]
+        crc = x25_crc(body[1:] + bytes((crc_extra,)))
+        mav.seq = (mav.seq + 1) % 256
+        mav.total_packets_sent += 1
+        mav.total_bytes_sent += len(body) + 2
+        return body + bytes((crc & 0xFF, crc >> 8))
+
+    def decode_fast(self, packet: bytes | memoryview) -> FastMessage | None:
+        """A mission-protocol message or heartbeat of an unsigned link, read without
+        pymavlink (CRC checked); None when this path does not apply (use ``decode_packet``)."""
+        if self.signed or packet[0] != 0xFD or packet[2] & 0x01:
+            return None
+        msgid = packet[7] | (packet[8] << 8) | (packet[9] << 16)
+        spec = _FAST.get(msgid)
+        if spec is None:
+            return None
+        name, crc_extra, unpacker, fields = spec
+        n = packet[1]
+        if len(packet) < 12 + n:
+            return None
+        data = bytes(packet[: 10 + n])
+        got = packet[10 + n] | (packet[11 + n] << 8)
+        if x25_crc(data[1:] + bytes((crc_extra,))) != got:
+            return FastMessage("BAD_DATA", -1, 0, 0, 0)
+        payload = data[10:]
+        size = unpacker.size
+        if n < size:
+            payload = payload + bytes(size - n)
+        elif n > size:
+            payload = payload[:size]
+        msg = FastMessage(name, msgid, packet[4], packet[5], packet[6])
+        msg.__dict__.update(zip(fields, unpacker.unpack(payload), strict=True))
+        return msg
 
     def decode(self, data: bytes) -> list[Any]:
         """Every valid message in one datagram (bad bytes and bad signatures dropped)."""
@@ -160,6 +293,36 @@ def item_to_message(item: MissionItem, target_system: int, target_component: int
         item.y,
         item.z,
         item.mission_type,
+    )
+
+
+MSG_ID_MISSION_ITEM_INT = mavlink.MAVLINK_MSG_ID_MISSION_ITEM_INT
+MISSION_ITEM_INT_CRC_EXTRA = mavlink.MAVLink_mission_item_int_message.crc_extra
+
+
+def item_payload(
+    codec: Codec, item: MissionItem, target_system: int, target_component: int
+) -> bytes:
+    """The packed MISSION_ITEM_INT payload of ``item`` (``item_to_message``'s, in wire order)."""
+    return codec.payload(
+        MSG_ID_MISSION_ITEM_INT,
+        (
+            item.param1,
+            item.param2,
+            item.param3,
+            item.param4,
+            item.x,
+            item.y,
+            item.z,
+            item.seq,
+            item.command,
+            target_system,
+            target_component,
+            item.frame,
+            item.current,
+            item.autocontinue,
+            item.mission_type,
+        ),
     )
 
 
