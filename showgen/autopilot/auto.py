@@ -51,7 +51,7 @@ from dataclasses import dataclass, field, replace
 
 import numpy as np
 
-from . import clock, tracks, vertical
+from . import clock, tracks, vertical, wpnav
 from .params import LOOP_DT_S, WP_SPEED_MIN_MS, CopterParams, Corner
 
 MAV_CMD_NAV_WAYPOINT = 16
@@ -91,7 +91,9 @@ class Command:
 @dataclass(frozen=True)
 class Piece:
     """A stretch of the flight from ``t0_s`` to ``t1_s``: kind "hold" (at ``start_m``),
-    "leg" (``track`` index into the flight's tracks), "climb"/"descent" (``profile``)."""
+    "leg" (``track`` index into the flight's tracks), "climb"/"descent" (``profile``),
+    "run" (a fly-through run sampled at the loop rate: ``run_t_s`` from ``t0_s``,
+    ``run_m`` (T, 3))."""
 
     kind: str
     t0_s: float
@@ -100,6 +102,8 @@ class Piece:
     end_m: tuple[float, float, float]
     track: int = -1
     profile: vertical.VerticalProfile | None = None
+    run_t_s: np.ndarray | None = None
+    run_m: np.ndarray | None = None
 
 
 @dataclass(frozen=True)
@@ -364,6 +368,9 @@ def _fly(
             break
         nav = cmds[i]
         i += 1
+        if nav.command == MAV_CMD_NAV_WAYPOINT and _is_fast(nav, cmds, i):
+            i = _fly_run(st, cmds, i - 1, group[1:])
+            continue
         t_nav = st.t
         st_end = _run_nav(st, nav, cmds, i, jerk, snap, group[1:])
         st.navs.append(NavRecord(nav.seq, nav.command, t_nav, st_end))
@@ -444,22 +451,7 @@ def _run_nav(
 
     if nav.command == MAV_CMD_NAV_WAYPOINT:
         target = _target(nav, st.pos)
-        nxt = _next_nav(cmds, next_index)
-        fast = (
-            nav.p1 <= 0
-            and nxt is not None
-            and nxt.command
-            in (
-                MAV_CMD_NAV_WAYPOINT,
-                MAV_CMD_NAV_LOITER_UNLIM,
-                MAV_CMD_NAV_LOITER_TIME,
-            )
-        )
-        if fast:
-            st.problems.append(
-                f"seq {nav.seq}: a fly-through waypoint (hold 0, next a waypoint); its next "
-                "leg is built with this leg's speeds, and the model flies it to a stop"
-            )
+        fast = False  # a fly-through waypoint is flown by _fly_run
         _fly_leg(st, nav.seq, target, jerk, snap, later, fast)
         st.hold_until(st.t + max(0, int(nav.p1)))
         return st.t
@@ -488,6 +480,108 @@ def _run_nav(
 
     st.problems.append(f"seq {nav.seq}: command {nav.command} is not modelled")
     return st.t
+
+
+_FLY_ON = (MAV_CMD_NAV_WAYPOINT, MAV_CMD_NAV_LOITER_UNLIM, MAV_CMD_NAV_LOITER_TIME)
+
+
+def _is_fast(nav: Command, cmds: list[Command], next_index: int) -> bool:
+    """``ModeAuto::set_next_wp``: a waypoint without a hold whose next NAV is a waypoint
+    (or a loiter) is flown through: the next leg is built at once."""
+    nxt = _next_nav(cmds, next_index)
+    return nav.p1 <= 0 and nxt is not None and nxt.command in _FLY_ON
+
+
+def _fly_run(st: _State, cmds: list[Command], first: int, later: list[Command]) -> int:
+    """A run of fly-through waypoints from ``cmds[first]`` to the first that stops, flown as
+    ArduCopter blends them (``wpnav.fly_legs``: ``SCurve::advance_target_along_track``
+    with the previous and next legs). Leg k+1 is built when leg k starts, with the speeds in
+    force then (``set_wp_destination_next``); a DO_CHANGE_SPEED inside the run reaches a
+    pre-built leg in flight, so it only counts from the next build (and is recorded as a
+    problem: its effect on the leg in flight is set_speed_max's, not modelled here).
+    Returns the index of the command after the run."""
+    p = st.params
+    sp = st.speeds
+    if not st.wp_active:
+        sp.wp_and_spline_init(p, sp.override_xy)
+        if sp.override_up > 0.0:
+            sp.up = sp.override_up
+        if sp.override_dn > 0.0:
+            sp.dn = sp.override_dn
+        st.wp_active = True
+    for cmd in _later_dos_run(st, later, st.t, math.inf):
+        if cmd.command == MAV_CMD_DO_CHANGE_SPEED and sp.change(cmd):
+            st.problems.append(
+                f"seq {cmd.seq}: DO_CHANGE_SPEED reaches a fly-through leg in flight"
+            )
+    points = [np.array(st.pos)]
+    speeds = [(sp.xy, sp.up, sp.dn)]  # leg 0, built now
+    navs: list[Command] = []
+    i = first
+    while True:
+        nav = cmds[i]
+        navs.append(nav)
+        points.append(_target(nav, points[-1]))
+        i += 1
+        if not _is_fast(nav, cmds, i):
+            break
+        # the next leg is built now, at this waypoint's start, with the speeds in force
+        speeds.append((sp.xy, sp.up, sp.dn))
+        while i < len(cmds) and not cmds[i].is_nav:
+            if cmds[i].command == MAV_CMD_DO_CHANGE_SPEED and sp.change(cmds[i]):
+                st.problems.append(
+                    f"seq {cmds[i].seq}: DO_CHANGE_SPEED inside a fly-through run reaches a "
+                    "leg in flight (SCurve::set_speed_max); counted from the next leg built"
+                )
+            i += 1
+    pts = np.array(points)
+    moving = np.linalg.norm(np.diff(pts, axis=0), axis=1) > 1e-6
+    if moving.any() and len(pts) > 2:
+        run = wpnav.fly_legs(
+            pts, tracks.wpnav_params(p), leg_speeds_ms=np.array(speeds), dt_s=LOOP_DT_S
+        )
+        t0 = st.t
+        st.pieces.append(
+            Piece(
+                "run",
+                t0,
+                t0 + float(run.t_s[-1]),
+                tuple(pts[0]),
+                tuple(pts[-1]),
+                run_t_s=run.t_s,
+                run_m=run.pos_m,
+            )
+        )
+        starts = [t0, *(t0 + float(r) for r in run.reached_s[:-1])]
+        for k, nav in enumerate(navs):
+            end = t0 + float(run.reached_s[k])
+            st.navs.append(NavRecord(nav.seq, nav.command, starts[k], end))
+            st.legs.append(
+                LegRecord(
+                    nav.seq,
+                    starts[k],
+                    end - starts[k],
+                    float(np.linalg.norm(pts[k + 1] - pts[k])),
+                    *speeds[k],
+                    0.0,
+                    k < len(navs) - 1,
+                    False,
+                )
+            )
+        st.t = t0 + float(run.t_s[-1])
+    else:  # one leg after all (or nothing to fly): a leg from rest
+        jerk, snap = tracks.jerk_and_snap(p)
+        for nav, target in zip(navs, points[1:], strict=True):
+            t_nav = st.t
+            _fly_leg(st, nav.seq, target, jerk, snap, [], False)
+            st.navs.append(NavRecord(nav.seq, nav.command, t_nav, st.t))
+    st.pos = pts[-1].copy()
+    last = navs[-1]
+    st.hold_until(st.t + max(0, int(last.p1)))
+    if st.navs:
+        rec = st.navs[-1]
+        st.navs[-1] = NavRecord(rec.seq, rec.command, rec.t_start_s, st.t)
+    return i
 
 
 #: The ground under every drone is the show frame's z = 0 (a flat site; launch slots on it).
@@ -593,6 +687,11 @@ def positions_at(flights: Sequence[Flight], t_s: np.ndarray) -> np.ndarray:
             continue
         if piece.kind == "hold":
             out[d, lo:hi] = piece.start_m
+        elif piece.kind == "run":
+            assert piece.run_t_s is not None and piece.run_m is not None
+            tau = t_s[lo:hi] - piece.t0_s
+            for axis in range(3):
+                out[d, lo:hi, axis] = np.interp(tau, piece.run_t_s, piece.run_m[:, axis])
         elif piece.kind == "leg":
             key = id(flights[d].tracks)
             sets[key] = flights[d].tracks

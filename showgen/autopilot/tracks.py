@@ -11,11 +11,12 @@ from __future__ import annotations
 import math
 from collections.abc import Sequence
 from dataclasses import dataclass
+from functools import lru_cache
 
 import numpy as np
 
-from . import scurve
-from .params import CopterParams
+from . import scurve, wpnav
+from .params import CopterParams, to_sheet
 
 
 @dataclass(frozen=True)
@@ -130,18 +131,17 @@ def _subset(legs: scurve.SCurveLegs, index: np.ndarray) -> scurve.SCurveLegs:
     return scurve.SCurveLegs(*(getattr(legs, f)[index] for f in _LEG_FIELDS))
 
 
+def wpnav_params(params: CopterParams) -> wpnav.WPNavParams:
+    """The waypoint-navigation parameters of ``params`` (``wpnav``'s own record)."""
+    return _wpnav_params(params)
+
+
+@lru_cache(maxsize=64)
+def _wpnav_params(params: CopterParams) -> wpnav.WPNavParams:
+    return wpnav.WPNavParams.from_ardupilot(to_sheet(params))
+
+
 def jerk_and_snap(params: CopterParams) -> tuple[float, float]:
-    """(jerk m/s³, snap m/s⁴) of every S-curve leg: ``AC_WPNav::calc_scurve_jerk_and_snap``."""
-    gravity = 9.80665
-    wp_jerk = params.wpnav_jerk_msss
-    if not wp_jerk > 0.0:
-        # wp_and_spline_init sets WPNAV_JERK to get_wp_acceleration(), which is in cm/s/s
-        wp_jerk = params.wpnav_accel_mss * 100.0
-    # MIN of the two rate limits (0 = unlimited) times g; zero means no limit from them
-    jerk = min(math.radians(params.atc_rate_r_max_degs), math.radians(params.atc_rate_p_max_degs))
-    jerk = wp_jerk if jerk * gravity == 0.0 else min(jerk * gravity, wp_jerk)
-    snap = jerk * math.pi / (2.0 * max(params.atc_input_tc_s, 0.1))
-    accel_max = min(params.atc_accel_r_max_degss, params.atc_accel_p_max_degss)
-    if accel_max > 0.0:
-        snap = min(snap, math.radians(accel_max) * gravity)
-    return jerk, 0.5 * snap
+    """(jerk m/s³, snap m/s⁴) of every S-curve leg: ``AC_WPNav::calc_scurve_jerk_and_snap``
+    (``wpnav.scurve_jerk_snap``)."""
+    return wpnav.scurve_jerk_snap(wpnav_params(params))
