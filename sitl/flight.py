@@ -163,6 +163,10 @@ def rtl_commands(here: np.ndarray, table: Mapping[str, float]) -> Layout:
 
     if alt > here[2] + 0.01:
         add(auto.MAV_CMD_NAV_WAYPOINT, pos=(float(here[0]), float(here[1]), alt))
+        # ModeRTL::climb_return_run starts the return once the climb's destination is
+        # reached (at rest): not a fly-through waypoint, which a 1 ms NAV_DELAY tells the
+        # model (it ends at the next 400 Hz tick)
+        add(auto.MAV_CMD_NAV_DELAY, 0.001)
     if math.hypot(here[0], here[1]) > 0.01:
         add(auto.MAV_CMD_NAV_WAYPOINT, pos=(0.0, 0.0, alt))
     loiter_s = float(table.get("RTL_LOIT_TIME", 5000.0)) / 1000.0
