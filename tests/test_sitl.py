@@ -12,7 +12,7 @@ import pytest
 import yaml
 from mavsdk import ComponentType, Configuration, Mavsdk
 from mavsdk.plugins.mission_raw import MissionItem, MissionRaw, MissionRawError
-from test_sitl_support import Ground, free_udp_port, mavlink
+from sitl_support import Ground, free_udp_port, mavlink
 
 from sitl import FENCE, MISSION, RALLY, Fleet, Item, VehicleSpec, grid_specs
 from sitl.mission_server import stored_form

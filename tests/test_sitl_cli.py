@@ -11,7 +11,7 @@ import time
 from pathlib import Path
 
 import yaml
-from test_sitl_support import Ground, free_udp_port
+from sitl_support import Ground, free_udp_port
 
 ROOT = Path(__file__).resolve().parents[1]
 

@@ -8,7 +8,7 @@ import time
 
 from mavsdk import ComponentType, Configuration, Mavsdk
 from mavsdk.plugins.telemetry.telemetry import FixType, Telemetry
-from test_sitl_support import free_udp_port
+from sitl_support import free_udp_port
 
 from sitl import Fleet
 from sitl.fleet import grid_specs

@@ -15,7 +15,7 @@ import re
 import numpy as np
 import pymap3d
 import pytest
-from test_sitl_support import Ground, free_udp_port, mavlink
+from sitl_support import Ground, free_udp_port, mavlink
 
 from showgen.autopilot import auto, vertical
 from showgen.autopilot.params import NOMINAL_LIFTOFF_S, CopterParams, Corner, from_sheet

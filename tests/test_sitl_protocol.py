@@ -11,7 +11,7 @@ import time
 from dataclasses import replace
 
 import pytest
-from test_sitl_support import Ground, free_udp_port, mavlink
+from sitl_support import Ground, free_udp_port, mavlink
 
 from sitl import (
     FENCE,

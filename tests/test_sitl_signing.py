@@ -4,7 +4,7 @@ unsigned, badly signed and replayed messages."""
 from __future__ import annotations
 
 import pytest
-from test_sitl_support import Ground, free_udp_port, mavlink
+from sitl_support import Ground, free_udp_port, mavlink
 
 from sitl import Fleet, Item, VehicleSpec, signing_key_from_hex
 

@@ -10,7 +10,7 @@ import time
 import pytest
 from mavsdk import ComponentType, Configuration, Mavsdk
 from mavsdk.plugins.mission_raw_server.mission_raw_server import MissionRawServer
-from test_sitl_support import Ground, free_udp_port, mavlink
+from sitl_support import Ground, free_udp_port, mavlink
 
 from sitl import Fleet, Item, VehicleSpec
 from sitl.mission_server import stored_form
