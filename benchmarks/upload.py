@@ -262,9 +262,9 @@ def main() -> int:
     ap.add_argument("--base-port", type=int, default=24550)
     ap.add_argument(
         "--streams",
-        choices=("default", "heartbeat"),
         default="default",
-        help="the fleet's telemetry: default streams, or heartbeats only (the upload alone)",
+        help="the fleet's telemetry: default streams, heartbeat (heartbeats only: the upload "
+        "alone), or both in one run (default,heartbeat)",
     )
     ap.add_argument(
         "--processes",
@@ -285,18 +285,28 @@ def main() -> int:
         "spec timeouts (1.5 s / 0.25 s, 5 retries), no loss"
     )
     rows = []
-    for size in (int(s) for s in args.sizes.split(",")):
+    variants = [v.strip() for v in args.streams.split(",") if v.strip()]
+    for v in variants:
+        if v not in ("default", "heartbeat"):
+            ap.error(f"--streams {v!r}: use default, heartbeat or default,heartbeat")
+    for streams, size in ((v, int(s)) for v in variants for s in args.sizes.split(",")):
         r = run_size(
             size,
             args.items,
             args.concurrency,
             args.profile,
             args.base_port,
-            args.streams,
+            streams,
             args.processes,
         )
         rows.append(r)
         per_item_ground_us = r["ground_cpu_s"] / max(r["items"], 1) * 1e6
+        per_item_fleet_us = r["sitl_cpu_s"] / max(r["items"], 1) * 1e6
+        print(
+            f"[{streams} streams, load average {os.getloadavg()[0]:.1f}] "
+            f"ground CPU {per_item_ground_us:.0f} us/item, fleet CPU {per_item_fleet_us:.0f} "
+            "us/item"
+        )
         print(
             f"{r['drones']:>5} drones: {r['verified']:>5} verified, {r['items']:>7} items in "
             f"{r['wall_s']:6.1f} s = {r['items_per_s']:7.0f} items/s (upload + read-back); "
