@@ -442,8 +442,10 @@ def _vertical(
         delay = spool + NOMINAL_LIFTOFF_S
         worst = spool + max(SPREAD_LIFTOFF_S) + longest
     else:
-        delay = 0.0
-        worst = longest
+        # RTL over the own launch slot: the cone caps the return altitude at the current one
+        # (ModeRTL::compute_return_target), then RTL_LOIT_TIME before the descent
+        delay = params.rtl_loit_time_s if climb_ms < 0 else 0.0
+        worst = delay + longest
     return VerticalMove(
         kind=kind,
         start_m=np.asarray(start, dtype=np.float64),
@@ -476,10 +478,12 @@ def takeoff_move(launch_m: np.ndarray, lifted_m: np.ndarray, show: Show) -> Vert
 
 
 def landing_move(approach_m: np.ndarray, landing_m: np.ndarray, show: Show) -> VerticalMove:
-    """NAV_LAND straight down from the approach points (``land_run_vertical_control``)."""
+    """NAV_LAND straight down from the approach points (``land_run_vertical_control``), or
+    with ``mission.end: rtl`` ModeRTL's loiter over home and the same descent."""
     params = copter_params(show)
     dz = landing_m[:, 2] - approach_m[:, 2]
-    return _vertical("landing", approach_m, dz, params, 0.0)
+    rtl = -1.0 if show.mission.end == "rtl" else 0.0  # _vertical's flag for the RTL loiter
+    return _vertical("landing", approach_m, dz, params, rtl)
 
 
 def corners(show: Show) -> tuple[Corner, ...]:

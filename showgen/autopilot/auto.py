@@ -38,7 +38,7 @@ Rules, each from the firmware:
   (MOT_SPOOL_TIME), waits for liftoff (the corner's delay), climbs (``vertical``).
 - ``ModeAuto::do_land``: with a location, first fly there at the current altitude (a leg),
   then ``land_start`` and the descent (``vertical.land_descent``); complete on touchdown.
-- NAV_DELAY: ``clock``. RTL: not flown by the model (refused by the builder for timing).
+- NAV_DELAY: ``clock``. NAV_RETURN_TO_LAUNCH: ``ModeRTL`` (``_fly_rtl``).
 Perfect tracking: the vehicle is on its position target (the S-curve's time runs at real
 time: ``_track_scalar_dt`` and the speed offset scaler stay 1).
 """
@@ -209,6 +209,7 @@ class _State:
     delays: list[DelayRecord] = field(default_factory=list)
     problems: list[str] = field(default_factory=list)
     known: tuple[np.ndarray, int, list[tracks.TrackSpec]] | None = None
+    home: np.ndarray = field(default_factory=lambda: np.zeros(3))
 
     @property
     def legs_specs(self) -> list[tracks.TrackSpec]:
@@ -349,6 +350,7 @@ def _fly(
         _Speeds.initial(p),
     )
     st.known = known
+    st.home = np.array(home_m, dtype=float)
     start = start or Start()
     if start.position_m is not None:
         st.pos = np.array(start.position_m, dtype=np.float64)
@@ -374,7 +376,7 @@ def _fly(
         t_nav = st.t
         st_end = _run_nav(st, nav, cmds, i, jerk, snap, group[1:])
         st.navs.append(NavRecord(nav.seq, nav.command, t_nav, st_end))
-        if nav.command == MAV_CMD_NAV_LAND and st.landed:
+        if nav.command in (MAV_CMD_NAV_LAND, MAV_CMD_NAV_RETURN_TO_LAUNCH) and st.landed:
             break
     return st
 
@@ -478,8 +480,80 @@ def _run_nav(
         st.wp_active = False
         return st.t
 
+    if nav.command == MAV_CMD_NAV_RETURN_TO_LAUNCH:
+        _fly_rtl(st, nav.seq)
+        return st.t
+
     st.problems.append(f"seq {nav.seq}: command {nav.command} is not modelled")
     return st.t
+
+
+#: ModeRTL: RTL_ALT_MIN 200 cm, RTL_MIN_CONE_SLOPE 0.5.
+RTL_ALT_MIN_M = 2.0
+RTL_MIN_CONE_SLOPE = 0.5
+
+
+def _fly_rtl(st: _State, seq: int) -> None:
+    """NAV_RETURN_TO_LAUNCH as ``ModeRTL`` flies it: ``compute_return_target`` (at least
+    RTL_ALT, never under RTL_ALT_MIN or the current altitude plus RTL_CLIMB_MIN, capped by
+    the cone RTL_CONE_SLOPE x the return distance), the climb above the stopping point with
+    the return leg blended in (``climb_start``: set_wp_destination + _next, speeds of
+    ``wp_and_spline_init(RTL_SPEED)``), RTL_LOIT_TIME over home, then the landing descent
+    (RTL_ALT_FINAL 0)."""
+    p = st.params
+    home = st.home
+    dist = float(np.hypot(*(home[:2] - st.pos[:2])))
+    z_home = float(home[2])
+    curr = float(st.pos[2]) - z_home
+    min_alt = max(RTL_ALT_MIN_M, curr + max(0.0, p.rtl_climb_min_m))
+    target = max(p.rtl_alt_m, min_alt)
+    if p.rtl_cone_slope >= RTL_MIN_CONE_SLOPE:
+        target = min(target, max(dist * p.rtl_cone_slope, min_alt))
+    sp = st.speeds
+    sp.wp_and_spline_init(p, p.rtl_speed_ms)
+    st.wp_active = True
+    climb = np.array([st.pos[0], st.pos[1], z_home + target])
+    ret = np.array([home[0], home[1], z_home + target])
+    points = [np.array(st.pos)]
+    for q in (climb, ret):
+        if np.linalg.norm(q - points[-1]) > 1e-6:
+            points.append(q)
+    if len(points) == 3:
+        run = wpnav.fly_legs(
+            np.array(points),
+            tracks.wpnav_params(p),
+            leg_speeds_ms=np.array([(sp.xy, sp.up, sp.dn)] * 2),
+            dt_s=LOOP_DT_S,
+        )
+        st.pieces.append(
+            Piece(
+                "run",
+                st.t,
+                st.t + float(run.t_s[-1]),
+                tuple(points[0]),
+                tuple(points[-1]),
+                run_t_s=run.t_s,
+                run_m=run.pos_m,
+            )
+        )
+        st.t += float(run.t_s[-1])
+        st.pos = points[-1].copy()
+    elif len(points) == 2:
+        jerk, snap = tracks.jerk_and_snap(p)
+        _fly_leg(st, seq, points[1], jerk, snap, [], False)
+    st.hold_until(st.t + p.rtl_loit_time_s)
+    height = st.pos[2] - _ground_z(st)
+    if height > 0.0:
+        prof = vertical.land_descent(height, p)
+        start = tuple(st.pos)
+        st.pos = st.pos + np.array([0.0, 0.0, prof.dz_m[-1]])
+        st.pieces.append(
+            Piece("descent", st.t, st.t + prof.duration_s, start, tuple(st.pos), profile=prof)
+        )
+        st.t += prof.duration_s
+    st.hold_until(st.t + LAND_DETECT_S)
+    st.landed = True
+    st.wp_active = False
 
 
 _FLY_ON = (MAV_CMD_NAV_WAYPOINT, MAV_CMD_NAV_LOITER_UNLIM, MAV_CMD_NAV_LOITER_TIME)

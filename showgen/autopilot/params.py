@@ -7,7 +7,8 @@ AC_WPNav.cpp (WPNAV_*), AC_AttitudeControl.cpp (ATC_INPUT_TC 0.15 "medium", ATC_
 0 = unlimited, ATC_ACCEL_R/P_MAX 110000 cdeg/s²), AC_PosControl.h (PSC_JERK_Z 5 m/s³),
 AP_MotorsMulticopter.h (MOT_SPOOL_TIME 0.5 s), ArduCopter/Parameters.cpp and config.h
 (LAND_SPEED 50 cm/s, LAND_SPEED_HIGH 0, LAND_ALT_LOW 1000 cm, TKOFF_SLEW_TIME 2 s,
-AUTO_OPTIONS 0), AP_RTC.cpp (RTC_TYPES 1, RTC_TZ_MIN 0).
+AUTO_OPTIONS 0, RTL_ALT 1500 cm, RTL_SPEED 0, RTL_LOIT_TIME 5000 ms, RTL_CONE_SLOPE 3,
+RTL_CLIMB_MIN 0), AP_RTC.cpp (RTC_TYPES 1, RTC_TZ_MIN 0).
 """
 
 from __future__ import annotations
@@ -57,6 +58,11 @@ class CopterParams:
     rtc_types: int = 1  # RTC_TYPES: 1 = GPS is the time source
     rtc_tz_min: int = 0  # RTC_TZ_MIN: NAV_DELAY reads UTC (get_time_utc), never local time
     wp_yaw_behavior: int = 2  # WP_YAW_BEHAVIOR
+    rtl_alt_m: float = 15.0  # RTL_ALT 1500 cm
+    rtl_speed_ms: float = 0.0  # RTL_SPEED 0 = WPNAV_SPEED
+    rtl_loit_time_s: float = 5.0  # RTL_LOIT_TIME 5000 ms
+    rtl_cone_slope: float = 3.0  # RTL_CONE_SLOPE
+    rtl_climb_min_m: float = 0.0  # RTL_CLIMB_MIN
 
     def with_changes(self, **changes: float) -> CopterParams:
         return replace(self, **changes)
@@ -90,6 +96,11 @@ _SHEET: tuple[tuple[str, str, float], ...] = (
     ("RTC_TYPES", "rtc_types", 1.0),
     ("RTC_TZ_MIN", "rtc_tz_min", 1.0),
     ("WP_YAW_BEHAVIOR", "wp_yaw_behavior", 1.0),
+    ("RTL_ALT", "rtl_alt_m", 100.0),
+    ("RTL_SPEED", "rtl_speed_ms", 100.0),
+    ("RTL_LOIT_TIME", "rtl_loit_time_s", 1000.0),
+    ("RTL_CONE_SLOPE", "rtl_cone_slope", 1.0),
+    ("RTL_CLIMB_MIN", "rtl_climb_min_m", 100.0),
 )
 _INT_FIELDS = {f.name for f in fields(CopterParams) if f.type in ("int", int)}
 

@@ -173,12 +173,14 @@ def check_legs(choreo: Choreography, flights: Sequence[auto.Flight]) -> None:
             raise ShowgenError(
                 f"drone {i + 1}: {f.problems[0]}; the mission is not flown as planned"
             )
-        if len(f.legs) != len(planned[i]):
+        rtl = {n.seq for n in f.navs if n.command == auto.MAV_CMD_NAV_RETURN_TO_LAUNCH}
+        legs = [leg for leg in f.legs if leg.seq not in rtl]
+        if len(legs) != len(planned[i]):
             raise ShowgenError(
-                f"drone {i + 1}: the autopilot flies {len(f.legs)} legs, the plan has "
+                f"drone {i + 1}: the autopilot flies {len(legs)} legs, the plan has "
                 f"{len(planned[i])}; rebuild the missions"
             )
-        for leg, want in zip(f.legs, planned[i], strict=True):
+        for leg, want in zip(legs, planned[i], strict=True):
             if leg.late_speed_change or abs(leg.track_speed_ms - want) > SPEED_MATCH_FRACTION * max(
                 want, 0.1
             ):
