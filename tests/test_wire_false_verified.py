@@ -200,7 +200,11 @@ def test_parameter_sheet_set_and_verified_then_unknown_name_fails(tmp_path: Path
         results = upload_jobs(jobs, plan.fleet, heartbeat_timeout_s=5.0)
         assert all(r.verified for r in results), [r.reason for r in results]
         v = fleet.vehicle(1)
-        assert v.param_table["WPNAV_SPEED"] == 800.0 and v.params.limits.speed_h == 8.0
+        assert v.param_table["WPNAV_SPEED"] == 800.0
+        # the flight reads the table: the model's WPNAV_SPEED is what was set
+        from sitl.flight import copter_params
+
+        assert copter_params(v.param_table).wpnav_speed_ms == 8.0
         bad = [
             type(j)(**{**j.__dict__, "params": (("NO_SUCH_PARAM", 1.0),), "params_mode": "set"})
             for j in plan.jobs[:1]
