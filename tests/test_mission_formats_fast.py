@@ -6,7 +6,7 @@ import dataclasses
 
 import numpy as np
 import pytest
-from test_mission_build import make_choreography, make_show
+from conftest import make_choreography, make_show
 
 from showgen.mission import build_missions
 from showgen.mission.export import fence_polygons, launch_point, launch_points
@@ -16,12 +16,12 @@ from showgen.mission.wpl import format_waypoints, format_waypoints_many
 
 @pytest.mark.parametrize("dialect", ["ardupilot", "px4"])
 def test_plans_and_waypoints_texts_are_the_reference_texts(dialect):
-    show = make_show(dialect)
+    show = make_show(dialect, n_side=3)
     lights = dataclasses.replace(
         show.mission.lights, mode="servo" if dialect == "px4" else "script"
     )
     show = dataclasses.replace(show, mission=dataclasses.replace(show.mission, lights=lights))
-    missions = list(build_missions(show, make_choreography(curved=True, n_side=3)))
+    missions = list(build_missions(show, make_choreography(show)))
     # odd values a file must carry exactly: negative zero, a NaN, tiny and huge floats
     items = list(missions[0].items)
     items[3] = dataclasses.replace(items[3], param3=-0.0, param4=float("nan"), z=1e-40)

@@ -17,10 +17,10 @@ from collections.abc import Iterator
 
 import numpy as np
 import pytest
+from conftest import make_choreography, make_show
 from mavsdk import ComponentType, Configuration, Mavsdk
 from mavsdk.plugins.mission_raw.mission_raw import MissionRaw
 from pymavlink.dialects.v20 import common as mav2
-from test_mission_build import make_choreography, make_show
 
 from showgen.mission import build_missions, read_manifest, write_mission_set
 
@@ -86,7 +86,7 @@ def _same(ours, theirs, *, home: bool) -> None:
 def test_mavsdk_imports_every_plan(ground, tmp_path, dialect):
     g, port = ground
     show = make_show(dialect, lights=dataclasses.replace(make_show().mission.lights, mode="servo"))
-    missions = build_missions(show, make_choreography())
+    missions = build_missions(show, make_choreography(show))
     write_mission_set(tmp_path, show, missions)
     beat = vehicle = None
     if dialect == "ardupilot":

@@ -8,14 +8,12 @@ import threading
 
 import numpy as np
 import pytest
-from test_mission_build import make_choreography, make_show
+from conftest import make_choreography, make_show
 
 from showgen import parallel, validate
 from showgen.fsio import staged_folder
 from showgen.mission import build_missions, reconstruct_trajectories, write_mission_set
 from showgen.mission import export as export_mod
-from showgen.mission import items as mi
-from showgen.mission import reconstruct as reconstruct_mod
 
 
 def _pid(_payload, _arg) -> int:
@@ -57,8 +55,8 @@ def _digest(missions) -> str:
 def test_every_stage_in_workers_equals_one_process(monkeypatch, tmp_path, dialect):
     if threading.active_count() > 1:
         pytest.skip("threads alive: fork_map runs in this process")
-    show = make_show(dialect)
-    choreo = make_choreography(curved=True, n_side=3)  # 9 drones: pieces of 1 or 2 drones
+    show = make_show(dialect, n_side=3)
+    choreo = make_choreography(show)  # 9 drones: pieces of 1 or 2 drones
     monkeypatch.setenv("SHOWGEN_WORKERS", "1")
     one = build_missions(show, choreo)
     flown_one = reconstruct_trajectories(show, one, choreo)
@@ -67,8 +65,6 @@ def test_every_stage_in_workers_equals_one_process(monkeypatch, tmp_path, dialec
         write_mission_set(stage, show, one)
 
     monkeypatch.setenv("SHOWGEN_WORKERS", "2")
-    monkeypatch.setattr(mi, "PARALLEL_MIN_DRONES", 1)
-    monkeypatch.setattr(reconstruct_mod, "PARALLEL_MIN_DRONES", 1)
     monkeypatch.setattr(export_mod, "PARALLEL_MIN_MISSIONS", 1)
     monkeypatch.setattr(validate, "PARALLEL_MIN_VALUES", 1)
     many = build_missions(show, choreo)
