@@ -251,12 +251,13 @@ def test_failed_write_leaves_previous_set_whole(tmp_path, monkeypatch):
 
 @pytest.fixture(scope="module")
 def built_sets(tmp_path_factory):
-    """The hand-made show of test_mission_build, built and written in both dialects."""
-    from test_mission_build import make_choreography, make_show
+    """conftest's small default-like show (a real choreography), built and written in both
+    dialects."""
+    from conftest import make_choreography, make_show
 
     from showgen.mission import build_missions
 
-    choreo = make_choreography()
+    choreo = make_choreography(make_show())
     out = {}
     for dialect in ("ardupilot", "px4"):
         show = make_show(dialect)
@@ -299,31 +300,45 @@ def test_built_files_load_unchanged_with_pymavlink(built_sets):
 
 
 def test_timed_path_rebuilt_from_the_files_alone(built_sets):
-    """Each drone's flight from its mission file (and, on PX4, the manifest's launch point)
-    matches the choreography: positions within 0.75 m (ArduPilot; PX4 between displays 1 m)
-    and, on ArduPilot, every transition starting at its planned UTC second."""
-    from showgen.mission import fly_mission
+    """Each drone's ArduPilot mission file, flown by the ArduCopter model from its launch
+    slot (the manifest's), matches the choreography within 5 cm at every keyframe, and
+    every absolute NAV_DELAY ends within a tick (2.5 ms, + 1 ms of millis) after its
+    planned UTC second. PX4 timing is not modelled: its files are checked item for item
+    above."""
+    from showgen.autopilot import auto
+    from showgen.mission import flown
 
     choreo, sets = built_sets
     traj = choreo.trajectories
-    starts = [0.0] + [s.t_start_s for s in traj.segments if s.kind in ("transition", "landing")]
-    for dialect, (show, _, folder) in sets.items():
-        man = read_manifest(folder)
-        for e in man.drones:
-            items = read_waypoints(folder / e.files["waypoints"])
-            home = None if dialect == "ardupilot" else e.launch
-            flown = fly_mission(show, items, home)
-            dev = np.linalg.norm(flown.positions(traj.t) - traj.positions[e.id - 1], axis=1)
-            if dialect == "ardupilot":
-                assert dev.max() < 0.75
-                assert flown.delay_ends_s == starts
-                for t0 in starts:
-                    when = man.start_utc + __import__("datetime").timedelta(seconds=t0)
-                    assert when.microsecond == 0
-            else:
-                for s in traj.segments:
-                    if s.kind == "transition" and s.name != "to-landing":
-                        assert dev[s.k_start : s.k_end + 1].max() < 1.0
+    show, missions, folder = sets["ardupilot"]
+    man = read_manifest(folder)
+    read = []
+    for m, e in zip(missions, man.drones, strict=True):
+        items = read_waypoints(folder / e.files["waypoints"])
+        read.append(dataclasses.replace(m, items=tuple(items)))
+    homes = choreo.launch_positions
+    pos = flown.fly_items(
+        show.site,
+        show.timing.start_utc,
+        [m.items for m in read],
+        homes,
+        traj.t,
+        flown.moves.copter_params(show),
+    )
+    assert np.linalg.norm(pos - traj.positions, axis=2).max() < 0.05
+    starts = [mv.t_start_s for mv in choreo.moves]
+    flights = auto.fly_missions(
+        flown.commands_of(show, read),
+        homes,
+        flown.moves.corners(show)[0],
+        flown.MISSION_START_S,
+        flown.epoch_ms(show),
+    )
+    for f in flights:
+        ends = np.array([r.t_end_s for r in f.delays if r.absolute])
+        assert len(ends) == len(starts)
+        # verify_nav_delay: the first 2.5 ms tick after the second (the start's ms floored)
+        assert np.all(ends > np.array(starts)) and np.all(ends <= np.array(starts) + 0.0035)
 
 
 def test_manifest_fields_match_the_missions(built_sets):
