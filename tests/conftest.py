@@ -13,7 +13,6 @@ import dataclasses
 import functools
 from pathlib import Path
 
-import numpy as np
 from choreo_helpers import display, vertical_grid, vertical_ring
 
 from showgen import choreograph
@@ -71,10 +70,3 @@ def make_choreography(show: Show) -> Choreography:
     key = (n, show.launch.rows, show.launch.cols, show.choreography.planner)
     _SHOWS.setdefault(key, show)
     return _choreography(key, n)
-
-
-def straight_then_apf_check(choreo: Choreography) -> np.ndarray:
-    """(moves,) number of legs of each transition (1 = straight, more = an APF path)."""
-    return np.array(
-        [mv.legs.leg_count for mv in choreo.moves if hasattr(mv.legs, "leg_count")], dtype=int
-    )
