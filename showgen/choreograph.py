@@ -113,9 +113,19 @@ def _on_wire(show: Show, homes: np.ndarray, points: np.ndarray) -> np.ndarray:
     return quantize_to_wire(show.site, homes, points)
 
 
-def _straight_move(name: str, kind: str, start: np.ndarray, goal: np.ndarray, show: Show) -> _Move:
+def _frame_scale(show: Show, homes: np.ndarray) -> np.ndarray:
+    from .mission.geodesy import ardupilot_frame_scale
+
+    return ardupilot_frame_scale(show.site, homes)
+
+
+def _straight_move(
+    name: str, kind: str, start: np.ndarray, goal: np.ndarray, show: Show, homes: np.ndarray
+) -> _Move:
     """One straight leg per drone, flown as ArduCopter flies it (``moves.plan_legs``)."""
-    legs = moves.plan_legs(np.stack([start, goal], axis=1), show)
+    legs = moves.plan_legs(
+        np.stack([start, goal], axis=1), show, frame_scale=_frame_scale(show, homes)
+    )
     return _legs_move(name, kind, start, goal, legs, show, "straight", {})
 
 
@@ -248,7 +258,7 @@ def _apf_move(
     idx = np.unique(np.round(np.linspace(0, paths.shape[1] - 1, legs_n + 1)).astype(int))
     wp = _on_wire(show, homes, paths[:, idx])
     wp[:, 0], wp[:, -1] = start, goal
-    legs = moves.plan_legs(wp, show)
+    legs = moves.plan_legs(wp, show, frame_scale=_frame_scale(show, homes))
     return _legs_move(
         name, "transition", start, goal, legs, show, "apf", {**facts, "apf_legs": len(idx) - 1}
     )
@@ -311,7 +321,7 @@ def _plan_move(
     limits, planner = show.limits, show.choreography.planner
     capt = capt_facts(start, goal, objective, limits.min_separation_m)
     if planner in ("straight", "auto"):
-        move = _straight_move(name, "transition", start, goal, show)
+        move = _straight_move(name, "transition", start, goal, show, homes)
         move.details.update(capt)
         if planner == "straight":
             return move

@@ -22,7 +22,7 @@ their need plus 0.5 m/s, which never binds.
 
 from __future__ import annotations
 
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 
 import numpy as np
 
@@ -98,7 +98,18 @@ class MoveLegs:
     duration_s: float
     worst_duration_s: float
     worst_corner: str
+    #: (N, 3) show-frame metres per metre of ArduPilot's local frame (east, north, up) at
+    #: each drone's home: the legs are built in ArduPilot's metres (``autopilot.location``)
+    frame_scale: np.ndarray | None = None
     _legs: tuple[scurve.SCurveLegs, ...] = field(default=(), repr=False, compare=False)
+
+    @property
+    def waypoints_ap(self) -> np.ndarray:
+        """(N, W+1, 3) the waypoints in ArduPilot's metres (offsets from the show frame's
+        origin scaled per drone: only differences matter to a leg)."""
+        if self.frame_scale is None:
+            return self.waypoints_m
+        return self.waypoints_m / self.frame_scale[:, None, :]
 
     @property
     def leg_count(self) -> int:
@@ -125,8 +136,12 @@ class MoveLegs:
             if not active.any():
                 continue
             s = legs.sample(np.clip(tau, 0.0, None)).pos_m
-            s = np.minimum(s, legs.length_m[:, None])
-            p = self.waypoints_m[:, j, None, :] + s[..., None] * legs.unit[:, None, :]
+            frac = (
+                np.minimum(s, legs.length_m[:, None])
+                / np.where(legs.length_m > 0, legs.length_m, 1.0)[:, None]
+            )
+            a, b = self.waypoints_m[:, j], self.waypoints_m[:, j + 1]
+            p = a[:, None, :] + frac[..., None] * (b - a)[:, None, :]
             out = np.where(active[..., None], p, out)
         return out
 
@@ -264,7 +279,12 @@ RETIME_FACTOR = 0.85
 RETIME_ROUNDS = 14
 
 
-def plan_legs(waypoints_m: np.ndarray, show: Show, params: CopterParams | None = None) -> MoveLegs:
+def plan_legs(
+    waypoints_m: np.ndarray,
+    show: Show,
+    params: CopterParams | None = None,
+    frame_scale: np.ndarray | None = None,
+) -> MoveLegs:
     """Time a move given as waypoints (N, W+1, 3): leg j of every drone in one slot as long as
     the slowest drone's leg j at the move's speed limits (nominal autopilot), each drone's
     leg centred in its slot; the limits start at the show's and are lowered until every
@@ -275,6 +295,8 @@ def plan_legs(waypoints_m: np.ndarray, show: Show, params: CopterParams | None =
     waypoints_m : (N, W+1, 3) show-frame metres; drone i's legs in order.
     show : the validated show (speed limits, autopilot accelerations).
     params : the autopilot's parameters (default: ``copter_params(show)``).
+    frame_scale : (N, 3) show-frame metres per ArduPilot metre at each drone's home
+        (``mission.geodesy.ardupilot_frame_scale``); None: the two frames taken as one.
 
     Returns
     -------
@@ -282,10 +304,12 @@ def plan_legs(waypoints_m: np.ndarray, show: Show, params: CopterParams | None =
     """
     params = params or copter_params(show)
     wp = np.asarray(waypoints_m, dtype=np.float64)
+    wp_ap = wp if frame_scale is None else wp / frame_scale[:, None, :]
     lim = show.limits
     scale = 1.0
     for _ in range(RETIME_ROUNDS):
-        legs = _plan_at(wp, lim.max_speed_h_ms * scale, lim.max_speed_v_ms * scale, params)
+        legs = _plan_at(wp_ap, lim.max_speed_h_ms * scale, lim.max_speed_v_ms * scale, params)
+        legs = replace(legs, waypoints_m=wp, frame_scale=frame_scale)
         if spread_deviation_m(legs, params, show.choreography.sample_s) <= SPREAD_DEVIATION_M:
             break
         scale *= RETIME_FACTOR
@@ -296,7 +320,7 @@ def corner_positions(legs: MoveLegs, params: CopterParams, t_local_s: np.ndarray
     """(N, k, 3) where an autopilot with ``params`` flies the move's commands (the same
     speeds and relative NAV_DELAYs; its own jerk and snap)."""
     built, dur = _legs_for(
-        legs.waypoints_m, legs.speed_xy_ms, legs.speed_up_ms, legs.speed_dn_ms, params
+        legs.waypoints_ap, legs.speed_xy_ms, legs.speed_up_ms, legs.speed_dn_ms, params
     )
     dur = np.where(legs.moving(), dur, 0.0)
     other = MoveLegs(

@@ -35,11 +35,10 @@ from typing import Any
 
 import numpy as np
 
-from showgen.autopilot import auto
+from showgen.autopilot import auto, location
 from showgen.autopilot.params import NOMINAL_LIFTOFF_S
 
 from . import flight as fl
-from .geodesy import LocalGeodetic, local_models
 from .mavlink import mavlink
 from .mission_server import Item
 from .wind import Wind
@@ -122,11 +121,9 @@ class Autopilot:
         mission: Callable[[], Sequence[Item]],
         utc_of: Callable[[float], float],
         t_s: float = 0.0,
-        geo: LocalGeodetic | None = None,
         param_table: Mapping[str, float] | None = None,
     ) -> None:
         self.home = home  # lat_deg, lon_deg, alt_amsl_m
-        self.geo = geo if geo is not None else local_models(np.array([home]))[0]
         self.params = params
         self.param_table: Mapping[str, float] = (
             param_table if param_table is not None else dict(params.parameters)
@@ -163,7 +160,11 @@ class Autopilot:
         pos, vel = self._raw_state(t)
         if self.wind is not None and not self.landed:
             pos = pos + self.wind.offset(t) * min(1.0, max(0.0, pos[2]) / 2.0)
-        lat, lon, _ = self.geo.to_geodetic(float(pos[0]), float(pos[1]), float(pos[2]))
+        # ArduPilot reports its local position as the origin offset by it (Location::offset)
+        lat_e7, lon_e7 = location.offset_latlng(
+            self.home[0] * 1e7, self.home[1] * 1e7, float(pos[1]), float(pos[0])
+        )
+        lat, lon = lat_e7 * 1e-7, lon_e7 * 1e-7
         speed_h = math.hypot(vel[0], vel[1])
         heading = math.degrees(math.atan2(vel[0], vel[1])) % 360.0 if speed_h > 0.2 else 0.0
         remaining, voltage, current = self.battery(t)

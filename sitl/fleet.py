@@ -28,7 +28,6 @@ import yaml
 from .autopilot import VehicleParams
 from .clock import SimClock, parse_utc
 from .faults import Faults
-from .geodesy import local_models
 from .mission_server import MissionSettings
 from .vehicle import Vehicle, check_loopback
 
@@ -206,7 +205,6 @@ class Fleet:
         self.host = check_loopback(host)
         self.clock = clock or SimClock()
         self.vehicles: list[Vehicle] = []
-        geos = local_models(np.array([s.home for s in self.specs]))
         for i, spec in enumerate(self.specs):
             faults = (
                 faults_for(spec)
@@ -228,7 +226,6 @@ class Fleet:
                     telemetry_hz=telemetry_hz,
                     streams=streams,
                     drone_id=spec.drone_id,
-                    geo=geos[i],
                 )
             )
         self._by_key = {(v.network, v.sysid): v for v in self.vehicles}

@@ -27,7 +27,8 @@ What AP_Mission does before the model sees the commands, done here:
 - ``ModeAuto::loc_from_cmd``: latitude and longitude 0 mean "here", altitude 0 "the current
   altitude" (NaN in ``Command.position_m``); frame 0 altitudes are AMSL (less the home's),
   frames 3 and 10 above home (the site is flat: terrain is home's altitude).
-Local frame: metres from home, x east, y north, z up (``geodesy.to_enu``).
+Local frame: ArduPilot's own, metres from home, x east, y north, z up
+(``showgen.autopilot.location``).
 """
 
 from __future__ import annotations
@@ -39,11 +40,10 @@ from dataclasses import dataclass, replace
 
 import numpy as np
 
-from showgen.autopilot import auto
+from showgen.autopilot import auto, location
 from showgen.autopilot.params import CopterParams, Corner, from_sheet
 
 from . import storage
-from .geodesy import to_enu
 from .mavlink import mavlink
 from .mission_server import Item
 
@@ -79,13 +79,15 @@ class Layout:
 
 
 def _located(items: Sequence[Item], home: tuple[float, float, float]) -> dict[int, tuple]:
-    """Stored seq -> position_m of every item with a location (one pymap3d call)."""
+    """Stored seq -> position_m of every item with a location, in ArduPilot's own local frame
+    around home (``showgen.autopilot.location``: the frame a real vehicle builds its legs in)."""
     with_loc = [it for it in items if it.seq > 0 and it.command in storage.LOCATION_COMMANDS]
     horizontal = [it for it in with_loc if not (it.x == 0 and it.y == 0)]
-    east, north = to_enu(
-        home,
-        np.array([it.x * 1e-7 for it in horizontal]),
-        np.array([it.y * 1e-7 for it in horizontal]),
+    east, north = location.en_from_origin(
+        np.array([it.x for it in horizontal], dtype=np.int64),
+        np.array([it.y for it in horizontal], dtype=np.int64),
+        round(home[0] * 1e7),
+        round(home[1] * 1e7),
     )
     en = {it.seq: (float(e), float(n)) for it, e, n in zip(horizontal, east, north, strict=True)}
     out: dict[int, tuple] = {}

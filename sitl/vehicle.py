@@ -22,7 +22,6 @@ from .autopilot import MODE, Autopilot, Snapshot, VehicleParams
 from .clock import SimClock
 from .commands import handle_command, handle_set_mode
 from .faults import Faults
-from .geodesy import LocalGeodetic
 from .mavlink import mavlink
 from .mission_server import MISSION, Item, MissionServer, MissionSettings
 from .params import FLIGHT, ParamTable, param_name
@@ -158,7 +157,6 @@ class Vehicle:
         streams: str = "default",
         drone_id: int | None = None,
         compid: int = 1,
-        geo: LocalGeodetic | None = None,
     ) -> None:
         if not 1 <= sysid <= 255:
             raise ValueError(f"sysid must be 1..255 (got {sysid})")
@@ -182,7 +180,6 @@ class Vehicle:
             raise ValueError(f"streams is 'default' or 'heartbeat' (got {streams!r})")
         self.telemetry_hz = telemetry_hz
         self.streams = streams
-        self.geo = geo
         self.loop: asyncio.AbstractEventLoop | None = None
         self.transport: asyncio.DatagramTransport | None = None
         self.port = 0
@@ -223,10 +220,8 @@ class Vehicle:
             lambda: self.missions.items[MISSION],
             self.clock.to_utc_s,
             t_s=self.boot_s,
-            geo=self.geo,
             param_table=self.param_table,  # the flight reads it when it starts
         )
-        self.geo = self.autopilot.geo
         self._intervals = {_ID["HEARTBEAT"]: 1.0}
         if self.streams == "default":
             # periods in wall seconds; a ground station may change them

@@ -70,14 +70,18 @@ def hand_mission() -> list[Item]:
 
 
 def reference_commands(items) -> list[auto.Command]:
-    """The stored items as the model's commands, metres from HOME (pymap3d), z up."""
+    """The stored items as the model's commands, metres from HOME in ArduPilot's own frame
+    (Location::get_vector_xy_from_origin_NE, written out here), z up."""
     out = []
     for it in items:
         pos = (math.nan, math.nan, math.nan)
         if it.seq > 0 and (it.x or it.y or it.z):
             e = n = math.nan
             if it.x or it.y:
-                e, n, _ = pymap3d.geodetic2enu(it.x / 1e7, it.y / 1e7, HOME[2], *HOME)
+                lat0, lon0 = round(HOME[0] * 1e7), round(HOME[1] * 1e7)
+                n = (it.x - lat0) * 0.011131884502145034
+                scale = float(np.cos(np.float32(np.radians((it.x + lat0) // 2 * 1e-7))))
+                e = (it.y - lon0) * 0.011131884502145034 * scale
             u = math.nan if it.z == 0 else (it.z - HOME[2] if it.frame == 0 else it.z)
             pos = (float(e), float(n), float(u))
         p = (it.param1, it.param2, it.param3, it.param4)
@@ -365,15 +369,18 @@ def test_wind_is_an_offset_within_its_bound_and_the_events_keep_the_models_times
 
 
 # ---- over UDP ---------------------------------------------------------------------------
-def _positions(msgs, v, site: tuple[float, float, float]) -> tuple[np.ndarray, np.ndarray]:
-    """GLOBAL_POSITION_INT as (sim times, ENU metres from ``site``); time_boot_ms is whole
-    ms of simulated time since the vehicle booted (its boot_s)."""
+def _positions(msgs, v, home: tuple[float, float, float]) -> tuple[np.ndarray, np.ndarray]:
+    """GLOBAL_POSITION_INT as (sim times, metres from ``home`` in ArduPilot's own frame, the
+    model's); time_boot_ms is whole ms of simulated time since the vehicle booted."""
+    from showgen.autopilot import location
+
     ts, ps = [], []
+    h = (round(home[0] * 1e7), round(home[1] * 1e7))
     for m in msgs:
         if m.get_type() == "GLOBAL_POSITION_INT":
             ts.append(v.boot_s + (m.time_boot_ms + 0.5) / 1000.0)
-            e, n, u = pymap3d.geodetic2enu(m.lat / 1e7, m.lon / 1e7, m.alt / 1000.0, *site)
-            ps.append((float(e), float(n), float(u)))
+            e, n = location.en_from_origin(m.lat, m.lon, h[0], h[1])
+            ps.append((float(e), float(n), m.alt / 1000.0 - home[2]))
     return np.array(ts), np.array(ps)
 
 
@@ -464,8 +471,7 @@ def test_showgen_mission_over_udp_flies_as_the_builders_model(tmp_path):
         disarmed = ground.wait(
             "HEARTBEAT", 2.5, lambda m: not m.base_mode & mavlink.MAV_MODE_FLAG_SAFETY_ARMED
         )
-    site = (show.site.lat_deg, show.site.lon_deg, show.site.alt_amsl_m)
-    t, p = _positions(msgs, v, site)
+    t, p = _positions(msgs, v, (lp.lat_deg, lp.lon_deg, lp.alt_amsl_m))
     after = (t >= 0.0) & (t < ref.end_s)
     assert after.sum() > 100
     want = auto.positions_at([ref], t)[0]
@@ -491,16 +497,21 @@ def test_showgen_mission_over_udp_flies_as_the_builders_model(tmp_path):
     assert disarmed is not None  # a heartbeat after the landing says disarmed
 
 
-def test_local_geodetic_model_matches_pymap3d():
-    """The telemetry's ENU -> WGS84 (pymap3d tabulated as a 2nd-order model) agrees with
-    pymap3d itself to under 1 mm within 1.5 km of home, anywhere on Earth."""
-    from sitl.geodesy import local_models
+def test_reported_position_is_arduPilots_own_frame_inverted():
+    """A vehicle's local frame is ArduPilot's (Location::get_vector_xy_from_origin_NE) and its
+    reported position the home offset by it (Location::offset_latlng): a waypoint's lat/lon
+    goes out and comes back to within 1e-4 of a 1e-7 degree, anywhere on Earth; and the
+    frame is not WGS84: at 30.75 N a metre north is 0.4 % longer than pymap3d's."""
+    from showgen.autopilot import location
 
-    homes = np.array([[30.7503, 103.9306, 500.0], [-45.0, 170.0, 10.0], [69.0, -20.0, 1200.0]])
     rng = np.random.default_rng(0)
-    for model in local_models(homes):
-        for _ in range(100):
-            x = np.append(rng.uniform(-1500, 1500, 2), rng.uniform(-20, 300))
-            lat, lon, alt = model.to_geodetic(*x)
-            back = pymap3d.geodetic2enu(lat, lon, alt, *model.home)
-            assert np.linalg.norm(np.array(back, dtype=float) - x) < 1e-3
+    for lat0, lon0 in ((30.7503, 103.9306), (-45.0, 170.0), (69.0, -20.0)):
+        h = (round(lat0 * 1e7), round(lon0 * 1e7))
+        for _ in range(50):
+            p = (h[0] + int(rng.integers(-90000, 90000)), h[1] + int(rng.integers(-90000, 90000)))
+            east, north = location.en_from_origin(p[0], p[1], h[0], h[1])
+            lat, lon = location.offset_latlng(h[0], h[1], float(north), float(east))
+            assert abs(lat - p[0]) < 1e-4 and abs(lon - p[1]) < 2e-3
+    east, north = location.en_from_origin(307503000 + 10000, 1039306000, 307503000, 1039306000)
+    e, n, _ = pymap3d.geodetic2enu(30.7513, 103.9306, 0.0, 30.7503, 103.9306, 0.0)
+    assert 1.0035 < float(north) / n < 1.0045 and east == 0.0

@@ -18,7 +18,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from .. import moves
-from ..autopilot import auto
+from ..autopilot import auto, location
 from ..autopilot.params import NOMINAL_LIFTOFF_S, CopterParams, Corner
 from ..config import Show, Site
 from ..errors import ShowgenError
@@ -37,49 +37,40 @@ def epoch_ms(show: Show) -> int:
 
 
 def commands_of(show: Show, missions: Sequence[DroneMission]) -> list[list[auto.Command]]:
-    """Every drone's stored commands (ArduPilot canonical form), locations in the show frame."""
-    return _commands(show.site, missions)
+    """Every drone's stored commands (ArduPilot canonical form), locations in ArduPilot's own
+    local frame around the drone's home (``autopilot.location``: metres east, north, up)."""
+    return _commands(missions)
 
 
-def _commands(site: Site, missions: Sequence[DroneMission]) -> list[list[auto.Command]]:
-    stored = [[canonical.canonical_item(it, "ardupilot").item for it in m.items] for m in missions]
-    # homes (seq 0, AMSL) and every located item, converted in one pymap3d call
-    lat, lon, alt, where = [], [], [], []
-    home_alt = []
-    for d, items in enumerate(stored):
-        home_alt.append(items[0].z if items and items[0].seq == 0 else site.alt_amsl_m)
-        for k, it in enumerate(items):
-            if it.x == 0 and it.y == 0 and it.seq > 0:
-                continue
-            if it.frame not in (0, 3):
-                continue
-            lat.append(it.x / 1e7)
-            lon.append(it.y / 1e7)
-            alt.append(it.z if it.frame == 0 else home_alt[d] + it.z)
-            where.append((d, k))
-    enu = (
-        geodesy.geodetic_to_enu(site, np.array(lat), np.array(lon), np.array(alt))
-        if lat
-        else np.zeros((0, 3))
-    )
-    located = {w: enu[j] for j, w in enumerate(where)}
+def _commands(missions: Sequence[DroneMission]) -> list[list[auto.Command]]:
     out: list[list[auto.Command]] = []
-    for d, items in enumerate(stored):
+    for m in missions:
+        stored = [canonical.canonical_item(it, "ardupilot").item for it in m.items]
+        home = stored[0] if stored and stored[0].seq == 0 else None
+        if home is None:
+            raise ShowgenError(f"drone {m.drone_id}: the mission has no home item (seq 0)")
+        xs = np.array([it.x for it in stored], dtype=np.int64)
+        ys = np.array([it.y for it in stored], dtype=np.int64)
+        east, north = location.en_from_origin(xs, ys, home.x, home.y)
         cmds = []
-        for k, it in enumerate(items):
-            p = located.get((d, k))
+        for k, it in enumerate(stored):
             pos = (math.nan, math.nan, math.nan)
-            if p is not None:
-                pos = (
-                    float(p[0]),
-                    float(p[1]),
-                    math.nan if it.z == 0 and it.seq > 0 else float(p[2]),
-                )
+            if it.seq > 0 and it.frame in (0, 3) and not (it.x == 0 and it.y == 0):
+                z = it.z - home.z if it.frame == 0 else it.z
+                pos = (float(east[k]), float(north[k]), math.nan if it.z == 0 else float(z))
             cmds.append(
                 auto.Command(it.seq, it.command, it.param1, it.param2, it.param3, it.param4, pos)
             )
         out.append(cmds)
     return out
+
+
+def to_show_frame(site: Site, homes_m: np.ndarray, positions_ap: np.ndarray) -> np.ndarray:
+    """(N, K, 3) show-frame positions of (N, K, 3) positions in each drone's ArduPilot
+    frame around its home (``geodesy.ardupilot_frame_scale``)."""
+    homes = np.asarray(homes_m, dtype=np.float64).reshape(-1, 3)
+    scale = geodesy.ardupilot_frame_scale(site, homes)
+    return homes[:, None, :] + positions_ap * scale[:, None, :]
 
 
 def fly_fleet(
@@ -93,14 +84,17 @@ def fly_fleet(
     ``like``: flights of the same missions by an autopilot differing in jerk and snap only,
     whose legs' speeds are reused."""
     ep = epoch_ms(show)
-    home = np.asarray(choreo.launch_positions, dtype=np.float64)
+    origin = np.zeros((len(commands), 3))  # each drone's frame is around its home
     first = [s for f in like for s in f.specs] if like is not None else None
-    return auto.fly_missions(commands, home, corner, MISSION_START_S, ep, first_pass=first)
+    return auto.fly_missions(commands, origin, corner, MISSION_START_S, ep, first_pass=first)
 
 
-def positions(flights: Sequence[auto.Flight], t_s: np.ndarray) -> np.ndarray:
-    """(N, K, 3) the flights at times ``t_s`` (K,)."""
-    return auto.positions_at(flights, t_s)
+def positions(
+    site: Site, homes_m: np.ndarray, flights: Sequence[auto.Flight], t_s: np.ndarray
+) -> np.ndarray:
+    """(N, K, 3) show-frame positions of the flights at times ``t_s`` (K,), drone i flown
+    in its own ArduPilot frame around ``homes_m[i]``."""
+    return to_show_frame(site, homes_m, auto.positions_at(flights, t_s))
 
 
 def fly_items(
@@ -119,13 +113,13 @@ def fly_items(
         for i, it in enumerate(items)
     ]
     flights = auto.fly_missions(
-        _commands(site, missions),
-        homes_m,
+        _commands(missions),
+        np.zeros((len(missions), 3)),
         Corner("nominal", params, NOMINAL_LIFTOFF_S),
         MISSION_START_S,
         int(round(start_utc.timestamp() * 1000.0)),
     )
-    return positions(flights, t_s)
+    return positions(site, homes_m, flights, t_s)
 
 
 def reconstruct_trajectories(
@@ -147,7 +141,10 @@ def fly_nominal(
     flights = fly_fleet(show, choreo, commands_of(show, missions), moves.corners(show)[0])
     check_legs(choreo, flights)
     flown = Trajectories(
-        t=traj.t, positions=positions(flights, traj.t), colors=traj.colors, segments=traj.segments
+        t=traj.t,
+        positions=positions(show.site, choreo.launch_positions, flights, traj.t),
+        colors=traj.colors,
+        segments=traj.segments,
     )
     return flown, flights
 
@@ -237,7 +234,7 @@ def _corner_result(payload: tuple, corner: Corner) -> CornerResult:
     show, choreo, commands, nominal = payload
     traj = choreo.trajectories
     flights = fly_fleet(show, choreo, commands, corner, like=nominal)
-    pos = positions(flights, traj.t)
+    pos = positions(show.site, choreo.launch_positions, flights, traj.t)
     check = validate(
         Trajectories(t=traj.t, positions=pos, colors=traj.colors, segments=traj.segments),
         show.limits,

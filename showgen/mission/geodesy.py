@@ -75,3 +75,26 @@ def quantize_to_wire(site: Site, homes: np.ndarray, points: np.ndarray) -> np.nd
     alt_q = home_alt[:, None] + wire_altitude_cm(rel) / 100.0
     enu = geodetic_to_enu(site, from_e7(to_e7(lat)), from_e7(to_e7(lon)), alt_q.reshape(-1))
     return enu.reshape(n, p, 3)
+
+
+def ardupilot_frame_scale(site: Site, homes: np.ndarray) -> np.ndarray:
+    """(N, 3) show-frame metres per metre of ArduPilot's own local frame (east, north, up)
+    around each home (``autopilot.location``): legs are built and timed in ArduPilot's
+    metres, the drones fly the same points; over a show site the map between the two is a
+    per-drone scaling to better than a millimetre."""
+    from ..autopilot.location import LATLON_TO_M
+
+    h = np.asarray(homes, dtype=np.float64).reshape(-1, 3)
+    probe = 100.0  # m
+    lat0, lon0, _ = enu_to_geodetic(site, h)
+    out = np.ones((len(h), 3))
+    for axis in (0, 1):
+        p = h.copy()
+        p[:, axis] += probe
+        lat1, lon1, _ = enu_to_geodetic(site, p)
+        if axis == 0:  # ArduPilot east: dlon x LATLON_TO_M x cos(mean latitude)
+            ap = (lon1 - lon0) * 1e7 * LATLON_TO_M * np.cos(np.radians(0.5 * (lat0 + lat1)))
+        else:  # ArduPilot north: dlat x LATLON_TO_M
+            ap = (lat1 - lat0) * 1e7 * LATLON_TO_M
+        out[:, axis] = probe / ap
+    return out
