@@ -17,9 +17,9 @@ memory, and the load average before and after.
 also solves every assigned transition (takeoff -> each display -> landing approach) again
 in K seeded input orders (order 0 is the build's own; order k permutes both point sets
 with seed k), each certified over all pairs, and prints per transition the min / median /
-max seconds, max / median, and max against the whole build (issue 17's bounds: max <= 2 x
-median and <= a quarter of the build), with the load average; the JSON gets
-``assign_shuffles``.
+max seconds (wall, and the CPU of this process), max / median and max against the whole
+build (issue 17's bounds: max <= 2 x median and <= a quarter of the build), with the load
+average; the JSON gets ``assign_shuffles``.
 """
 
 from __future__ import annotations
@@ -253,21 +253,23 @@ def assignment_shuffles(show, displays, n: int, k: int) -> dict:
     """Every assigned transition solved in k input orders: seconds, certificate, cost."""
     out: dict = {}
     for name, a, b in assignment_instances(show, displays, n):
-        runs, costs, certified, loads = [], [], [], []
+        runs, cpus, costs, certified, loads = [], [], [], [], []
         for seed in range(k):
             if seed == 0:
                 ps, pg = np.arange(n), np.arange(n)
             else:
                 rng = np.random.default_rng(seed)
                 ps, pg = rng.permutation(n), rng.permutation(n)
-            t0 = time.perf_counter()
+            t0, c0 = time.perf_counter(), time.process_time()
             res = assign(a[ps], b[pg], show.choreography.objective)
             runs.append(round(time.perf_counter() - t0, 3))
+            cpus.append(round(time.process_time() - c0, 3))
             costs.append(res.cost)
             certified.append(bool(res.certificate.get("optimal")))
             loads.append(round(os.getloadavg()[0], 2))
             print(
-                f"{'':>22}  {name} order {seed}: {runs[-1]:.2f} s, certified {certified[-1]}, "
+                f"{'':>22}  {name} order {seed}: {runs[-1]:.2f} s (CPU {cpus[-1]:.2f} s), "
+                f"certified {certified[-1]}, "
                 f"load {loads[-1]:.2f}; {res.method.split(',')[0]}",
                 flush=True,
             )
@@ -277,6 +279,9 @@ def assignment_shuffles(show, displays, n: int, k: int) -> dict:
             "median_s": round(med, 3),
             "max_s": max(runs),
             "runs_s": runs,
+            "cpu_s": cpus,
+            "cpu_median_s": round(float(np.median(cpus)), 3),
+            "cpu_max_s": max(cpus),
             "load_avg": loads,
             "all_certified": all(certified),
             "costs_equal": bool(np.ptp(costs) <= 1e-9 * max(abs(costs[0]), 1.0)),
@@ -383,6 +388,7 @@ def main() -> None:
                 f"{name:>24}: min {r['min_s']:6.2f}  median {r['median_s']:6.2f}  max "
                 f"{r['max_s']:6.2f} s   max/median {r['max_s'] / max(r['median_s'], 1e-9):4.2f} "
                 f"(<= 2)  max/build {r['max_s'] / max(total, 1e-9):5.3f} (<= 0.25)  "
+                f"CPU median {r['cpu_median_s']:.2f} max {r['cpu_max_s']:.2f} s, "
                 f"certified {r['all_certified']}, one cost {r['costs_equal']}, "
                 f"load {min(r['load_avg']):.1f}..{max(r['load_avg']):.1f}"
             )

@@ -52,6 +52,21 @@ def test_grid_to_vertical_plane_is_a_sort_and_exact() -> None:
     assert res.certificate["optimal"]
 
 
+def test_one_layer_landing_approach_is_a_sort_and_exact() -> None:
+    """The landing approach onto one takeoff layer mirrors the takeoff: a vertical display
+    to a flat grid shares one axis, so the exact sort solves it, in any input order."""
+    rng = np.random.default_rng(9)
+    approach = launch_grid(30, 50) + [0.0, 0.0, 5.0]
+    display = vertical_display(1500, rng)
+    for order in range(2):
+        perm = np.random.default_rng(order).permutation(1500) if order else np.arange(1500)
+        res = assign(display[perm], approach, "squared")
+        assert res.method.startswith("sort") and res.certificate["optimal"], res.method
+        assert res.cost == pytest.approx(
+            dense_optimum(display[perm], approach, "squared"), rel=1e-12
+        )
+
+
 def test_certificate_catches_a_planted_suboptimal_assignment() -> None:
     rng = np.random.default_rng(5)
     start, goal = rng.uniform(0, 50, (200, 3)), rng.uniform(0, 50, (200, 3))

@@ -6,10 +6,13 @@ original coordinates (``certificate``):
 
 - squared (default): both sets centred and reduced to the coordinates they share (exact);
   one shared axis (flat launch grid -> vertical display, and back) is a sort with a
-  closed-form dual; otherwise dense scipy up to ``DENSE_MAX`` drones, above it the
-  multiscale sparse solver (``multiscale``), with coinciding points (the takeoff layers
-  seen from a display plane) grouped on its start side — solving goals to starts when the
-  goals coincide more (the landing approach).
+  closed-form dual; otherwise dense scipy up to ``DENSE_MAX`` drones. Above it, when one
+  side is a few groups of coinciding points (the takeoff layers seen from a display plane,
+  or the landing approach, their mirror: about 2 sqrt(N) groups), the G x N transportation
+  problem by successive shortest paths on the groups (``transport``: ties move in bulk,
+  so the degenerate optimum does not stall it); else the multiscale sparse solver
+  (``multiscale``), which also groups coinciding points on its start side, solving goals
+  to starts when the goals coincide more.
 - distance: dense scipy up to ``DENSE_MAX``, above it the multiscale solver with
   exhaustive chunked candidate search (no normalisation: the distance optimum moves
   when one set moves).
@@ -41,7 +44,7 @@ from showgen.assign.multiscale import (
     solve_on_graph,
 )
 from showgen.assign.structure import SquaredFrame, sort_assignment, squared_frame
-from showgen.assign.transport import solve_grouped
+from showgen.assign.transport import TransportError, solve_grouped
 from showgen.assign.transport import usable as transport_usable
 from showgen.errors import ShowgenError
 
@@ -198,7 +201,10 @@ def _solve_transport(
     if not transport_usable(groups, n):
         return None
     other = frame.p if swap else frame.q
-    x, ug, vo, facts = solve_grouped(groups, other)
+    try:
+        x, ug, vo, facts = solve_grouped(groups, other)
+    except TransportError:
+        return None
     if swap:
         a = np.argsort(x)
         u, v = frame.original_duals(vo, ug)

@@ -34,7 +34,8 @@ from showgen.assign.multiscale import PointGroups, morton_order
 TIE_TOL = 1e-12  # move costs this close (normalised units, costs ~1) count as tied
 COARSE_MIN = 500  # goals at or below this: solved from zero potentials
 COARSE_FACTOR = 2  # one goal in 2 on each coarser level (measured at 16,000: 4 -> 2, 5.5 -> 3.4 s)
-MAX_ENTRIES = 40_000_000  # G x N costs held at once (320 MB); above it not used
+MAX_ENTRIES = 8_000_000  # G x N costs (held twice, 64 MB each); above it not used
+MAX_GROUPS = 600  # a Dijkstra is G steps of G: beyond this the sparse solver is cheaper
 
 
 class TransportError(RuntimeError):
@@ -42,9 +43,9 @@ class TransportError(RuntimeError):
 
 
 def usable(groups: PointGroups, n: int) -> bool:
-    """Whether the grouped solver fits: real groups (G well below N) and G x N in memory."""
+    """Whether the grouped solver fits: real groups (G well below N), G x N in memory."""
     g = len(groups.counts)
-    return g * 4 <= n and g * n <= MAX_ENTRIES
+    return g * 8 <= n and g <= MAX_GROUPS and g * n <= MAX_ENTRIES
 
 
 def _scaled_supplies(m: np.ndarray, total: int) -> np.ndarray:
