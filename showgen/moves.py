@@ -527,3 +527,10 @@ class ScheduledMove:
     legs: MoveLegs | VerticalMove
     colors: np.ndarray
     display: str | None = None
+
+    @property
+    def display_at_s(self) -> float:
+        """When the display is formed: the slowest autopilot of the spread has arrived (a
+        multi-leg move's relative NAV_DELAYs carry a slower autopilot's lateness from leg to
+        leg, so its nominal arrival would not be a time every drone keeps)."""
+        return self.t_start_s + self.legs.worst_duration_s

@@ -122,15 +122,6 @@ def test_time_fields_are_stored_as_int8_truncated():
     assert clock._int8(math.nan) == 0
 
 
-@pytest.mark.xfail(
-    strict=True,
-    reason=(
-        "clock.nav_delay_ms multiplies p1 by 1000 in double; ModeAuto::do_nav_delay "
-        "computes cmd.content.nav_delay.seconds * 1000 in float (seconds is a float "
-        "field), so float32 p1 = 0.009 gives 9.0f -> 9 ms where the model says 8 ms "
-        "(also 0.019 -> 19, 0.029 -> 29)"
-    ),
-)
 def test_relative_delay_product_is_a_float_product():
     """float32(0.009) = 0.0089999996; times 1000 = 8.9999996, which rounds to the float
     9.0 (float spacing there is 9.5e-7): (uint32) 9.0f = 9 ms."""

@@ -15,7 +15,7 @@ import numpy as np
 import pytest
 from conftest import make_show
 
-from showgen import moves, pipeline
+from showgen import moves
 from showgen.autopilot import params as ap
 from showgen.errors import ShowgenError
 from showgen.mission import geodesy
@@ -78,26 +78,26 @@ def test_spread_deviation_of_a_long_leg_is_the_jerk_corners_lead(show):
     assert dev == pytest.approx(0.973, abs=0.03)
 
 
-@pytest.mark.xfail(
-    strict=True,
-    reason=(
-        "moves.plan_legs retimes a move only on the 1 m spread deviation; on a multi-leg "
-        "(APF) move each rest-to-rest leg's S-curve is ~0.35 s longer at ATC_INPUT_TC 0.25 "
-        "(calc_scurve_jerk_and_snap: tj 0.5 s instead of 0.3 s), so 3 legs reach the "
-        "display 1.05 s late at that corner (> pipeline.DISPLAY_LATE_MAX_S 0.5 s); the "
-        "small show on planner apf: 3.0 s late in spread_check"
-    ),
-)
-def test_multi_leg_move_reaches_its_display_within_half_a_second_at_every_corner(show):
-    """3 legs of 1.5 m zigzag (0.8 m aside) per drone, 2 drones: the slowest corner's
-    arrival (worst_duration_s) at most 0.5 s after the nominal one."""
+def test_multi_leg_move_worst_arrival_bounds_every_corner(show):
+    """3 legs of 1.5 m zigzag (0.8 m aside) per drone, 2 drones: each rest-to-rest leg's
+    S-curve is about 0.35 s longer at ATC_INPUT_TC 0.25 (calc_scurve_jerk_and_snap: tj
+    0.5 s instead of 0.3 s) and the relative NAV_DELAYs between legs carry it on, so the
+    slowest corner arrives about 1 s after the nominal one: ``worst_duration_s`` is that
+    arrival (within a tick of each corner's own), and the display is formed then
+    (``ScheduledMove.display_at_s``)."""
     n, w = 2, 3
     wp = np.zeros((n, w + 1, 3))
     for i in range(n):
         for k in range(w + 1):
             wp[i, k] = (k * 1.5, i * 3.0 + (0.8 if k % 2 else 0.0), 20.0)
     legs = moves.plan_legs(wp, show)
-    assert legs.worst_duration_s - legs.duration_s <= pipeline.DISPLAY_LATE_MAX_S
+    assert legs.worst_duration_s - legs.duration_s > 0.7
+    t = np.arange(0.0, legs.worst_duration_s + 2.0, 0.0025)
+    for corner in moves.corners(show):
+        pos = moves.corner_positions(legs, corner.params, t)
+        arrived = np.all(np.linalg.norm(pos - wp[:, -1][:, None, :], axis=2) < 1e-6, axis=0)
+        first = t[np.argmax(arrived)]
+        assert first <= legs.worst_duration_s + 0.0025, corner.name
 
 
 def test_takeoff_move_refuses_a_layer_under_1_m_and_climbs_within_the_liftoff_spread(show):

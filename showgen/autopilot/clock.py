@@ -2,7 +2,8 @@
 
 - ``AP_Mission::mavlink_int_to_mission_cmd`` (MAV_CMD_NAV_DELAY): ``seconds`` = param1 (float),
   ``hour_utc``/``min_utc``/``sec_utc`` = param2..4 stored as int8 (-1 = not given).
-- ``ModeAuto::do_nav_delay``: seconds > 0 is a relative delay of (uint32) seconds × 1000 ms;
+- ``ModeAuto::do_nav_delay``: seconds > 0 is a relative delay of (uint32)(seconds × 1000) ms,
+  the product in float32;
   otherwise an absolute one, ``AP_RTC::get_time_utc(hour, min, sec, 0)`` ms from now.
   It announces "Delaying N sec" (N = the wait in whole seconds).
 - ``AP_RTC::get_time_utc``: the largest field given (hour, then min, then sec, then the ms
@@ -19,6 +20,8 @@ Our code, written from reading those functions (GPLv3: nothing copied).
 from __future__ import annotations
 
 import math
+
+import numpy as np
 
 DAY_MS = 24 * 3600 * 1000
 
@@ -62,9 +65,10 @@ def get_time_utc_ms(hour: int, minute: int, sec: int, ms: int, now_utc_ms: int) 
 
 def nav_delay_ms(p1: float, p2: float, p3: float, p4: float, now_utc_ms: int) -> int:
     """``ModeAuto::do_nav_delay``: the wait in ms a NAV_DELAY started at ``now_utc_ms`` sets."""
-    seconds = float(p1)
+    seconds = np.float32(p1)
     if seconds > 0.0:
-        return int(seconds * 1000.0) & 0xFFFFFFFF
+        # ``seconds * 1000`` is a float (float32) product in do_nav_delay, then truncated
+        return int(np.float32(seconds * np.float32(1000.0))) & 0xFFFFFFFF
     return get_time_utc_ms(_int8(p2), _int8(p3), _int8(p4), 0, now_utc_ms)
 
 

@@ -273,11 +273,11 @@ def _corner_result(payload: tuple, corner: Corner) -> CornerResult:
 
 
 def _display_times(choreo: Choreography) -> list[tuple[float, float, float]]:
-    """(start, next move's start, planned arrival) of every transition, seconds."""
+    """(start, next move's start, when it is formed) of every display move, seconds."""
     out = []
     ms = choreo.moves
     for k, mv in enumerate(ms):
         if mv.display is not None:
             t1 = ms[k + 1].t_start_s if k + 1 < len(ms) else math.inf
-            out.append((mv.t_start_s, t1, mv.t_start_s + mv.legs.duration_s))
+            out.append((mv.t_start_s, t1, mv.display_at_s))
     return out
