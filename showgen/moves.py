@@ -333,6 +333,18 @@ def corner_positions(legs: MoveLegs, params: CopterParams, t_local_s: np.ndarray
     return other.positions(t_local_s)
 
 
+def corner_durations(legs: MoveLegs, params: CopterParams) -> tuple[float, np.ndarray]:
+    """(the slowest drone's arrival, (N, W) leg durations) when an autopilot with ``params``
+    flies the move's commands."""
+    _, dur = _legs_for(
+        legs.waypoints_ap, legs.speed_xy_ms, legs.speed_up_ms, legs.speed_dn_ms, params
+    )
+    moving = legs.moving()
+    dur = np.where(moving, dur, 0.0)
+    ends = _starts(dur, legs.wait_ms, moving) + dur
+    return float(ends.max(initial=0.0)), dur
+
+
 def spread_deviation_m(legs: MoveLegs, params: CopterParams, sample_s: float) -> float:
     """The farthest any autopilot of the spread (its jerk and snap) strays from the plan."""
     t = np.arange(0.0, legs.worst_duration_s + sample_s, sample_s)

@@ -218,10 +218,85 @@ def spread_check(
         return ()
     commands = commands_of(show, missions)
     corners = moves.corners(show)
+    if len(missions) > SPREAD_FLIGHT_MAX_DRONES:
+        # a large fleet: the corners from the plan's moves rebuilt with each corner's jerk,
+        # snap and liftoff (the same legs, speeds and delays the nominal flight of the
+        # missions has just been checked to fly: check_legs), vectorised over the fleet
+        return tuple(fork_map(_plan_corner_result, (show, choreo), list(corners)))
     if not nominal:
         nominal = fly_fleet(show, choreo, commands, corners[0])
     payload = (show, choreo, commands, nominal)
     return tuple(fork_map(_corner_result, payload, list(corners)))
+
+
+#: Up to this many drones every corner of the spread flies the missions themselves
+#: (about 1 ms of Python per drone and corner); a larger fleet's corners are flown from
+#: the plan's moves, vectorised.
+SPREAD_FLIGHT_MAX_DRONES = 2000
+
+
+def corner_positions(choreo: Choreography, corner: Corner, t_s: np.ndarray) -> np.ndarray:
+    """(N, K, 3) the show at times ``t_s`` as autopilot ``corner`` flies the plan's moves:
+    each move from its absolute NAV_DELAY's second with the corner's S-curve jerk and snap
+    (the commanded speeds and relative delays the same), the takeoff after the corner's
+    liftoff delay."""
+    t = np.asarray(t_s, dtype=np.float64)
+    n = choreo.launch_positions.shape[0]
+    out = np.broadcast_to(choreo.launch_positions[:, None, :], (n, len(t), 3)).copy()
+    ms = choreo.moves
+    for k, mv in enumerate(ms):
+        t1 = ms[k + 1].t_start_s if k + 1 < len(ms) else math.inf
+        sel = (t >= mv.t_start_s) & (t < t1)
+        if not sel.any():
+            continue
+        local = t[sel] - mv.t_start_s
+        legs = mv.legs
+        if isinstance(legs, moves.MoveLegs):
+            out[:, sel] = moves.corner_positions(legs, corner.params, local)
+        else:
+            shift = corner.liftoff_s - NOMINAL_LIFTOFF_S if legs.kind == "takeoff" else 0.0
+            out[:, sel] = legs.positions(local - shift)
+    return out
+
+
+def _plan_corner_result(payload: tuple, corner: Corner) -> CornerResult:
+    """One corner of the spread flying the plan's moves (``corner_positions``), judged."""
+    import os
+
+    from ..validate import validate
+
+    os.environ["SHOWGEN_WORKERS"] = "1"
+    show, choreo = payload
+    traj = choreo.trajectories
+    pos = corner_positions(choreo, corner, traj.t)
+    check = validate(
+        Trajectories(t=traj.t, positions=pos, colors=traj.colors, segments=traj.segments),
+        show.limits,
+    )
+    ms = choreo.moves
+    spare, late = math.inf, 0.0
+    for k, mv in enumerate(ms[:-1]):
+        legs = mv.legs
+        if isinstance(legs, moves.MoveLegs):
+            built, dur = moves.corner_durations(legs, corner.params)
+            arrive = built
+        else:
+            shift = corner.liftoff_s - NOMINAL_LIFTOFF_S if legs.kind == "takeoff" else 0.0
+            arrive = legs.duration_s + shift
+        spare = min(spare, ms[k + 1].t_start_s - (mv.t_start_s + arrive))
+        if mv.display is not None:
+            late = max(late, mv.t_start_s + arrive - mv.display_at_s)
+    return CornerResult(
+        corner=corner.name,
+        min_separation_m=check.min_separation_m,
+        min_separation_at=check.min_separation_at,
+        violations=len(check.violations),
+        delays_missed=0 if spare > 0 else 1,
+        least_delay_spare_s=spare,
+        display_late_s=max(late, 0.0),
+        max_deviation_m=float(np.linalg.norm(pos - traj.positions, axis=2).max(initial=0.0)),
+        problems=(),
+    )
 
 
 def _corner_result(payload: tuple, corner: Corner) -> CornerResult:
