@@ -1,9 +1,9 @@
 """How long the report takes on a show: summary, figures, animation, memo (one run).
 
-    python benchmarks/report.py [show.yaml] [--no-missions]
+    python benchmarks/report.py [show.yaml]
 
-Prints wall and CPU seconds per part. The stages before the report run first (not timed
-here); --no-missions skips the mission stage and uses the planned check as the flown one.
+Prints wall and CPU seconds per part. The stages before the report run first
+(``pipeline.build_show``, not timed here).
 """
 
 from __future__ import annotations
@@ -16,9 +16,9 @@ import tempfile
 import time
 from pathlib import Path
 
-from showgen import report, sensitivity, validate
-from showgen.cli import Progress, plan_show
+from showgen import report
 from showgen.config import load_show
+from showgen.pipeline import Progress, build_show, summary_of
 from showgen.report import animation, figures
 from showgen.report.memo import FigureRef, memo_blocks, to_html, to_markdown
 
@@ -31,26 +31,14 @@ def cpu() -> float:
 def main() -> int:
     ap = argparse.ArgumentParser()
     ap.add_argument("show", nargs="?", default="show.yaml")
-    ap.add_argument("--no-missions", action="store_true")
     args = ap.parse_args()
     show = load_show(args.show)
-    progress = Progress(total=5, quiet=False)
-    planned = plan_show(show, progress)
-    choreo = planned["choreography"]
-    if args.no_missions:
-        missions, flown = [], planned["validation"]
-    else:
-        from showgen import mission
-
-        with progress.stage("missions"):
-            missions = mission.build_missions(show, choreo)
-            traj = mission.reconstruct_trajectories(show, missions, choreo)
-            flown = validate.validate(traj, show.limits)
-    with progress.stage("wind sensitivity"):
-        wind = sensitivity.wind_sensitivity(show, choreo)
+    progress = Progress(total=6, quiet=False)
+    built = build_show(show, progress, force=True)
+    choreo, displays = built.choreography, built.displays
     n, k = choreo.trajectories.positions.shape[:2]
     print(
-        f"\n{show.name}: {n} drones, {k} keyframes, {len(planned['displays'])} displays, "
+        f"\n{show.name}: {n} drones, {k} keyframes, {len(displays)} displays, "
         f"{len(choreo.transitions)} transitions; {os.cpu_count()} cores"
     )
     rows = []
@@ -61,20 +49,8 @@ def main() -> int:
         rows.append((name, time.perf_counter() - w0, cpu() - c0))
         return out
 
-    summary = timed(
-        "summarize",
-        lambda: report.summarize(
-            show,
-            planned["displays"],
-            choreo,
-            planned["validation"],
-            flown,
-            missions,
-            wind,
-            progress.timings,
-        ),
-    )
-    figs = timed("figures", lambda: figures.all_figures(show, planned["displays"], choreo, summary))
+    summary = timed("summarize", lambda: summary_of(show, built, progress.timings))
+    figs = timed("figures", lambda: figures.all_figures(show, displays, choreo, summary))
     tmp = Path(tempfile.mkdtemp(prefix="report-bench-"))
     try:
         which = shutil.which
@@ -84,7 +60,7 @@ def main() -> int:
             lambda: animation.write_animation(
                 tmp,
                 choreo.trajectories,
-                planned["displays"],
+                displays,
                 show.site.heading_deg,
                 show.report.animation_fps,
                 show.report.animation_seconds,
@@ -97,7 +73,7 @@ def main() -> int:
                 lambda: animation.write_animation(
                     tmp,
                     choreo.trajectories,
-                    planned["displays"],
+                    displays,
                     show.site.heading_deg,
                     show.report.animation_fps,
                     show.report.animation_seconds,
@@ -114,7 +90,7 @@ def main() -> int:
         )
         timed(
             "write_report (all)",
-            lambda: report.write_report(tmp / "all", show, planned["displays"], choreo, summary),
+            lambda: report.write_report(tmp / "all", show, displays, choreo, summary),
         )
     finally:
         shutil.rmtree(tmp, ignore_errors=True)

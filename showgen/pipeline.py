@@ -1,23 +1,33 @@
 """The pure stages in order, formation to the missions as flown, for every command that plans.
 
-No files, sockets or clocks here beyond the formation stage's image reads; ``Progress``
-prints one line per stage on stderr (the only output), so build, report and rehearse agree.
+``build_show(show, progress) -> BuiltShow`` runs them (build, validate, report, rehearse and
+the benchmarks all call it); ``write_show`` writes a built show into a folder (formations,
+mission set, report.json, the report) and ``publish_show`` does that into a staging folder
+that replaces the show's output whole. No files, sockets or clocks in ``build_show`` beyond
+the formation stage's image reads; ``Progress`` prints one line per stage on stderr.
 """
 
 from __future__ import annotations
 
+import datetime as dt
 import math
 import os
 import sys
 import time
-from collections.abc import Iterator
+from collections.abc import Callable, Iterator, Mapping
 from contextlib import contextmanager
+from dataclasses import dataclass
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
-from .errors import ShowgenError
+from .errors import ShowgenError, UnsafeShowError
+from .model import Choreography, DisplayFormation, DroneMission, Trajectories, ValidationResult
+
+if TYPE_CHECKING:
+    from .config import Show
+    from .mission import CornerResult
 
 
 class Progress:
@@ -230,62 +240,245 @@ def check_battery(show: Any, duration_s: float, *, force: bool, lower_bound: boo
     )
 
 
-def plan_show(
-    show: Any, progress: Progress, *, force: bool = False, notes: list[str] | None = None
-) -> dict[str, Any]:
-    """Run the pure stages, formation to validation; return what the exporters need.
+#: What a PX4 build says: its missions are timed on ArduCopter's model.
+PX4_NOTE = (
+    "PX4 missions are timed on ArduCopter's model; their timing is unverified against PX4's "
+    "own controller"
+)
+
+
+@dataclass(frozen=True)
+class BuiltShow:
+    """Every stage's result for one show, formation to the missions as the autopilots fly them.
+
+    ``planned_check`` validates the choreography, ``flown_check`` the trajectories the
+    nominal autopilot flies from the missions alone (``flown``); ``spread`` holds the missions
+    flown by every autopilot of the parameter spread and ``spread_failures`` one line per
+    corner that breaks the show; ``wind`` the wind sensitivity when it was asked for; ``notes``
+    the lines the build says (the battery override, PX4's unverified timing)."""
+
+    displays: tuple[DisplayFormation, ...]
+    choreography: Choreography
+    planned_check: ValidationResult
+    missions: tuple[DroneMission, ...]
+    flown: Trajectories
+    flown_check: ValidationResult
+    spread: tuple[CornerResult, ...]
+    spread_failures: tuple[str, ...]
+    wind: Mapping[str, Any] | None = None
+    notes: tuple[str, ...] = ()
+
+    @property
+    def ok(self) -> bool:
+        """Every check holds: as planned, as flown, at every corner of the spread."""
+        return self.planned_check.ok and self.flown_check.ok and not self.spread_failures
+
+
+def build_show(
+    show: Show,
+    progress: Progress,
+    *,
+    force: bool = False,
+    refuse_unsafe: bool = False,
+    wind: bool = True,
+    wind_runs: int | None = None,
+) -> BuiltShow:
+    """Run the pure stages in order: formations, choreography, validation, missions, the
+    missions flown by the nominal autopilot and by the parameter spread, the wind sensitivity.
 
     The work is bounded before each costly stage: the images' pixels and the least keyframes
     before the formations, the drones x keyframes the formations imply before the
-    choreography (``check_work``), and the battery (``check_battery``, ``force`` to
-    override; its line goes into ``notes``)."""
-    from . import choreograph, formation, validate
+    choreography (``check_work``), and the battery (``check_battery``).
 
+    Parameters
+    ----------
+    show : the validated show.yaml (``config.load_show``).
+    progress : prints one line per stage on stderr and keeps each stage's seconds.
+    force : build a show that outlasts the batteries (its line goes into ``notes``) and,
+        with ``refuse_unsafe``, one that fails validation.
+    refuse_unsafe : raise UnsafeShowError as soon as the plan, the missions as flown or a
+        corner of the parameter spread break a limit (unless ``force``); the later stages
+        then do not run.
+    wind : run the wind sensitivity (``sensitivity.wind_sensitivity``); ``BuiltShow.wind``
+        is None without it.
+    wind_runs : wind replays (None: show.yaml's ``wind.runs``).
+
+    Returns
+    -------
+    BuiltShow
+        The formations, the choreography (``trajectories``: ``t`` (K,) s, ``positions``
+        (N, K, 3) show-frame metres), the missions (drone order), the flown trajectories on
+        the same time line, the validation of both, the spread, the wind, the notes.
+
+    Raises
+    ------
+    WorkBoundError : over the memory budget, or longer than the batteries without ``force``.
+    UnsafeShowError : with ``refuse_unsafe``, a broken limit without ``force``.
+    """
+    from . import choreograph, formation, mission, sensitivity, validate
+
+    notes: list[str] = []
     check_config_work(show)
     with progress.stage("formations"):
-        displays = formation.build_displays(show)
+        displays = tuple(formation.build_displays(show))
     least = duration_lower_bound_s(show, [np.asarray(d.formation.positions) for d in displays])
     check_work(show, len(displays[0].formation.positions), least)
     said = check_battery(show, least, force=force, lower_bound=True)
-    if said and notes is not None:
+    if said:
         notes.append(said)
     with progress.stage("choreography"):
         choreo = choreograph.choreograph(show, displays)
     duration = float(choreo.trajectories.t[-1])
     said = check_battery(show, duration, force=force, lower_bound=False)
-    if said and notes is not None and not any(n.startswith("the show lasts") for n in notes):
-        notes.append(said)
-    elif said and notes is not None:
-        notes[:] = [n for n in notes if not n.startswith("the show lasts")] + [said]
+    if said:  # the show's own length replaces the lower bound's line
+        notes = [n for n in notes if not n.startswith("the show lasts")] + [said]
     with progress.stage("validation"):
         planned = validate.validate(choreo.trajectories, show.limits)
-    return {"displays": displays, "choreography": choreo, "validation": planned}
-
-
-def fly_show(
-    show: Any, choreo: Any, progress: Progress, *, check_wind: bool = True
-) -> dict[str, Any]:
-    """Missions from the choreography, the trajectories the autopilots fly from them alone,
-    their validation and (``check_wind``) the wind sensitivity of the plan."""
-    from . import mission, sensitivity, validate
-
+    refuse = refuse_unsafe and not force
+    if refuse and not planned.ok:
+        raise UnsafeShowError(
+            validate.describe(planned) + "; missions not written (--force to override)"
+        )
     with progress.stage("missions"):
-        missions = mission.build_missions(show, choreo)
+        missions = tuple(mission.build_missions(show, choreo))
         flown, flights = mission.fly_nominal(show, missions, choreo)
-        check_flown = validate.validate(flown, show.limits)
+        flown_check = validate.validate(flown, show.limits)
     with progress.stage("parameter spread"):
-        spread = mission.spread_check(show, choreo, missions, flights)
-    out: dict[str, Any] = {
-        "missions": missions,
-        "flown": flown,
-        "validation": check_flown,
-        "spread": spread,
-        "spread_failures": spread_failures(show, spread),
-    }
-    if check_wind:
+        spread = tuple(mission.spread_check(show, choreo, missions, flights))
+    failures = tuple(spread_failures(show, spread))
+    if refuse and not flown_check.ok:
+        raise UnsafeShowError(
+            "the missions as the autopilot flies them: "
+            + validate.describe(flown_check)
+            + "; missions not written (--force to override)"
+        )
+    if refuse and failures:
+        raise UnsafeShowError(
+            failures[0] + f" ({len(failures)} corners of the parameter spread fail); "
+            "missions not written (--force to override)"
+        )
+    if show.mission.dialect == "px4":
+        notes.append(PX4_NOTE)
+    wind_result = None
+    if wind:
         with progress.stage("wind sensitivity"):
-            out["wind"] = sensitivity.wind_sensitivity(show, choreo)
-    return out
+            wind_result = sensitivity.wind_sensitivity(show, choreo, runs=wind_runs)
+    return BuiltShow(
+        displays=displays,
+        choreography=choreo,
+        planned_check=planned,
+        missions=missions,
+        flown=flown,
+        flown_check=flown_check,
+        spread=spread,
+        spread_failures=failures,
+        wind=wind_result,
+        notes=tuple(notes),
+    )
+
+
+def summary_of(show: Show, built: BuiltShow, stage_timings: Mapping[str, float]) -> dict:
+    """report.json as a dict (``report.summarize``) with the show's rehearsal tolerances
+    (``rehearsal``, what a rehearsal of the built folder judges by). Needs ``built.wind``."""
+    from .report import summarize
+    from .report.summary import rehearsal_settings
+
+    if built.wind is None:
+        raise ValueError("summary_of: the show was built without its wind sensitivity")
+    summary = summarize(
+        show,
+        displays=built.displays,
+        choreo=built.choreography,
+        check_planned=built.planned_check,
+        check_flown=built.flown_check,
+        missions=built.missions,
+        wind=built.wind,
+        stage_timings=stage_timings,
+        spread=built.spread,
+    )
+    summary["rehearsal"] = rehearsal_settings(show)
+    return summary
+
+
+def write_show(
+    stage: Path, show: Show, built: BuiltShow, progress: Progress, *, report: bool = True
+) -> dict:
+    """Write a built show into ``stage``: the formations, the mission set (``.waypoints``,
+    ``.plan``, fence, parameter sheet, manifest), report.json and, when ``report`` and
+    show.yaml's ``report.enabled``, the figures, animation and memo into ``stage/report``.
+
+    Parameters
+    ----------
+    stage : the folder to write into, usually ``fsio.staged_folder(show.output)``'s.
+    show : the show ``built`` was built from.
+    built : ``build_show``'s result, with its wind sensitivity.
+    progress : the stages "export" and "report" are timed on it; report.json quotes the
+        seconds of the stages before.
+    report : write the figures, animation and memo too (``--no-report`` turns it off).
+
+    Returns
+    -------
+    dict
+        report.json's content (``summary_of``).
+    """
+    from . import mission
+    from .formation import write_formations
+    from .fsio import atomic_write_json
+    from .report import write_report
+
+    with progress.stage("export"):
+        write_formations(stage, list(built.displays))
+        mission.write_mission_set(stage, show, built.missions)
+        summary = summary_of(show, built, progress.timings)
+        atomic_write_json(stage / "report.json", summary)
+    with progress.stage("report"):
+        if report and show.report.enabled:
+            write_report(stage / "report", show, built.displays, built.choreography, summary)
+    return summary
+
+
+def publish_show(
+    show: Show,
+    built: BuiltShow,
+    progress: Progress,
+    *,
+    report: bool = True,
+    on_kept: Callable[[str], None] | None = None,
+) -> dict:
+    """``write_show`` into a staging folder beside ``show.output`` that replaces it whole
+    (``fsio.staged_folder``); ``on_kept`` hears what is left on disk should the process be
+    stopped from then on. Returns report.json's content."""
+    from .fsio import staged_folder
+
+    kept = on_kept or (lambda text: None)
+    kept(f"the staging folder was removed; {show.output} is as it was")
+    with staged_folder(show.output) as stage:
+        summary = write_show(stage, show, built, progress, report=report)
+    kept(f"{show.output} was published whole")
+    return summary
+
+
+def load_checked_show(
+    path: Path | str,
+    *,
+    allow_past_start: bool = False,
+    drones: int | None = None,
+    check_output: bool = True,
+    now: dt.datetime | None = None,
+) -> tuple[Show, str | None]:
+    """show.yaml loaded, its start time checked against ``now`` (default: the clock) and, with
+    ``check_output``, its output folder checked before any work. Returns the show and the
+    replay line to say (``allow_past_start`` and a start that has passed), else None."""
+    from .config import check_start_time, load_show
+    from .fsio import check_show_folder
+
+    show = load_show(path)
+    said = check_start_time(
+        show, now or dt.datetime.now(dt.UTC), allow_past=allow_past_start, drones=drones
+    )
+    if check_output:
+        check_show_folder(show.output)
+    return show, said
 
 
 #: A display may be reached at most this late by any autopilot of the spread (s).

@@ -80,13 +80,13 @@ class Tiny:
         args.update(changes)
         return report.summarize(
             args["show"],
-            args["displays"],
-            args["choreo"],
-            args["planned"],
-            args["flown"],
-            args["missions"],
-            args["wind"],
-            args["timings"],
+            displays=args["displays"],
+            choreo=args["choreo"],
+            check_planned=args["planned"],
+            check_flown=args["flown"],
+            missions=args["missions"],
+            wind=args["wind"],
+            stage_timings=args["timings"],
         )
 
 

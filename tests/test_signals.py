@@ -117,7 +117,8 @@ def test_forked_workers_print_no_traceback_on_ctrl_c(tmp_path: Path) -> None:
         textwrap.dedent(
             """
             import sys, time
-            from showgen import cli, parallel
+            from showgen import parallel
+            from showgen.cli import common as cli
 
             def slow(payload, a):
                 time.sleep(30)
@@ -132,7 +133,7 @@ def test_forked_workers_print_no_traceback_on_ctrl_c(tmp_path: Path) -> None:
             try:
                 main()
             except KeyboardInterrupt as exc:
-                print(cli._interrupted_line("validate", exc.signum), file=sys.stderr)
+                print(cli.interrupted_line("validate", exc.signum), file=sys.stderr)
                 sys.exit(128 + exc.signum)
             """
         )

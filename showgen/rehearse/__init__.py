@@ -1,7 +1,7 @@
 """showgen rehearse: fly a built show on the fake fleet (sitl) over loopback, flown vs planned.
 
-``rehearse(target, RehearsalOptions(...)) -> (report dict, exit code)``; the CLI entry is
-``run_rehearse_cli(args)``. The comparison itself is pure: ``showgen.rehearsal_compare``.
+``rehearse(target, RehearsalOptions(...)) -> (report dict, exit code)``; the command is
+``showgen.cli.rehearse``. The comparison itself is pure: ``showgen.rehearsal_compare``.
 """
 
 from __future__ import annotations
@@ -14,7 +14,6 @@ from .run import (
     judge,
     load_plan,
     rehearse,
-    run_rehearse_cli,
     summary_text,
 )
 
@@ -26,6 +25,5 @@ __all__ = [
     "judge",
     "load_plan",
     "rehearse",
-    "run_rehearse_cli",
     "summary_text",
 ]

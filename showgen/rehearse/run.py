@@ -9,23 +9,22 @@ compare flown with planned -> rehearsal.json and rehearsal.png, atomically.
 
 from __future__ import annotations
 
-import argparse
 import asyncio
 import datetime as dt
-import json
 import math
 import socket
 import sys
 import tempfile
 import time
+from collections.abc import Callable
 from dataclasses import dataclass, field
 from pathlib import Path
-from types import SimpleNamespace
 from typing import Any
 
 import numpy as np
 import pymap3d
 
+from ..config import Site
 from ..errors import ShowgenError
 from ..model import Segment, Trajectories
 from ..rehearsal_compare import FlownTrack, compare, deviation, deviation_by_segment
@@ -59,6 +58,8 @@ class RehearsalOptions:
     quiet: bool = False
     telemetry_interval_s: float | None = None  # None: from the speed and the budget
     allow_past_start: bool = False  # a replay of a show whose start has passed
+    # hears what is left on disk should the rehearsal be stopped from then on (the CLI's kept)
+    on_kept: Callable[[str], None] | None = None
 
 
 @dataclass
@@ -111,51 +112,34 @@ def clock_plan(
 # ------------------------------------------------------------------ the plan
 
 
-def settings_for_report(show: Any) -> dict[str, Any]:
-    """show.yaml's rehearsal tolerances as report.json keeps them ("rehearsal"), so that a
-    rehearsal of the built folder judges by the show's own numbers, not by defaults."""
-    reh = show.rehearsal
-    return {
-        "max_deviation_m": reh.max_deviation_m,
-        "arrival_tolerance_m": reh.arrival_tolerance_m,
-        "min_separation_m": reh.min_separation_m
-        if reh.min_separation_m is not None
-        else show.limits.min_separation_m,
-    }
-
-
-def _plan_from_show(path: Path, quiet: bool, allow_past_start: bool = False) -> Plan:
-    """Build the show as ``showgen build`` does (no report), and take the choreography."""
-    from .. import cli
-
-    check = argparse.Namespace(
-        show=str(path), command="rehearse", allow_past_start=allow_past_start
-    )
-    show = cli.load_checked_show(check)
-    # The planned trajectories: the choreography. cmd_build does not hand it back, so the pure
-    # stages run once more here (deterministic: same seeds, same result). TODO(lead): a
-    # cli.build_show(show) -> (folder, choreography) would save this second planning.
-    planned = cli.plan_show(show, cli.Progress(total=3, quiet=True))
-    build_args = argparse.Namespace(
-        show=str(path),
-        command="rehearse",
-        force=False,
-        no_report=True,
-        quiet=quiet,
-        allow_past_start=True,  # checked above, and said once
-    )
-    cli.cmd_build(build_args)
-    cli.kept(
-        f"{show.output} (built for this rehearsal) was kept; the fake fleet was ended and "
-        "its temp folder removed"
-    )
-    reh = show.rehearsal
+def _plan_from_show(path: Path, opts: RehearsalOptions) -> Plan:
+    """Build the show as ``showgen build --no-report`` does, once, and take its choreography."""
+    from ..fsio import LAST_PUBLISH
     from ..mission import read_manifest
+    from ..pipeline import Progress, build_show, load_checked_show, publish_show
+    from ..report import one_line
 
-    traj = planned["choreography"].trajectories
+    show, said = load_checked_show(path, allow_past_start=opts.allow_past_start)
+    if said:
+        print(f"showgen rehearse: {said}", file=sys.stderr)
+    progress = Progress(total=8, quiet=opts.quiet)  # the stages of a build
+    built = build_show(show, progress, refuse_unsafe=True)
+    for line in built.notes:
+        print(f"showgen build: {line}", file=sys.stderr)
+    summary = publish_show(show, built, progress, report=False, on_kept=opts.on_kept)
+    if LAST_PUBLISH["method"] != "exchange":
+        print(f"showgen build: {LAST_PUBLISH['method']}", file=sys.stderr)
+    print(one_line(summary, show.output))
+    if opts.on_kept is not None:
+        opts.on_kept(
+            f"{show.output} (built for this rehearsal) was kept; the fake fleet was ended and "
+            "its temp folder removed"
+        )
+    reh = summary["rehearsal"]  # the tolerances as report.json keeps them
+    traj = built.choreography.trajectories
     model = Trajectories(
         t=traj.t,
-        positions=fly_mission_files(show.output, read_manifest(show.output), show, traj.t),
+        positions=fly_mission_files(show.output, read_manifest(show.output), show.site, traj.t),
         colors=traj.colors,
         segments=traj.segments,
     )
@@ -164,105 +148,38 @@ def _plan_from_show(path: Path, quiet: bool, allow_past_start: bool = False) -> 
         trajectories=traj,
         model=model,
         source="choreography",
-        max_deviation_m=reh.max_deviation_m,
-        arrival_tolerance_m=reh.arrival_tolerance_m,
-        min_separation_m=(
-            reh.min_separation_m
-            if reh.min_separation_m is not None
-            else show.limits.min_separation_m
-        ),
+        max_deviation_m=float(reh["max_deviation_m"]),
+        arrival_tolerance_m=float(reh["arrival_tolerance_m"]),
+        min_separation_m=float(reh["min_separation_m"]),
         wind_ms2=show.wind.max_force_ms2,
     )
 
 
 def _plan_from_folder(folder: Path) -> Plan:
-    """The plan rebuilt from the mission files (the autopilot model flying each mission),
-    its time line from report.json; limits from report.json, rehearsal tolerances default."""
-    from ..config import RehearsalSettings
+    """The plan rebuilt from the mission files (the autopilot model flying each mission with
+    the folder's params.parm), its time line, limits and tolerances from report.json."""
     from ..mission import read_manifest, verify_files
+    from ..report.summary import read_report
 
     manifest = read_manifest(folder)
     verify_files(folder, manifest)
-    report_path = folder / "report.json"
-    try:
-        report = json.loads(report_path.read_text())
-    except FileNotFoundError:
-        raise ShowgenError(
-            f"{report_path} not found: the mission set lacks the build report that holds its "
-            "time line; rebuild it with `showgen build show.yaml`, or rehearse the show.yaml"
-        ) from None
-    except json.JSONDecodeError as exc:
-        raise ShowgenError(
-            f"{report_path}: not valid JSON ({exc}); rebuild the mission set"
-        ) from None
-    if report.get("version") != 1:
-        raise ShowgenError(
-            f"{report_path}: version {report.get('version')!r}, this showgen reads 1; rebuild"
-        )
-    limits = report.get("limits", {})
-    site = report.get("site", {})
-    mission_settings = report.get("mission", {})
-    notes = []
-    acc = mission_settings.get("wp_accel_ms2")
-    acc_z = mission_settings.get("wp_accel_z_ms2")
-    if acc is None or acc_z is None:
-        acc = 2.5 if acc is None else acc
-        acc_z = 1.0 if acc_z is None else acc_z
-        notes.append(
-            "report.json holds no mission accelerations: the plan assumes ArduPilot's "
-            f"defaults (WPNAV_ACCEL {acc} m/s², WPNAV_ACCEL_Z {acc_z} m/s²)"
-        )
-    defaults = RehearsalSettings(
-        max_deviation_m=2.0, arrival_tolerance_m=1.0, min_separation_m=None
-    )
-    reh = report.get("rehearsal") or {}
-    if not reh:
-        notes.append(
-            "the mission set does not record show.yaml's rehearsal tolerances: defaults used "
-            f"(max deviation {defaults.max_deviation_m} m, arrival {defaults.arrival_tolerance_m} m)"
-        )
-    try:
-        shim: Any = SimpleNamespace(
-            site=SimpleNamespace(
-                lat_deg=float(site.get("lat_deg", manifest.origin.lat_deg)),
-                lon_deg=float(site.get("lon_deg", manifest.origin.lon_deg)),
-                alt_amsl_m=float(site.get("alt_amsl_m", manifest.origin.alt_amsl_m)),
-                heading_deg=float(site.get("heading_deg", 0.0)),
-            ),
-            timing=SimpleNamespace(start_utc=manifest.start_utc),
-            mission=SimpleNamespace(
-                dialect=manifest.dialect, wp_accel_ms2=float(acc), wp_accel_z_ms2=float(acc_z)
-            ),
-            limits=SimpleNamespace(
-                max_speed_h_ms=float(limits["max_speed_h_ms"]),
-                max_speed_v_ms=float(limits["max_speed_v_ms"]),
-                min_separation_m=float(limits["min_separation_m"]),
-            ),
-        )
-        segments = tuple(
-            (str(s["name"]), str(s["kind"]), float(s["t_start_s"]), float(s["t_end_s"]))
-            for s in report["segments"]
-        )
-    except (KeyError, TypeError, ValueError) as exc:
-        raise ShowgenError(
-            f"{report_path}: lacks {exc} (limits, segments); rebuild the mission set"
-        ) from None
-    step = float(report.get("choreography", {}).get("sample_s", 0.5))
-    t_end = max(s[3] for s in segments)
+    report = read_report(folder / "report.json")
+    step = report.sample_s
+    t_end = max(s.t_end_s for s in report.segments)
     t = np.arange(0.0, t_end + step / 2, step)
     if t[-1] < t_end:
         t = np.append(t, t_end)
-    positions = fly_mission_files(folder, manifest, shim, t)
+    positions = fly_mission_files(folder, manifest, report.site, t)
     segs = tuple(
         Segment(
-            name,
-            kind,
-            t0,
-            t1,
-            int(np.argmin(np.abs(t - t0))),
-            int(np.argmin(np.abs(t - t1))),
+            s.name,
+            s.kind,
+            s.t_start_s,
+            s.t_end_s,
+            int(np.argmin(np.abs(t - s.t_start_s))),
+            int(np.argmin(np.abs(t - s.t_end_s))),
         )
-        for name, kind, t0, t1 in segments
+        for s in report.segments
     )
     traj = Trajectories(
         t=t,
@@ -270,33 +187,21 @@ def _plan_from_folder(folder: Path) -> Plan:
         colors=np.zeros((len(manifest.drones), len(t), 3), dtype=np.uint8),
         segments=segs,
     )
-    min_sep = reh.get("min_separation_m") or shim.limits.min_separation_m
     return Plan(
         folder=folder,
         trajectories=traj,
         source="missions (reconstructed with the autopilot model)",
-        max_deviation_m=float(reh.get("max_deviation_m", defaults.max_deviation_m)),
-        arrival_tolerance_m=float(reh.get("arrival_tolerance_m", defaults.arrival_tolerance_m)),
-        min_separation_m=float(min_sep),
-        wind_ms2=_wind_of(report),
-        notes=notes,
+        max_deviation_m=report.rehearsal.max_deviation_m,
+        arrival_tolerance_m=report.rehearsal.arrival_tolerance_m,
+        min_separation_m=report.rehearsal.min_separation_m,
+        wind_ms2=report.wind_max_force_ms2,
     )
 
 
-def _wind_of(report: dict[str, Any]) -> float:
-    """show.yaml's wind.max_force_ms2 as the build recorded it (report.json "wind")."""
-    wind = report.get("wind")
-    if isinstance(wind, dict):
-        settings = wind.get("settings") if isinstance(wind.get("settings"), dict) else wind
-        value = settings.get("max_force_ms2")
-        if isinstance(value, int | float):
-            return float(value)
-    return 0.5  # config's default
-
-
-def fly_mission_files(folder: Path, manifest: Any, show: Any, t: np.ndarray) -> np.ndarray:
-    """(N, K, 3): every drone's mission file flown by the one ArduCopter model
-    (``showgen.autopilot``, nominal autopilot), each from its launch slot."""
+def fly_mission_files(folder: Path, manifest: Any, site: Site, t: np.ndarray) -> np.ndarray:
+    """(N, K, 3) show-frame metres at the times ``t`` (K,) s: every drone's mission file flown
+    by the one ArduCopter model (``showgen.autopilot``, nominal autopilot), each from its
+    launch slot; ``site`` the show frame's origin and heading."""
     from ..mission import fly_items, geodesy, read_waypoints
 
     items, homes = [], []
@@ -306,8 +211,8 @@ def fly_mission_files(folder: Path, manifest: Any, show: Any, t: np.ndarray) -> 
         items.append(read_waypoints(folder / d.files["waypoints"]))
         homes.append((d.launch.lat_deg, d.launch.lon_deg, d.launch.alt_amsl_m))
     h = np.asarray(homes, dtype=np.float64).reshape(-1, 3)
-    enu = geodesy.geodetic_to_enu(show.site, h[:, 0], h[:, 1], h[:, 2])
-    return fly_items(show.site, manifest.start_utc, items, enu, t, _folder_params(folder, manifest))
+    enu = geodesy.geodetic_to_enu(site, h[:, 0], h[:, 1], h[:, 2])
+    return fly_items(site, manifest.start_utc, items, enu, t, _folder_params(folder, manifest))
 
 
 def _folder_params(folder: Path, manifest: Any) -> Any:
@@ -321,12 +226,14 @@ def _folder_params(folder: Path, manifest: Any) -> Any:
     return from_sheet(read_param_sheet(folder / manifest.params.file))
 
 
-def load_plan(target: str | Path, quiet: bool = False, allow_past_start: bool = False) -> Plan:
+def load_plan(target: str | Path, opts: RehearsalOptions | None = None) -> Plan:
+    """What a rehearsal of ``target`` is compared with: a show.yaml built first (its
+    choreography), or a built folder's missions flown by the autopilot model."""
     path = Path(target)
     if path.is_dir():
         return _plan_from_folder(path)
     if path.suffix in (".yaml", ".yml") or path.is_file():
-        return _plan_from_show(path, quiet, allow_past_start)
+        return _plan_from_show(path, opts or RehearsalOptions())
     raise ShowgenError(
         f"{path}: no such show.yaml or mission folder; give a show.yaml or missions/<show>"
     )
@@ -586,7 +493,7 @@ def rehearse(target: str | Path, opts: RehearsalOptions) -> tuple[dict[str, Any]
         from ..fsio import check_output_folder
 
         check_output_folder(Path(opts.out), "--out folder")  # before any work
-    plan = load_plan(target, opts.quiet, opts.allow_past_start)
+    plan = load_plan(target, opts)
     timings["plan_s"] = time.monotonic() - t_all
     manifest = read_manifest(plan.folder)
     if manifest.dialect != "ardupilot":
@@ -818,20 +725,3 @@ def summary_text(report: dict[str, Any], out: Path | None = None) -> str:
     if out is not None:
         lines.append(f"  wrote {out / 'rehearsal.json'} and {out / 'rehearsal.png'}")
     return "\n".join(lines)
-
-
-def run_rehearse_cli(args: argparse.Namespace) -> int:
-    """``showgen rehearse SHOW [--speed N] [--loss F] [--kill K] [--wind] [--seed S] [--out D]``."""
-    opts = RehearsalOptions(
-        speed=args.speed,
-        loss=float(args.loss),
-        kill=int(args.kill),
-        wind=bool(args.wind),
-        seed=int(args.seed),
-        out=None if args.out is None else Path(args.out),
-        quiet=bool(getattr(args, "quiet", False)),
-        allow_past_start=bool(getattr(args, "allow_past_start", False)),
-    )
-    report, code = rehearse(args.show, opts)
-    print(summary_text(report, Path(report["written_to"])))
-    return code

@@ -1,0 +1,7 @@
+"""``python -m showgen.cli``: the ``showgen`` command."""
+
+import sys
+
+from . import main
+
+sys.exit(main())

@@ -1,0 +1,44 @@
+"""``showgen build show.yaml``: plan, validate and write missions/<show>/."""
+
+from __future__ import annotations
+
+import argparse
+import sys
+from typing import Any
+
+from ..pipeline import Progress, build_show, publish_show
+from .common import EXIT_OK, kept, load_checked_show
+
+#: Stages a build times: formations, choreography, validation, missions, parameter spread,
+#: wind sensitivity, export, report.
+STAGES = 8
+
+
+def add_parser(sub: Any) -> argparse.ArgumentParser:
+    b = sub.add_parser("build", help="plan, validate and write missions/<show>/")
+    b.add_argument("show", help="the show.yaml")
+    b.add_argument(
+        "--force",
+        action="store_true",
+        help="write missions even if validation fails or the show outlasts the batteries",
+    )
+    b.add_argument("--no-report", action="store_true", help="skip figures, animation and memo")
+    b.add_argument("--quiet", action="store_true", help="no per-stage progress lines")
+    b.set_defaults(func=run)
+    return b
+
+
+def run(args: argparse.Namespace) -> int:
+    from .. import report
+    from ..fsio import LAST_PUBLISH
+
+    show = load_checked_show(args)
+    progress = Progress(total=STAGES, quiet=args.quiet)
+    built = build_show(show, progress, force=args.force, refuse_unsafe=True)
+    for line in built.notes:
+        print(f"showgen build: {line}", file=sys.stderr)
+    summary = publish_show(show, built, progress, report=not args.no_report, on_kept=kept)
+    if LAST_PUBLISH["method"] != "exchange":
+        print(f"showgen build: {LAST_PUBLISH['method']}", file=sys.stderr)
+    print(report.one_line(summary, show.output))
+    return EXIT_OK
