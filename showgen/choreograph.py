@@ -120,11 +120,20 @@ def _frame_scale(show: Show, homes: np.ndarray) -> np.ndarray:
 
 
 def _straight_move(
-    name: str, kind: str, start: np.ndarray, goal: np.ndarray, show: Show, homes: np.ndarray
+    name: str,
+    kind: str,
+    start: np.ndarray,
+    goal: np.ndarray,
+    show: Show,
+    homes: np.ndarray,
+    speed_scale: float = 1.0,
 ) -> _Move:
     """One straight leg per drone, flown as ArduCopter flies it (``moves.plan_legs``)."""
     legs = moves.plan_legs(
-        np.stack([start, goal], axis=1), show, frame_scale=_frame_scale(show, homes)
+        np.stack([start, goal], axis=1),
+        show,
+        frame_scale=_frame_scale(show, homes),
+        speed_scale=speed_scale,
     )
     return _legs_move(name, kind, start, goal, legs, show, "straight", {})
 
@@ -314,6 +323,32 @@ def _min_spacing(points: np.ndarray) -> float:
     return float(d[:, 1].min())
 
 
+#: Speed limits a straight move is re-timed at when its drones, each on its own S-curve,
+#: come closer than the limit (the CAPT bound holds on one shared timing curve only; the
+#: slower the move, the nearer its per-drone curves come to one).
+STRAIGHT_RETIME_SCALES = (1.0, 0.7, 0.5, 0.35)
+
+
+def _straight_retimed(
+    name: str, start: np.ndarray, goal: np.ndarray, show: Show, homes: np.ndarray
+) -> tuple[_Move, ValidationResult]:
+    """The straight move at the show's speeds, re-timed slower while its flown profiles
+    break the separation (and the end points leave room for it); the safest kept."""
+    best: tuple[_Move, ValidationResult] | None = None
+    room = min(_min_spacing(start), _min_spacing(goal)) >= show.limits.min_separation_m
+    for scale in STRAIGHT_RETIME_SCALES:
+        move = _straight_move(name, "transition", start, goal, show, homes, scale)
+        move.details["retimed_speed_scale"] = scale
+        check, _ = _move_check(move, show.limits)
+        if best is None or check.min_separation_m > best[1].min_separation_m:
+            best = (move, check)
+        separation = any(v.kind == "separation" for v in check.violations)
+        if check.ok or not separation or not room:
+            break
+    assert best is not None
+    return best
+
+
 def _plan_move(
     name: str, start: np.ndarray, goal: np.ndarray, show: Show, objective: str, homes: np.ndarray
 ) -> _Move:
@@ -321,11 +356,10 @@ def _plan_move(
     limits, planner = show.limits, show.choreography.planner
     capt = capt_facts(start, goal, objective, limits.min_separation_m)
     if planner in ("straight", "auto"):
-        move = _straight_move(name, "transition", start, goal, show, homes)
+        move, check = _straight_retimed(name, start, goal, show, homes)
         move.details.update(capt)
         if planner == "straight":
             return move
-        check, _ = _move_check(move, limits)
         move.details["straight_min_separation_m"] = check.min_separation_m
         if check.ok:
             move.details["auto"] = "straight lines validated"

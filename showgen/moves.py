@@ -284,6 +284,7 @@ def plan_legs(
     show: Show,
     params: CopterParams | None = None,
     frame_scale: np.ndarray | None = None,
+    speed_scale: float = 1.0,
 ) -> MoveLegs:
     """Time a move given as waypoints (N, W+1, 3): leg j of every drone in one slot as long as
     the slowest drone's leg j at the move's speed limits (nominal autopilot), each drone's
@@ -297,6 +298,7 @@ def plan_legs(
     params : the autopilot's parameters (default: ``copter_params(show)``).
     frame_scale : (N, 3) show-frame metres per ArduPilot metre at each drone's home
         (``mission.geodesy.ardupilot_frame_scale``); None: the two frames taken as one.
+    speed_scale : the first speed limits tried, as a fraction of the show's.
 
     Returns
     -------
@@ -306,7 +308,7 @@ def plan_legs(
     wp = np.asarray(waypoints_m, dtype=np.float64)
     wp_ap = wp if frame_scale is None else wp / frame_scale[:, None, :]
     lim = show.limits
-    scale = 1.0
+    scale = speed_scale
     for _ in range(RETIME_ROUNDS):
         legs = _plan_at(wp_ap, lim.max_speed_h_ms * scale, lim.max_speed_v_ms * scale, params)
         legs = replace(legs, waypoints_m=wp, frame_scale=frame_scale)
@@ -508,7 +510,7 @@ def takeoff_move(launch_m: np.ndarray, lifted_m: np.ndarray, show: Show) -> Vert
     # drone within SPREAD_DEVIATION_M of the plan while it climbs
     early_late = max(abs(s - NOMINAL_LIFTOFF_S) for s in SPREAD_LIFTOFF_S)
     climb = min(
-        show.limits.max_speed_v_ms, params.wpnav_speed_up_ms, SPREAD_DEVIATION_M / early_late
+        show.limits.max_speed_v_ms, params.wpnav_speed_up_ms, 0.9 * SPREAD_DEVIATION_M / early_late
     )
     return _vertical("takeoff", launch_m, dz, params, float(np.float32(climb)))
 

@@ -66,7 +66,8 @@ def test_small_straight_show_validates_and_is_sequenced(tmp_path) -> None:
     grid = next(t for t in ch.transitions if t.to_name == "grid")
     hold = next(s for s in tr.segments if s.name == "hold grid")
     slots = small_displays()[0].formation.positions
-    np.testing.assert_allclose(tr.positions[:, hold.k_start], slots[grid.assignment])
+    # the slots as the mission items store them (whole 1e-7 degrees, whole cm)
+    np.testing.assert_allclose(tr.positions[:, hold.k_start], slots[grid.assignment], atol=0.012)
     assert sorted(grid.assignment) == list(range(16))
     # assignment facts recorded
     assert grid.objective == "squared" and grid.assignment_cost > 0 and grid.longest_flight_m > 0
@@ -80,18 +81,22 @@ def test_takeoff_is_vertical_and_layered(tmp_path) -> None:
     seg = tr.segments[0]
     assert seg.kind == "takeoff"
     p = tr.positions[:, seg.k_start : seg.k_end + 1]
-    np.testing.assert_allclose(
-        p[:, :, :2], np.broadcast_to(ch.launch_positions[:, None, :2], p[:, :, :2].shape)
+    np.testing.assert_allclose(  # vertical: only the wire's grid (< 5 mm) moves it sideways
+        p[:, :, :2],
+        np.broadcast_to(ch.launch_positions[:, None, :2], p[:, :, :2].shape),
+        atol=0.005,
     )
     top = p[:, -1, 2]
-    np.testing.assert_allclose(np.unique(top), [5.0, 7.0])
+    np.testing.assert_allclose(np.unique(np.round(top, 2)), [5.0, 7.0])  # whole cm on the wire
     lay = top.reshape(4, 4)
     assert (lay[:, 1:] != lay[:, :-1]).all()
     land = tr.segments[-1]
     assert land.kind == "landing"
     q = tr.positions[:, land.k_start : land.k_end + 1]
-    np.testing.assert_allclose(
-        q[:, :, :2], np.broadcast_to(ch.landing_positions[:, None, :2], q[:, :, :2].shape)
+    np.testing.assert_allclose(  # straight down from the approach point on the wire's grid
+        q[:, :, :2],
+        np.broadcast_to(ch.landing_positions[:, None, :2], q[:, :, :2].shape),
+        atol=0.005,
     )
 
 
@@ -181,7 +186,8 @@ def test_straight_planner_leaves_a_planted_unsafe_transition_to_the_validator(tm
     assert not res.ok
     worst = res.violations[0]
     assert worst.kind == "separation" and worst.drones == (1, 2)
-    assert worst.value == pytest.approx(np.sqrt(2.0), abs=1e-6)
+    # sqrt(2) for the symmetric swap, to the wire's grid (waypoints on whole 1e-7 degrees)
+    assert worst.value == pytest.approx(np.sqrt(2.0), abs=0.01)
     move = next(t for t in ch.transitions if t.name == "pair->turned")
     assert move.t_start_s <= worst.t_s <= move.t_start_s + move.duration_s
     assert move.details["capt_holds"] is False
