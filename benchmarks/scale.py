@@ -290,6 +290,45 @@ def assignment_shuffles(show, displays, n: int, k: int) -> dict:
     return out
 
 
+def print_shuffles(shuffles: dict, k: int, build_s: float | None) -> None:
+    against = f", against the whole build ({build_s:.1f} s)" if build_s else ""
+    print(f"assignment in {k} input orders{against}:")
+    for name, r in shuffles.items():
+        vs_build = (
+            f"max/build {r['max_s'] / max(build_s, 1e-9):5.3f} (<= 0.25)  " if build_s else ""
+        )
+        print(
+            f"{name:>24}: min {r['min_s']:6.2f}  median {r['median_s']:6.2f}  max "
+            f"{r['max_s']:6.2f} s   max/median {r['max_s'] / max(r['median_s'], 1e-9):4.2f} "
+            f"(<= 2)  {vs_build}"
+            f"CPU median {r['cpu_median_s']:.2f} max {r['cpu_max_s']:.2f} s, "
+            f"certified {r['all_certified']}, one cost {r['costs_equal']}, "
+            f"load {min(r['load_avg']):.1f}..{max(r['load_avg']):.1f}"
+        )
+
+
+def assign_only(n: int, k: int) -> None:
+    """The assignment stage alone, in k input orders (no build: nothing to compare with)."""
+    show, displays = synthetic_show(n)
+    load_before = os.getloadavg()[0]
+    shuffles = assignment_shuffles(show, displays, n, k)
+    print_shuffles(shuffles, k, None)
+    print(
+        json.dumps(
+            {
+                "n": n,
+                "assign_only": True,
+                "load_avg": [round(load_before, 2), round(os.getloadavg()[0], 2)],
+                "cores": os.cpu_count(),
+                "assign_shuffles": {
+                    name: {key: v for key, v in r.items() if key != "method"}
+                    for name, r in shuffles.items()
+                },
+            }
+        )
+    )
+
+
 def main() -> None:
     ap = argparse.ArgumentParser(description="plan a synthetic N-drone show, stage by stage")
     ap.add_argument("n", type=int, nargs="?", default=1000)
@@ -309,8 +348,16 @@ def main() -> None:
         metavar="K",
         help="solve each assigned transition again in K seeded input orders (min/median/max)",
     )
+    ap.add_argument(
+        "--assign-only",
+        action="store_true",
+        help="with --shuffles: time the assignments alone, without building the show",
+    )
     args = ap.parse_args()
     n = args.n
+    if args.assign_only:
+        assign_only(n, max(args.shuffles, 1))
+        return
     stages: dict[str, float] = {}
     cpu: dict[str, float] = {}
     memory: dict[str, float] = {}
@@ -380,18 +427,7 @@ def main() -> None:
     tree_peak_mb = tree.stop()
     shuffles = assignment_shuffles(show, displays, n, args.shuffles) if args.shuffles else {}
     if shuffles:
-        print(
-            f"assignment in {args.shuffles} input orders, against the whole build ({total:.1f} s):"
-        )
-        for name, r in shuffles.items():
-            print(
-                f"{name:>24}: min {r['min_s']:6.2f}  median {r['median_s']:6.2f}  max "
-                f"{r['max_s']:6.2f} s   max/median {r['max_s'] / max(r['median_s'], 1e-9):4.2f} "
-                f"(<= 2)  max/build {r['max_s'] / max(total, 1e-9):5.3f} (<= 0.25)  "
-                f"CPU median {r['cpu_median_s']:.2f} max {r['cpu_max_s']:.2f} s, "
-                f"certified {r['all_certified']}, one cost {r['costs_equal']}, "
-                f"load {min(r['load_avg']):.1f}..{max(r['load_avg']):.1f}"
-            )
+        print_shuffles(shuffles, args.shuffles, total)
     print(
         f"n={n}: total {total:.1f} s, CPU {total_cpu:.1f} s (formations excluded), peak RSS "
         f"{peak_rss_mb():.0f} MB (workers {peak_rss_workers_mb():.0f} MB each at most, "
