@@ -345,7 +345,7 @@ def build_show(
         flown_check = validate.validate(flown, show.limits)
     with progress.stage("parameter spread"):
         spread = tuple(mission.spread_check(show, choreo, missions, flights))
-    failures = tuple(spread_failures(show, spread))
+    failures = tuple(validate.spread_failures(show, spread))
     if refuse and not flown_check.ok:
         raise UnsafeShowError(
             "the missions as the autopilot flies them: "
@@ -481,28 +481,11 @@ def load_checked_show(
     return show, said
 
 
-#: A display may be reached at most this late by any autopilot of the spread (s).
-DISPLAY_LATE_MAX_S = 0.5
+def __getattr__(name: str) -> Any:
+    """``spread_failures`` and ``DISPLAY_LATE_MAX_S`` live in ``showgen.validate`` (below
+    both this module and the report); the old names here still reach them."""
+    if name in ("spread_failures", "DISPLAY_LATE_MAX_S"):
+        from . import validate
 
-
-def spread_failures(show: Any, spread: Any) -> list[str]:
-    """One line per corner of the parameter spread that breaks the show: separation under
-    the limit, an absolute NAV_DELAY reached late (it would wait a day), a display reached
-    more than DISPLAY_LATE_MAX_S late."""
-    out = []
-    limit = show.limits.min_separation_m
-    for c in spread:
-        why = []
-        if c.min_separation_m < limit:
-            a, b, t = c.min_separation_at
-            why.append(
-                f"drones {a + 1} and {b + 1} come {c.min_separation_m:.2f} m apart at "
-                f"t = {t:.1f} s (limit {limit:g} m)"
-            )
-        if c.delays_missed:
-            why.append(f"{c.delays_missed} absolute NAV_DELAYs reached after their second")
-        if c.display_late_s > DISPLAY_LATE_MAX_S:
-            why.append(f"a display reached {c.display_late_s:.2f} s late")
-        if why:
-            out.append(f"autopilot {c.corner}: " + "; ".join(why))
-    return out
+        return getattr(validate, name)
+    raise AttributeError(f"module {__name__!r} has no attribute {name!r}")

@@ -455,7 +455,7 @@ def _autopilot(show: Any, spread: Sequence[Any]) -> dict:
     of the spread flying the missions."""
     from ..autopilot.params import to_sheet
     from ..moves import DELAY_RESERVE_S, SPREAD_DEVIATION_M, copter_params
-    from ..pipeline import DISPLAY_LATE_MAX_S
+    from ..validate import DISPLAY_LATE_MAX_S
 
     px4 = show.mission.dialect == "px4"
     return {
