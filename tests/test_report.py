@@ -21,6 +21,7 @@ from PIL import Image
 
 from showgen import report
 from showgen.config import load_show
+from showgen.errors import ShowgenError
 from showgen.model import (
     EDGE_OPERATORS,
     Choreography,
@@ -677,3 +678,66 @@ def test_report_command_rewrites_the_report_of_a_build(
     with Image.open(out / "report" / "safety_over_time.png") as im:
         assert im.format == "PNG"
     assert (out / "manifest.json").exists()  # the missions are left as built
+
+
+# ---------------------------------------------------------------- report.json read back
+
+
+def _report_json() -> dict:
+    return {
+        "version": report.REPORT_VERSION,
+        "show": "tiny",
+        "config_sha256": "0" * 64,
+        "start_utc": "2030-01-01T20:00:00Z",
+        "firmware": "ardupilot",
+        "drone_count": 4,
+        "site": {"lat_deg": 30.0, "lon_deg": 104.0, "alt_amsl_m": 500.0, "heading_deg": 10.0},
+        "limits": {
+            "min_separation_m": 1.5,
+            "max_speed_h_ms": 8.0,
+            "max_speed_v_ms": 2.0,
+            "max_accel_ms2": 3.0,
+            "max_altitude_m": 120.0,
+        },
+        "rehearsal": {"max_deviation_m": 3.5, "arrival_tolerance_m": 1.75, "min_separation_m": 1.2},
+        "segments": [
+            {"name": "takeoff", "kind": "takeoff", "t_start_s": 0.0, "t_end_s": 8.0},
+            {"name": "landing", "kind": "landing", "t_start_s": 8.0, "t_end_s": 20.0},
+        ],
+        "choreography": {"sample_s": 0.25},
+        "wind": {"settings": {"max_force_ms2": 0.7}},
+    }
+
+
+def test_read_report_types_what_a_rehearsal_needs(tmp_path: Path) -> None:
+    path = tmp_path / "report.json"
+    path.write_text(json.dumps(_report_json()))
+    got = report.read_report(path)
+    assert got.site.heading_deg == 10.0 and got.limits.max_speed_h_ms == 8.0
+    assert got.rehearsal.min_separation_m == 1.2 and got.rehearsal.max_deviation_m == 3.5
+    assert [s.kind for s in got.segments] == ["takeoff", "landing"]
+    assert got.sample_s == 0.25 and got.wind_max_force_ms2 == 0.7
+    assert got.start_utc.isoformat() == "2030-01-01T20:00:00+00:00"
+
+
+@pytest.mark.parametrize(
+    ("change", "words"),
+    [
+        (lambda d: d.update(version=99), "version 99, this showgen reads 1"),
+        (lambda d: d.pop("rehearsal"), "lacks 'rehearsal'"),
+        (lambda d: d["limits"].pop("max_speed_v_ms"), "lacks 'max_speed_v_ms'"),
+        (lambda d: d["site"].update(lat_deg="north"), "rebuild the mission set"),
+    ],
+)
+def test_read_report_checks_version_and_fields(tmp_path: Path, change: Any, words: str) -> None:
+    data = _report_json()
+    change(data)
+    path = tmp_path / "report.json"
+    path.write_text(json.dumps(data))
+    with pytest.raises(ShowgenError, match=re.escape(words)):
+        report.read_report(path)
+    path.write_text("{")
+    with pytest.raises(ShowgenError, match="not valid JSON"):
+        report.read_report(path)
+    with pytest.raises(ShowgenError, match="not found"):
+        report.read_report(tmp_path / "absent.json")
