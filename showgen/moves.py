@@ -257,7 +257,7 @@ def _solve_leg(
     target = float(_move_durations(wp2, fastest, params, limits_v).max(initial=0.0))
     lo, hi = np.zeros(len(wp2)), fastest.copy()
     safe_limits = np.maximum(limits_v, 1e-9)
-    for _ in range(48):  # bisection per drone: durations fall with the speed
+    for _ in range(30):  # bisection per drone (to 1e-9 of the bracket): durations fall with speed
         mid = 0.5 * (lo + hi)
         ok = _move_durations(wp2, np.maximum(mid, 1e-3), params, safe_limits) <= target
         hi = np.where(ok, mid, hi)
