@@ -12,6 +12,7 @@ import asyncio
 import concurrent.futures
 import ipaddress
 import math
+import struct
 import threading
 import time
 from collections.abc import Callable
@@ -309,14 +310,9 @@ class Vehicle:
     def _receive(self, data: bytes, addr: tuple[str, int]) -> None:
         if self.down:
             return
-        try:
-            msgs = self.mav.parse_buffer(data) or []
-        except mavlink.MAVError:
-            msgs = []
-        # a datagram holds whole packets: never let a torn one poison the next datagram
-        self.mav.buf = bytearray()
-        self.mav.buf_index = 0
-        self.mav.expected_length = mavlink.HEADER_LEN_V1 + 2
+        msgs = self._packets(data)
+        if msgs is None:
+            msgs = self._parse_stream(data)
         for msg in msgs:
             if msg.get_type() == "BAD_DATA":
                 if "signature" in str(getattr(msg, "reason", "")).lower():
@@ -325,6 +321,60 @@ class Vehicle:
             self.received += 1
             self.peers[addr] = self.wall_time()
             self._dispatch(msg, addr)
+
+    def _packets(self, data: bytes) -> list[Any] | None:
+        """The messages of a datagram of whole MAVLink packets, each decoded on its own
+        (``MAVLink.decode``: CRC, signature and the signing rules, as the byte-stream parser
+        applies them, without its per-byte buffering); a packet that fails becomes BAD_DATA
+        as the robust parser makes it. None: not framed packet after packet (the parser
+        then reads it, resynchronising on garbage as it does)."""
+        mav = self.mav
+        out: list[Any] = []
+        n = len(data)
+        i = 0
+        while i < n:
+            magic = data[i]
+            if magic == 0xFD:
+                if i + 10 > n:
+                    return None
+                flags = data[i + 2]
+                size = 12 + data[i + 1] + (13 if flags & 0x01 else 0)
+            elif magic == 0xFE:
+                if i + 6 > n:
+                    return None
+                flags = 0
+                size = 8 + data[i + 1]
+            else:
+                return None
+            if i + size > n:
+                return None
+            packet = bytearray(data[i : i + size])
+            i += size
+            mav.total_bytes_received += size
+            mav.total_packets_received += 1
+            if flags & ~0x01:
+                out.append(mavlink.MAVLink_bad_data(packet, "invalid incompat_flags"))
+                continue
+            try:
+                out.append(mav.decode(packet))
+            except mavlink.MAVError as exc:
+                mav.total_receive_errors += 1
+                out.append(mavlink.MAVLink_bad_data(packet, exc.message))
+            except (struct.error, IndexError) as exc:
+                mav.total_receive_errors += 1
+                out.append(mavlink.MAVLink_bad_data(packet, str(exc)))
+        return out
+
+    def _parse_stream(self, data: bytes) -> list[Any]:
+        try:
+            msgs = self.mav.parse_buffer(data) or []
+        except mavlink.MAVError:
+            msgs = []
+        # a datagram holds whole packets: never let a torn one poison the next datagram
+        self.mav.buf = bytearray()
+        self.mav.buf_index = 0
+        self.mav.expected_length = mavlink.HEADER_LEN_V1 + 2
+        return msgs
 
     def _for_me(self, msg: Any) -> bool:
         ts = getattr(msg, "target_system", 0)

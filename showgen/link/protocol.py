@@ -20,8 +20,9 @@ import asyncio
 import math
 import socket
 from collections import deque
+from collections.abc import Generator
 from dataclasses import dataclass, field
-from typing import Any
+from typing import Any, TypeVar
 
 from ..errors import ShowgenError
 from ..model import MissionItem
@@ -75,6 +76,10 @@ _UPLOAD_SAMPLE_MAX_S = 0.8
 _READ_BATCH = 256  # datagrams read per selector wake-up at most (others' turn comes after)
 _DATAGRAM_MAX = 2048  # a MAVLink 2 packet is at most 280 bytes; a datagram may hold several
 _SOCKET_BUFFER_BYTES = 4 * 1024 * 1024  # bursts from hundreds of vehicles must not overflow
+_MSG_ID_REQUEST_INT = mavlink.MAVLINK_MSG_ID_MISSION_REQUEST_INT
+_REQUEST_INT_CRC = mavlink.MAVLink_mission_request_int_message.crc_extra
+_TIMER_SLACK_S = 0.001  # a wait's timer may fire this early (the loop's clock resolution)
+_T = TypeVar("_T")
 
 
 @dataclass(frozen=True)
@@ -151,38 +156,94 @@ class TransferStats:
 
 
 class Inbox:
-    """A vehicle's mission-protocol messages, awaited with a timeout (no task per wait)."""
+    """A vehicle's mission-protocol messages, handed straight to the transfer in progress.
 
-    __slots__ = ("_loop", "_queue", "_waiter")
+    A transfer step is a generator that yields how long it waits for the next message and
+    is sent that message (None: the wait ran out). The link's ``datagram_received`` drives
+    it synchronously: no future, timer, task wake-up or loop turn per message. One timer per
+    vehicle, re-armed lazily (a later deadline waits for the one armed to fire), ends waits;
+    the awaiting coroutine wakes once per step. Messages that arrive while no step waits are
+    queued for the next (as an asyncio queue would hold them)."""
+
+    __slots__ = ("_loop", "_queue", "_gen", "_fut", "_deadline", "_timer", "_timer_at")
 
     def __init__(self, loop: asyncio.AbstractEventLoop) -> None:
         self._loop = loop
         self._queue: deque[Any] = deque()
-        self._waiter: asyncio.Future[Any] | None = None
+        self._gen: Generator[float, Any, Any] | None = None
+        self._fut: asyncio.Future[Any] | None = None
+        self._deadline = 0.0
+        self._timer: asyncio.TimerHandle | None = None
+        self._timer_at = 0.0
 
     def put(self, msg: Any) -> None:
-        w = self._waiter
-        if w is not None and not w.done():
-            w.set_result(msg)
-            self._waiter = None
+        if self._gen is not None:
+            self._advance(msg)
         else:
             self._queue.append(msg)
 
-    async def get(self, timeout_s: float) -> Any | None:
-        """The next message, or None after ``timeout_s`` seconds."""
-        if self._queue:
-            return self._queue.popleft()
-        if timeout_s <= 0:
-            return None
-        fut: asyncio.Future[Any] = self._loop.create_future()
-        self._waiter = fut
-        handle = self._loop.call_later(timeout_s, _expire, fut)
+    async def run(self, gen: Generator[float, Any, _T]) -> _T:
+        """Drive the step ``gen`` to its end; its return value (or exception)."""
+        fut: asyncio.Future[_T] = self._loop.create_future()
+        self._gen, self._fut = gen, fut
+        self._advance(None)  # runs it to its first wait
         try:
             return await fut
         finally:
-            handle.cancel()
-            if self._waiter is fut:
-                self._waiter = None
+            if self._gen is gen:  # cancelled while waiting
+                self._gen = self._fut = None
+                gen.close()
+
+    def close(self) -> None:
+        """Stop: no step waits any more (the transfer ended), nothing queued is kept."""
+        self._queue.clear()
+        if self._timer is not None:
+            self._timer.cancel()
+            self._timer = None
+
+    def _advance(self, msg: Any) -> None:
+        gen, fut = self._gen, self._fut
+        assert gen is not None and fut is not None
+        queue = self._queue
+        try:
+            wait = gen.send(msg)
+            while True:
+                if queue:
+                    wait = gen.send(queue.popleft())
+                elif wait <= 0:
+                    wait = gen.send(None)
+                else:
+                    break
+        except StopIteration as stop:
+            self._gen = self._fut = None
+            if not fut.done():
+                fut.set_result(stop.value)
+            return
+        except Exception as exc:  # noqa: BLE001 (handed to the awaiting coroutine)
+            self._gen = self._fut = None
+            if not fut.done():
+                fut.set_exception(exc)
+            return
+        deadline = self._loop.time() + wait
+        self._deadline = deadline
+        timer = self._timer
+        if timer is not None:
+            if self._timer_at <= deadline:
+                return  # fires first; re-armed then for what is left
+            timer.cancel()
+        self._timer_at = deadline
+        self._timer = self._loop.call_at(deadline, self._expire)
+
+    def _expire(self) -> None:
+        self._timer = None
+        if self._gen is None:
+            return
+        deadline = self._deadline
+        if self._loop.time() + _TIMER_SLACK_S < deadline:
+            self._timer_at = deadline
+            self._timer = self._loop.call_at(deadline, self._expire)
+            return
+        self._advance(None)
 
 
 def _param_id(raw: str | bytes) -> str:
@@ -194,11 +255,6 @@ def _param_id(raw: str | bytes) -> str:
 def _addr(a: tuple[Any, ...]) -> str:
     host, port = a[0], a[1]
     return f"[{host}]:{port}" if ":" in str(host) else f"{host}:{port}"
-
-
-def _expire(fut: asyncio.Future[Any]) -> None:
-    if not fut.done():
-        fut.set_result(None)
 
 
 class Vehicle:
@@ -352,6 +408,8 @@ class Vehicle:
         self.link.active.add(self)
 
     def end(self) -> None:
+        if self.inbox is not None:
+            self.inbox.close()
         self.inbox = None
         self.link.active.discard(self)
 
@@ -362,6 +420,11 @@ class Vehicle:
         the vehicle reports in PARAM_VALUE. ArduPilot ignores an unknown name (no answer):
         TransferFailed after the retries, naming the parameter."""
         assert self.inbox is not None
+        return await self.inbox.run(self._param(name, value, policy))
+
+    def _param(
+        self, name: str, value: float | None, policy: RetryPolicy
+    ) -> Generator[float, Any, float]:
         loop = asyncio.get_running_loop()
         ts, tc = self._target()
         pid = name.encode("ascii")
@@ -380,7 +443,7 @@ class Vehicle:
             self.send(msg)
             until = loop.time() + self.link.timeout(policy.timeout_s)
             while (left := until - loop.time()) > 0:
-                got = await self.inbox.get(left)
+                got = yield left
                 if got is None:
                     break
                 if got.get_type() != "PARAM_VALUE":
@@ -421,8 +484,12 @@ class Vehicle:
         self, items: tuple[MissionItem, ...], mission_type: int, policy: RetryPolicy, best: int
     ) -> None:
         assert self.inbox is not None
+        await self.inbox.run(self._upload_steps(items, mission_type, policy, best))
+
+    def _upload_steps(
+        self, items: tuple[MissionItem, ...], mission_type: int, policy: RetryPolicy, best: int
+    ) -> Generator[float, Any, None]:
         loop = asyncio.get_running_loop()
-        inbox = self.inbox
         count = len(items)
         ts, tc = self._target()
         kind = MISSION_TYPE_NAMES.get(mission_type, str(mission_type))
@@ -484,7 +551,7 @@ class Vehicle:
             wait = self.link.timeout(
                 policy.item_wait_s(tries, self.link_loss()) if fast else policy.timeout_s
             )
-            msg = await inbox.get(min(wait, stall_at - now))
+            msg = yield min(wait, stall_at - now)
             if msg is None:
                 if loop.time() >= stall_at:
                     continue  # the stall check above reports it
@@ -629,6 +696,9 @@ class Vehicle:
 
     async def _request_count(self, mission_type: int, policy: RetryPolicy) -> int:
         assert self.inbox is not None
+        return await self.inbox.run(self._count_steps(mission_type, policy))
+
+    def _count_steps(self, mission_type: int, policy: RetryPolicy) -> Generator[float, Any, int]:
         ts, tc = self._target()
         kind = MISSION_TYPE_NAMES.get(mission_type, str(mission_type))
         request = mavlink.MAVLink_mission_request_list_message(ts, tc, mission_type)
@@ -644,7 +714,7 @@ class Vehicle:
             sent_at = loop.time()
             until = sent_at + self.link.timeout(policy.timeout_s)
             while (left := until - loop.time()) > 0:
-                msg = await self.inbox.get(left)
+                msg = yield left
                 if msg is None:
                     break
                 mtype = msg.get_type()
@@ -676,13 +746,19 @@ class Vehicle:
         self, count: int, received: dict[int, MissionItem], mission_type: int, policy: RetryPolicy
     ) -> None:
         assert self.inbox is not None
+        await self.inbox.run(self._item_steps(count, received, mission_type, policy))
+
+    def _item_steps(
+        self, count: int, received: dict[int, MissionItem], mission_type: int, policy: RetryPolicy
+    ) -> Generator[float, Any, None]:
         loop = asyncio.get_running_loop()
         ts, tc = self._target()
         kind = MISSION_TYPE_NAMES.get(mission_type, str(mission_type))
         for seq in range(count):
             if seq in received:
                 continue
-            request = mavlink.MAVLink_mission_request_int_message(ts, tc, seq, mission_type)
+            # packed once, framed again for each re-send (the fast path; signed: pymavlink)
+            request = self.link.codec.payload(_MSG_ID_REQUEST_INT, (seq, ts, tc, mission_type))
             got = False
             attempt = 0
             strikes = [0]
@@ -692,13 +768,16 @@ class Vehicle:
                     self.stats.retries += 1
                     self.stats.count_retry("read-back item")
                 attempt += 1
-                self.send(request)
+                self.stats.sent += 1
+                self.link.send_frame(
+                    self, self.link.codec.frame(_MSG_ID_REQUEST_INT, _REQUEST_INT_CRC, request)
+                )
                 sent_at = loop.time()
                 until = sent_at + self.link.timeout(
                     policy.item_wait_s(attempt - 1, self.link_loss())
                 )
                 while (left := until - loop.time()) > 0:
-                    msg = await self.inbox.get(left)
+                    msg = yield left
                     if msg is None:
                         break
                     mtype = msg.get_type()

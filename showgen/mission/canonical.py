@@ -505,6 +505,10 @@ def compare_stored(sent: MissionItem, read: MissionItem, stored: Stored) -> Fiel
     want = stored.item
     for name in stored.kept:
         a, b = getattr(want, name), getattr(read, name)
+        if a == b:
+            # equal values are equal in float32 and as ints (NaN never equals itself, so it
+            # takes the field's own rule below): the common case, without numpy scalars
+            continue
         if name in _FLOATS:
             if _differs(a, b, name in stored.yaw_fields):
                 return FieldDifference(
