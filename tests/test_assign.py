@@ -52,6 +52,7 @@ def test_grid_to_vertical_plane_is_a_sort_and_exact() -> None:
     assert res.certificate["optimal"]
 
 
+@pytest.mark.slow
 def test_one_layer_landing_approach_is_a_sort_and_exact() -> None:
     """The landing approach onto one takeoff layer mirrors the takeoff: a vertical display
     to a flat grid shares one axis, so the exact sort solves it, in any input order."""
@@ -169,6 +170,7 @@ def coinciding_case(case: str, rng: np.random.Generator) -> tuple[np.ndarray, np
 COINCIDING = ["takeoff_layers", "landing_layers", "landing_lattice", "three_layers_odd"]
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("order", [0, 1, 2])
 @pytest.mark.parametrize("case", COINCIDING)
 def test_coinciding_points_equal_dense(case: str, order: int) -> None:
@@ -189,6 +191,7 @@ def test_coinciding_points_equal_dense(case: str, order: int) -> None:
     assert res.cost == pytest.approx(ref, rel=1e-10, abs=1e-8)
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("case", ["takeoff_layers", "landing_layers"])
 def test_coinciding_points_by_the_sparse_solver_equal_dense(
     case: str, monkeypatch: pytest.MonkeyPatch

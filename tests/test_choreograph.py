@@ -180,6 +180,7 @@ def planted_rotation(tmp_path, planner: str):
     return show, choreograph(show, disp)
 
 
+@pytest.mark.slow
 def test_straight_planner_leaves_a_planted_unsafe_transition_to_the_validator(tmp_path) -> None:
     show, ch = planted_rotation(tmp_path, "straight")
     res = validate(ch.trajectories, show.limits)
@@ -193,6 +194,7 @@ def test_straight_planner_leaves_a_planted_unsafe_transition_to_the_validator(tm
     assert move.details["capt_holds"] is False
 
 
+@pytest.mark.slow
 def test_auto_repairs_a_planted_unsafe_transition_with_apf(tmp_path) -> None:
     pytest.importorskip("showgen.plan")
     show, ch = planted_rotation(tmp_path, "auto")
@@ -211,6 +213,7 @@ def test_auto_repairs_a_planted_unsafe_transition_with_apf(tmp_path) -> None:
     assert by_name["turned->approach"].planner == "straight"
 
 
+@pytest.mark.slow
 def test_apf_planner_builds_a_show_that_validates(tmp_path) -> None:
     pytest.importorskip("showgen.plan")
     show = small_show(tmp_path, planner="apf")

@@ -133,6 +133,7 @@ def test_show_yaml_that_is_not_a_file(tmp_path: Path, capsys) -> None:
     one_error(capsys, "validate", str(tmp_path / "x\x01.yaml"), words=("no such file",))
 
 
+@pytest.mark.slow
 def test_past_start_is_allowed_with_the_flag_and_said(tmp_path: Path, capsys) -> None:
     path = show_file(
         tmp_path, 'start_utc: "2026-12-31T20:00:00Z"', 'start_utc: "2021-06-01T20:00:00Z"'
@@ -210,6 +211,7 @@ def test_slowest_physical_show_is_bounded(tmp_path: Path, capsys, monkeypatch) -
     one_error(capsys, "validate", str(path), "--quiet", words=("memory budget", "sample_s"))
 
 
+@pytest.mark.slow
 def test_show_longer_than_the_batteries(tmp_path: Path, capsys) -> None:
     path = show_file(tmp_path, "flight_time_s: 1200}", "flight_time_s: 40}")
     one_error(capsys, "build", str(path), "--quiet", words=("flight_time_s", "--force"))

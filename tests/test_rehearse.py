@@ -19,6 +19,9 @@ from showgen.rehearse import RehearsalOptions, rehearse
 from showgen.rehearse.fleet_process import FleetOptions, FleetProcess
 from showgen.rehearse.run import EXIT_FAILED
 
+# every test here flies the small show on the fake fleet: the full suite runs them
+pytestmark = pytest.mark.slow
+
 SMALL = Path(__file__).parent / "shows" / "small.yaml"
 IMAGES = Path(__file__).resolve().parents[1] / "shows" / "images"
 SPEED = 20.0

@@ -39,6 +39,7 @@ def test_the_flight_budget_covers_the_wait_before_liftoff() -> None:
     assert unknown == pytest.approx(MAX_START_WAIT_S + 160.0 / 20.0 + 30.0)
 
 
+@pytest.mark.slow
 def test_a_built_folder_is_judged_by_its_own_tolerances(tmp_path: Path, capsys) -> None:
     show = _small_show(
         tmp_path,

@@ -500,6 +500,7 @@ def test_one_line(tmp_path: Path) -> None:
 # ---------------------------------------------------------------- files
 
 
+@pytest.mark.slow
 def test_write_report_writes_figures_animation_and_memo(tmp_path: Path) -> None:
     t = tiny(tmp_path)
     s = t.summary()
@@ -652,6 +653,7 @@ def test_report_command_needs_a_build_from_the_same_show_yaml(
 # ---------------------------------------------------------------- the real pipeline
 
 
+@pytest.mark.slow
 def test_report_command_rewrites_the_report_of_a_build(
     tmp_path: Path, capsys: pytest.CaptureFixture[str]
 ) -> None:

@@ -85,6 +85,7 @@ def built(tmp_path_factory) -> Path:
     return show
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("sig", [signal.SIGTERM, signal.SIGHUP, signal.SIGINT])
 def test_build_stopped_in_export_leaves_the_old_set_and_no_staging(built, sig) -> None:
     folder = built.parent
@@ -160,6 +161,7 @@ def test_forked_workers_print_no_traceback_on_ctrl_c(tmp_path: Path) -> None:
     assert _wait_for(lambda: not any(_alive(w) for w in workers), 10)
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("sig", [signal.SIGTERM, signal.SIGHUP])
 def test_rehearse_stopped_ends_the_fleet_and_removes_its_temp_folder(
     built, tmp_path: Path, sig

@@ -428,6 +428,7 @@ def test_telemetry_over_udp_is_the_model_after_a_param_set():
     assert disarmed is not None  # a heartbeat after the landing says disarmed
 
 
+@pytest.mark.slow
 def test_showgen_mission_over_udp_flies_as_the_builders_model(tmp_path):
     """A mission from showgen's builder, uploaded and flown at 20x: the telemetry is the
     model the builder validates (``mission.flown``) within the message's resolution."""

@@ -113,6 +113,7 @@ def rig(_fleet):
     ground.close()
 
 
+@pytest.mark.slow
 def test_upload_download_with_loss_both_ways(rig):
     """20 % of datagrams lost each way: a retrying, verifying client still gets the mission
     in and back out field for field."""

@@ -77,6 +77,7 @@ def by_id(results: list[DroneResult]) -> dict[int, DroneResult]:
     return {r.drone_id: r for r in results}
 
 
+@pytest.mark.slow
 def test_every_drone_verified_with_fence_on_two_networks(tmp_path: Path) -> None:
     with sitl_show(tmp_path, drones=12, per_network=8) as (folder, fleet_yaml, fleet):
         results = run(folder, fleet_yaml, fence=True, concurrency=4)
@@ -89,6 +90,7 @@ def test_every_drone_verified_with_fence_on_two_networks(tmp_path: Path) -> None
         assert all(r.retries == 0 for r in results)  # a clean link needs no retry
 
 
+@pytest.mark.slow
 def test_thirty_percent_loss_every_drone_verified(tmp_path: Path) -> None:
     with sitl_show(tmp_path, drones=5, items=8, loss=0.3, seed=11) as (folder, fleet_yaml, fleet):
         results = run(folder, fleet_yaml, heartbeat_timeout_s=10.0)
@@ -128,6 +130,7 @@ def test_reboot_after_upload_is_caught_by_the_read_back(tmp_path: Path) -> None:
         assert results[1].verified and results[3].verified
 
 
+@pytest.mark.slow
 def test_reboot_mid_upload_is_recovered_and_verified(tmp_path: Path) -> None:
     with sitl_show(tmp_path, drones=2, items=30) as (folder, fleet_yaml, fleet):
         v = fleet.vehicle(1)
@@ -148,6 +151,7 @@ def test_reboot_mid_upload_is_recovered_and_verified(tmp_path: Path) -> None:
         assert holds(v, prepare_upload(folder, fleet_yaml, "1").jobs[0].items)
 
 
+@pytest.mark.slow
 def test_armed_vehicle_left_alone(tmp_path: Path) -> None:
     with sitl_show(tmp_path, drones=3) as (folder, fleet_yaml, fleet):
         v = fleet.vehicle(2)
@@ -161,6 +165,7 @@ def test_armed_vehicle_left_alone(tmp_path: Path) -> None:
         assert holds(v, prepare_upload(folder, fleet_yaml, "2").jobs[0].items)
 
 
+@pytest.mark.slow
 def test_signing_vehicle_rejects_unsigned_accepts_signed(tmp_path: Path) -> None:
     key = bytes(range(100, 132))
     quick = RetryPolicy(timeout_s=0.3, retries=2)  # a refusal needs no spec-length wait
@@ -237,6 +242,7 @@ FAULTS: list[tuple[FaultKind, int, int | None, int, object]] = [
 ]
 
 
+@pytest.mark.slow
 def test_every_scripted_protocol_fault(tmp_path: Path) -> None:
     with sitl_show(tmp_path, drones=len(FAULTS)) as (folder, fleet_yaml, fleet):
         for i, (kind, seq, times, result, _) in enumerate(FAULTS):
@@ -262,6 +268,7 @@ def test_every_scripted_protocol_fault(tmp_path: Path) -> None:
     assert any("MISSION_ACK" in n for n in final_ack.notes)  # verified by the read-back alone
 
 
+@pytest.mark.slow
 def test_cli_upload_against_sitl(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
     key_file = tmp_path / "key"
     key = bytes(range(7, 39))
