@@ -5,8 +5,9 @@ Synthetic show: a square launch grid (3 m) -> layered takeoff -> a vertical grid
 
 - assign: the squared-cost assignment of the two display transitions;
 - plan: APF paths of the grid -> disk transition (straight lines need no planning);
-- timing: the shared-curve timing and keyframe sampling of both transitions (straight) and
-  of the APF paths;
+- timing: the ArduCopter S-curve timing (``moves.plan_legs``, with its retiming over the
+  parameter spread) and keyframe sampling of both transitions (straight) and of the APF
+  paths cut into 12 legs;
 - validate: the validator over the whole choreography (built by ``choreograph``);
 - choreograph: the whole stage as the CLI calls it (planner from show.yaml: auto).
 
@@ -32,7 +33,7 @@ import numpy as np
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
-from showgen import plan, timing  # noqa: E402
+from showgen import moves, plan  # noqa: E402
 from showgen.assign import assign  # noqa: E402
 from showgen.choreograph import choreograph, launch_grid, layered_heights  # noqa: E402
 from showgen.config import load_show  # noqa: E402
@@ -140,11 +141,13 @@ def run(n: int, reference_max: int) -> None:
 
     t0 = clock()
     for s, g in ((lifted, g1), (g1, g2)):
-        prof = timing.straight_profile(s, g, lim, sample)
-        timing.sample_straight(s, g, prof.fraction(timing.keyframe_times(prof.duration_s, sample)))
+        legs = moves.plan_legs(np.stack([s, g], axis=1), show)
+        legs.positions(moves.keyframe_times(legs.duration_s, sample))
     t_timing_straight = clock() - t0
     t0 = clock()
-    tm = timing.time_apf_paths(apf.paths, lim, sample)
+    idx = np.unique(np.round(np.linspace(0, apf.paths.shape[1] - 1, 13)).astype(int))
+    apf_legs = moves.plan_legs(apf.paths[:, idx], show)
+    apf_legs.positions(moves.keyframe_times(apf_legs.duration_s, sample))
     t_timing_apf = clock() - t0
 
     t0 = clock()
@@ -163,8 +166,8 @@ def run(n: int, reference_max: int) -> None:
     )
     print(f"  timing     {t_timing_straight:8.3f} s  straight (2 transitions, sampled)")
     print(
-        f"             {t_timing_apf:8.3f} s  APF paths ({tm.profile.duration_s:.0f} s, "
-        f"{tm.slowdowns} slowdowns)"
+        f"             {t_timing_apf:8.3f} s  APF paths ({apf_legs.duration_s:.0f} s, "
+        f"{apf_legs.leg_count} legs)"
     )
     print(f"  validate   {t_validate:8.3f} s  whole show: {describe(res)}")
     planners = ", ".join(f"{t.name}: {t.planner}" for t in ch.transitions)

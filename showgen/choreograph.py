@@ -30,7 +30,7 @@ from dataclasses import dataclass, field
 import numpy as np
 from scipy.spatial import cKDTree
 
-from . import moves, timing
+from . import moves
 from .assign import assign
 from .config import Launch, Limits, Show
 from .errors import ShowgenError
@@ -149,7 +149,7 @@ def _legs_move(
     facts: dict,
 ) -> _Move:
     sample_s = show.choreography.sample_s
-    kt = timing.keyframe_times(legs.duration_s, sample_s)
+    kt = moves.keyframe_times(legs.duration_s, sample_s)
     length = np.sqrt(((np.diff(legs.waypoints_m, axis=1)) ** 2).sum(axis=2)).sum(axis=1)
     longest = float(length.max(initial=0.0))
     return _Move(
@@ -182,7 +182,7 @@ def _legs_move(
 def _vertical_move(
     name: str, kind: str, vm: moves.VerticalMove, goal: np.ndarray, show: Show
 ) -> _Move:
-    kt = timing.keyframe_times(vm.duration_s, show.choreography.sample_s)
+    kt = moves.keyframe_times(vm.duration_s, show.choreography.sample_s)
     return _Move(
         name=name,
         kind=kind,
@@ -576,7 +576,7 @@ def _assemble(
                     f"hold {to_name}",
                     "hold",
                     t_end,
-                    timing.keyframe_times(nxt - t_end, sample_s),
+                    moves.keyframe_times(nxt - t_end, sample_s),
                     -1 - idx,
                 )
             )

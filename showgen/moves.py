@@ -22,6 +22,7 @@ their need plus 0.5 m/s, which never binds.
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass, field, replace
 
 import numpy as np
@@ -54,6 +55,14 @@ NONBINDING_FACTOR, NONBINDING_PLUS_MS = 2.0, 0.5
 #: A leg whose vertical fraction is under this is flat: only its horizontal speed binds
 #: (the stored altitudes are whole centimetres: 1 cm over 10 m is 0.001).
 FLAT_FRACTION = 0.01
+
+
+def keyframe_times(duration_s: float, sample_s: float) -> np.ndarray:
+    """Local keyframe times 0..duration_s inclusive, evenly spaced at most ``sample_s`` apart."""
+    if duration_s <= 0.0:
+        return np.zeros(1)
+    n = max(1, math.ceil(duration_s / sample_s - 1e-9))
+    return np.linspace(0.0, duration_s, n + 1)
 
 
 def copter_params(show: Show) -> CopterParams:

@@ -84,6 +84,9 @@ DEFAULTS: dict[str, tuple[float, int]] = {
     "RTL_ALT": (1500, INT16),
     "RTL_ALT_FINAL": (0, INT16),
     "RTL_LOIT_TIME": (5000, INT32),
+    "RTL_SPEED": (0, INT16),  # Parameters.cpp rtl_speed_cms, 0 = WPNAV_SPEED
+    "RTL_CONE_SLOPE": (3.0, REAL32),  # config.h RTL_CONE_SLOPE_DEFAULT
+    "RTL_CLIMB_MIN": (0, INT16),  # config.h RTL_CLIMB_MIN_DEFAULT
     "WP_YAW_BEHAVIOR": (2, INT8),
     "LAND_SPEED": (50, INT16),
     "LAND_SPEED_HIGH": (0, INT16),

@@ -85,7 +85,9 @@ def parse_param_sheet(text: str, source: str = PARAM_SHEET_NAME) -> dict[str, fl
         try:
             value = float(text_value)
         except ValueError:
-            raise ShowgenError(f"{where}: {name} value {text_value[:40]!r} is not a number") from None
+            raise ShowgenError(
+                f"{where}: {name} value {text_value[:40]!r} is not a number"
+            ) from None
         if not math.isfinite(value):
             raise ShowgenError(f"{where}: {name} value {text_value!r} is not a finite number")
         if name in values:
@@ -109,7 +111,9 @@ def read_param_sheet(path: str | Path) -> dict[str, float]:
     try:
         text = data.decode("utf-8")
     except UnicodeDecodeError:
-        raise ShowgenError(f"{path}: not UTF-8 text; a parameter sheet is NAME VALUE lines") from None
+        raise ShowgenError(
+            f"{path}: not UTF-8 text; a parameter sheet is NAME VALUE lines"
+        ) from None
     return parse_param_sheet(text, str(path))
 
 
