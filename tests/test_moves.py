@@ -102,14 +102,14 @@ def test_multi_leg_move_worst_arrival_bounds_every_corner(show):
 
 def test_takeoff_move_refuses_a_layer_under_1_m_and_climbs_within_the_liftoff_spread(show):
     """takeoff_move: ModeAuto::takeoff_start climbs at least 1 m, so a layer 0.5 m up is
-    refused. Its climb speed is min(WPNAV_SPEED_UP 2, limits 2, 1 m / 0.75 s = 1.333 m/s)
+    refused. Its climb speed is min(WPNAV_SPEED_UP 2, limits 2, 0.9 x 1 m / 0.75 s = 1.2 m/s)
     (the liftoff spread 0-1.5 s around the nominal 0.75 s shifts the climb by 0.75 s at
     most: 1 m); nominal start spool 0.5 + 0.75 s, worst spool 0.5 + 1.5 s + the climb."""
     launch = np.array([[0.0, 0.0, 0.0], [3.0, 0.0, 0.0]])
     with pytest.raises(ShowgenError, match="less than 1 m"):
         moves.takeoff_move(launch, launch + [0.0, 0.0, 0.5], show)
     tk = moves.takeoff_move(launch, launch + [[0.0, 0.0, 5.0], [0.0, 0.0, 7.0]], show)
-    assert tk.climb_speed_ms == pytest.approx(float(np.float32(1.0 / 0.75)))
+    assert tk.climb_speed_ms == pytest.approx(float(np.float32(0.9 / 0.75)))
     assert tk.delay_s == pytest.approx(0.5 + 0.75)
     longest = max(p.duration_s for p in tk.profiles)
     assert tk.duration_s == pytest.approx(1.25 + longest)
