@@ -15,8 +15,8 @@ memory, and the load average before and after.
     python benchmarks/scale.py 16000 --shuffles 10
 
 also solves every assigned transition (takeoff -> each display -> landing approach) again
-in K seeded input orders (order 0 is the build's own; order k permutes both point sets
-with seed k), each certified over all pairs, and prints per transition the min / median /
+in K seeded input orders (the design point sets, see ``assignment_instances``; order 0
+as given, order k permutes both point sets with seed k), each certified over all pairs, and prints per transition the min / median /
 max seconds (wall, and the CPU of this process), max / median and max against the whole
 build (issue 17's bounds: max <= 2 x median and <= a quarter of the build), with the load
 average; the JSON gets ``assign_shuffles``.
@@ -240,8 +240,11 @@ def synthetic_show(n: int):
 
 
 def assignment_instances(show, displays, n: int) -> list[tuple[str, np.ndarray, np.ndarray]]:
-    """Each assigned transition's two point sets, as the choreography poses them: the
-    takeoff layers, the displays in order, the approach above the landing slots (layered)."""
+    """Each assigned transition's two point sets by design: the takeoff layers, the
+    displays in order, the approach above the landing slots (layered). These are the sets
+    before the choreography snaps them to the wire's grid (1e-7 degrees, whole cm): since
+    it assigns the snapped points, the build's own solves (printed under "choreography")
+    see millimetre-jittered sets with no exactly coinciding points and no exact plane."""
     lifted = choreograph.launch_grid(show.launch, n)
     lifted[:, 2] = choreograph.layered_heights(show.launch, n)
     names = ["takeoff", *(d.formation.name for d in displays), "approach"]
