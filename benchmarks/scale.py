@@ -16,10 +16,11 @@ memory, and the load average before and after.
 
 also solves every assigned transition (takeoff -> each display -> landing approach) again
 in K seeded input orders (the design point sets, see ``assignment_instances``; order 0
-as given, order k permutes both point sets with seed k), each certified over all pairs, and prints per transition the min / median /
-max seconds (wall, and the CPU of this process), max / median and max against the whole
-build (issue 17's bounds: max <= 2 x median and <= a quarter of the build), with the load
-average; the JSON gets ``assign_shuffles``.
+as given, order k permutes both point sets with seed k), each certified over all pairs,
+and prints per transition the min / median / max seconds (wall, and the CPU of this
+process), max / median and max against the whole build (issue 17's bounds: max <= 2 x
+median and <= a quarter of the build), with the load average; the JSON gets
+``assign_shuffles``.
 """
 
 from __future__ import annotations
