@@ -22,7 +22,7 @@ from showgen.link import (
     read_fleet,
     read_signing_key,
 )
-from showgen.link.cli import parse_only
+from showgen.link.prepare import parse_only
 from showgen.link.wire import Codec, item_to_message, mavlink, message_to_item
 
 # ---- fleet.yaml ------------------------------------------------------------------------------
@@ -221,7 +221,19 @@ def test_cli_dry_run_sends_nothing(
     listener = _quiet_listener(port)
     fleet = write_fleet(tmp_path / "f.yaml", [(0, f"udpout:127.0.0.1:{port}", [1, 2, 3, 4])])
     try:
-        code = main(["upload", str(mission_set), "--fleet", str(fleet), "--dry-run", "--fence"])
+        # a hand-made set without a parameter sheet: --params skip (the default, set, refuses it)
+        code = main(
+            [
+                "upload",
+                str(mission_set),
+                "--fleet",
+                str(fleet),
+                "--dry-run",
+                "--fence",
+                "--params",
+                "skip",
+            ]
+        )
         out = capsys.readouterr().out
         assert code == 0
         assert "nothing sent" in out and "4 drones" in out and "40 mission items" in out
@@ -329,7 +341,7 @@ def test_table_and_report() -> None:
 
 
 def test_id_ranges_round_trip_through_only() -> None:
-    from showgen.link.cli import _id_ranges
+    from showgen.link.prepare import id_ranges as _id_ranges
 
     for ids in ([1, 2, 3, 7], [4], [1, 3, 5], [2, 3, 4, 5, 9, 10, 12]):
         text = _id_ranges(ids)
@@ -382,7 +394,7 @@ def test_ardupilot_home_checked_against_the_launch_slot() -> None:
 
 
 def test_home_tolerance_from_the_launch_spacing(mission_set: Path, tmp_path: Path) -> None:
-    from showgen.link.cli import home_tolerance_m
+    from showgen.link.prepare import home_tolerance_m
     from showgen.mission import read_manifest
 
     # upload_kit's slots lie about 0.6 m apart: half of it, at least 0.5 m

@@ -5,8 +5,8 @@ Never imports sitl: the two sides of the protocol are written apart.
 
 from __future__ import annotations
 
-from .cli import prepare_upload, run_upload_cli
 from .fleet import Connection, FleetConfig, FleetNetwork, parse_connection, read_fleet
+from .prepare import prepare_upload
 from .protocol import RetryPolicy, TransferFailed
 from .upload import (
     DroneJob,
@@ -33,6 +33,5 @@ __all__ = [
     "read_signing_key",
     "upload_jobs",
     "prepare_upload",
-    "run_upload_cli",
     "upload_jobs_async",
 ]

@@ -1,28 +1,20 @@
-"""``showgen upload``: check everything, then upload and verify, then report.
+"""What ``showgen upload`` checks before anything is sent, as plain calls.
 
-Before anything is sent: the manifest is read, every file's SHA-256 checked, every mission
-file parsed, fleet.yaml read and every selected drone's (network, sysid) found in it.
+``prepare_upload``: the manifest is read, every file's SHA-256 checked, every mission file
+parsed and its drone identity matched, fleet.yaml read and every selected drone's (network,
+sysid) found in it; ``dry_run_text`` says what would be sent. The command itself (its
+arguments, output and exit codes) is ``showgen.cli.upload``.
 """
 
 from __future__ import annotations
 
-import argparse
-import asyncio
-import datetime as dt
-import sys
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
 from ..errors import ShowgenError
-from ..fsio import atomic_write_json
 from .fleet import FleetConfig, read_fleet
-from .progress import UploadProgress, format_table, report_dict, summary_line
-from .upload import DroneJob, DroneResult, UploadTimings, upload_jobs_async
-from .wire import read_signing_key
-
-EXIT_OK = 0
-EXIT_FAILED = 1
+from .upload import DroneJob
 
 
 @dataclass(frozen=True)
@@ -61,7 +53,7 @@ def parse_only(text: str | None) -> list[int] | None:
     return sorted(set(ids))
 
 
-def _id_ranges(ids: list[int]) -> str:
+def id_ranges(ids: list[int]) -> str:
     """[1, 2, 3, 7] -> '1-3,7' (what --only reads)."""
     parts: list[str] = []
     for i in sorted(ids):
@@ -217,7 +209,7 @@ def read_plan_identity(folder: Path, entry: Any) -> Any:
     return read_plan(folder / entry.files["plan"]).identity
 
 
-def _dry_run_text(plan: UploadPlan, signed: bool) -> str:
+def dry_run_text(plan: UploadPlan, signed: bool) -> str:
     lines = [
         f"dry run: {len(plan.jobs)} drones of {plan.show!r} checked (manifest, SHA-256 of every "
         f"file, mission files, {plan.fleet.path}); nothing sent.",
@@ -242,131 +234,3 @@ def _dry_run_text(plan: UploadPlan, signed: bool) -> str:
 
 
 PARAMS_MODES = ("set", "check", "skip")
-
-
-def add_upload_options(parser: argparse.ArgumentParser) -> None:
-    """The options of ``showgen upload`` that showgen.cli's parser does not define yet
-    (--params, --allow-unsigned); call it on the upload sub-parser."""
-    parser.add_argument(
-        "--params",
-        choices=PARAMS_MODES,
-        default="set",
-        help="the parameter sheet (params.parm): set and verify it on every drone (default), "
-        "only check it, or skip it",
-    )
-    parser.add_argument(
-        "--allow-unsigned",
-        action="store_true",
-        help="with --signing-key: accept unsigned packets from vehicles (not recommended)",
-    )
-
-
-def _finite(name: str, value: float, minimum: float = 0.0) -> float:
-    import math
-
-    if not isinstance(value, (int, float)) or not math.isfinite(value) or value <= minimum:
-        raise ShowgenError(f"{name} {value} must be a finite number more than {minimum:g}")
-    return float(value)
-
-
-def run_upload_cli(args: argparse.Namespace) -> int:
-    """``showgen upload``: 0 if every drone is verified, 1 otherwise (ShowgenError: bad input)."""
-    _finite("--heartbeat-timeout", args.heartbeat_timeout)
-    if args.heartbeat_timeout > 3600:
-        raise ShowgenError(f"--heartbeat-timeout {args.heartbeat_timeout} s is over an hour")
-    if args.concurrency < 1:
-        raise ShowgenError(f"--concurrency {args.concurrency} must be at least 1")
-    # ``--params`` comes from add_upload_options; a parser without it sets the sheet when
-    # the mission set has one and says so when it has none
-    params_mode = getattr(args, "params", None)
-    if params_mode is None:
-        from ..mission import read_manifest as _rm
-
-        folder = Path(args.missions)
-        has_sheet = folder.is_dir() and getattr(_rm(folder), "params", None) is not None
-        params_mode = "set" if has_sheet else "skip"
-        if not has_sheet:
-            print(
-                "showgen upload: the mission set has no parameter sheet (params.parm); "
-                "the drones' parameters are not set",
-                file=sys.stderr,
-            )
-    allow_unsigned = bool(getattr(args, "allow_unsigned", False))
-    plan = prepare_upload(args.missions, args.fleet, args.only, args.fence, params_mode)
-    key = read_signing_key(args.signing_key) if args.signing_key else None
-    if allow_unsigned and key is None:
-        raise ShowgenError("--allow-unsigned needs --signing-key (it loosens signing)")
-    if allow_unsigned:
-        print(
-            "showgen upload: --allow-unsigned: unsigned packets from vehicles are accepted; "
-            "an unsigned impostor with the fleet's sysids could answer",
-            file=sys.stderr,
-        )
-    if args.dry_run:
-        print(_dry_run_text(plan, key is not None))
-        return EXIT_OK
-    started = dt.datetime.now(dt.UTC).strftime("%Y-%m-%dT%H:%M:%SZ")
-    progress = UploadProgress(len(plan.jobs))
-    timings = UploadTimings()
-    finished: dict[int, DroneResult] = {}
-
-    def on_result(r: DroneResult) -> None:
-        finished[r.drone_id] = r
-        progress(r)
-
-    try:
-        results = asyncio.run(
-            upload_jobs_async(
-                list(plan.jobs),
-                plan.fleet,
-                signing_key=key,
-                force_armed=args.force_armed,
-                concurrency=args.concurrency,
-                heartbeat_timeout_s=args.heartbeat_timeout,
-                on_result=on_result,
-                timings=timings,
-                allow_unsigned=allow_unsigned,
-            )
-        )
-    except KeyboardInterrupt:
-        # one line, and no second one from showgen.cli: the exit code says interrupted
-        progress.close()
-        done = sorted(d for d, r in finished.items() if r.verified)
-        rest = [j.drone_id for j in plan.jobs if j.drone_id not in done]
-        print(
-            f"showgen upload: interrupted after {len(done)} of {len(plan.jobs)} drones were "
-            "verified; the others may hold a partial mission (ArduPilot replaces items as they "
-            f"arrive). Run again (--only {_id_ranges(rest) or 'none'}) to upload and verify them.",
-            file=sys.stderr,
-        )
-        return 130
-    finally:
-        progress.close()
-    print(format_table(results))
-    print(summary_line(results, timings.wall_s))
-    if args.json_out:
-        atomic_write_json(
-            Path(args.json_out),
-            report_dict(
-                results,
-                show=plan.show,
-                missions=str(plan.folder),
-                fleet=plan.fleet.path,
-                started_utc=started,
-                wall_s=timings.wall_s,
-                signed=key is not None,
-                fence=plan.fence_items is not None,
-            ),
-        )
-    failed: list[DroneResult] = [r for r in results if not r.verified]
-    for r in failed:
-        print(
-            f"showgen upload: drone {r.drone_id} (network {r.network}, sysid {r.sysid}) "
-            f"not verified: {r.reason}",
-            file=sys.stderr,
-        )
-    if failed:
-        ids = _id_ranges([r.drone_id for r in failed])
-        print(f"showgen upload: re-run just these with --only {ids}", file=sys.stderr)
-        return EXIT_FAILED
-    return EXIT_OK
