@@ -466,18 +466,7 @@ def _run_nav(
             later = []
         for cmd in _later_dos_run(st, later, t_nav, math.inf):
             _run_do(st, cmd)
-        height = st.pos[2] - _ground_z(st)
-        if height > 0.0:
-            prof = vertical.land_descent(height, p)
-            start = tuple(st.pos)
-            st.pos = st.pos + np.array([0.0, 0.0, prof.dz_m[-1]])
-            st.pieces.append(
-                Piece("descent", st.t, st.t + prof.duration_s, start, tuple(st.pos), profile=prof)
-            )
-            st.t += prof.duration_s
-        st.hold_until(st.t + LAND_DETECT_S)
-        st.landed = True
-        st.wp_active = False
+        _land(st)
         return st.t
 
     if nav.command == MAV_CMD_NAV_RETURN_TO_LAUNCH:
@@ -542,9 +531,15 @@ def _fly_rtl(st: _State, seq: int) -> None:
         jerk, snap = tracks.jerk_and_snap(p)
         _fly_leg(st, seq, points[1], jerk, snap, [], False)
     st.hold_until(st.t + p.rtl_loit_time_s)
+    _land(st)
+
+
+def _land(st: _State) -> None:
+    """``land_start`` and the descent to the ground (``vertical.land_descent``), then the
+    land detector's trigger time; the vehicle is landed."""
     height = st.pos[2] - _ground_z(st)
     if height > 0.0:
-        prof = vertical.land_descent(height, p)
+        prof = vertical.land_descent(height, st.params)
         start = tuple(st.pos)
         st.pos = st.pos + np.array([0.0, 0.0, prof.dz_m[-1]])
         st.pieces.append(
@@ -576,13 +571,7 @@ def _fly_run(st: _State, cmds: list[Command], first: int, later: list[Command]) 
     Returns the index of the command after the run."""
     p = st.params
     sp = st.speeds
-    if not st.wp_active:
-        sp.wp_and_spline_init(p, sp.override_xy)
-        if sp.override_up > 0.0:
-            sp.up = sp.override_up
-        if sp.override_dn > 0.0:
-            sp.dn = sp.override_dn
-        st.wp_active = True
+    _wp_start(st)
     for cmd in _later_dos_run(st, later, st.t, math.inf):
         if cmd.command == MAV_CMD_DO_CHANGE_SPEED and sp.change(cmd):
             st.problems.append(
@@ -663,6 +652,21 @@ def _ground_z(st: _State) -> float:
     return 0.0
 
 
+def _wp_start(st: _State) -> None:
+    """``ModeAuto::wp_start``: wp_nav not active (after a takeoff, from the ground) is
+    initialised with the override's horizontal speed, then the override's climb and
+    descent speeds."""
+    if st.wp_active:
+        return
+    sp = st.speeds
+    sp.wp_and_spline_init(st.params, sp.override_xy)
+    if sp.override_up > 0.0:
+        sp.up = sp.override_up
+    if sp.override_dn > 0.0:
+        sp.dn = sp.override_dn
+    st.wp_active = True
+
+
 def _fly_leg(
     st: _State,
     seq: int,
@@ -675,13 +679,7 @@ def _fly_leg(
     """``wp_start`` + ``set_wp_destination``: build the leg with the speeds in force, fly it."""
     p = st.params
     sp = st.speeds
-    if not st.wp_active:
-        sp.wp_and_spline_init(p, sp.override_xy)
-        if sp.override_up > 0.0:
-            sp.up = sp.override_up
-        if sp.override_dn > 0.0:
-            sp.dn = sp.override_dn
-        st.wp_active = True
+    _wp_start(st)
     spec = tracks.TrackSpec(
         origin_m=tuple(st.pos),
         destination_m=tuple(target),
