@@ -240,17 +240,12 @@ def _legs_for(
     return tuple(legs), dur
 
 
-def _move_durations(
+def _leg_durations(
     waypoints: np.ndarray, v: np.ndarray, params: CopterParams, limits_v: np.ndarray
 ) -> np.ndarray:
-    """(N,) whole-move durations at track speeds ``v``: legs plus the pauses between them."""
-    _, legs, dur = _build(waypoints, v, params, limits_v)
-    moving = (
-        np.einsum("nwk,nwk->nw", np.diff(waypoints, axis=1), np.diff(waypoints, axis=1))
-        > scurve.FLT_EPS
-    )
-    pauses = np.maximum(moving.sum(axis=1) - 1, 0) * PAUSE_S
-    return dur.sum(axis=1) + pauses
+    """(N,) durations of one leg per drone (N, 2, 3) at track speeds ``v``."""
+    _, _, dur = _build(waypoints, v, params, limits_v)
+    return dur[:, 0]
 
 
 def _solve_leg(
@@ -263,12 +258,12 @@ def _solve_leg(
     _, h, z = _unit_parts(delta[:, None, :])
     limits_v = scurve.kinematic_limit(delta[:, None, :], speed_h_ms, speed_v_ms, speed_v_ms)
     fastest = np.where(limits_v[:, 0] > 0, limits_v[:, 0], 1.0)
-    target = float(_move_durations(wp2, fastest, params, limits_v).max(initial=0.0))
+    target = float(_leg_durations(wp2, fastest, params, limits_v).max(initial=0.0))
     lo, hi = np.zeros(len(wp2)), fastest.copy()
     safe_limits = np.maximum(limits_v, 1e-9)
     for _ in range(30):  # bisection per drone (to 1e-9 of the bracket): durations fall with speed
         mid = 0.5 * (lo + hi)
-        ok = _move_durations(wp2, np.maximum(mid, 1e-3), params, safe_limits) <= target
+        ok = _leg_durations(wp2, np.maximum(mid, 1e-3), params, safe_limits) <= target
         hi = np.where(ok, mid, hi)
         lo = np.where(ok, lo, mid)
     # ArduCopter ignores a horizontal speed under 20 cm/s: a flat leg is never slower
