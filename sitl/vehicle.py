@@ -23,7 +23,7 @@ from .autopilot import MODE, Autopilot, Snapshot, VehicleParams
 from .clock import SimClock
 from .commands import handle_command, handle_set_mode
 from .faults import Faults
-from .mavlink import mavlink
+from .mavlink import mavlink, mcrf4xx
 from .mission_server import MISSION, Item, MissionServer, MissionSettings
 from .params import FLIGHT, ParamTable, param_name
 from .storage import decode, home_record
@@ -97,6 +97,20 @@ _EKF_OK = (
 _PARAM_BATCH = 25  # PARAM_VALUEs per loop turn while streaming the table
 _PREARM_TEXT_S = 30.0  # ArduPilot repeats a failing pre-arm check every 30 s (disarmed)
 _TARGETED = ("target_system",)
+# msgid -> (crc_extra, payload struct, fields in wire order): the messages ``Vehicle.pack``
+# frames without pymavlink (no array or text fields)
+_FAST_PACK: dict[int, tuple[int, Any, tuple[str, ...]]] = {
+    c.id: (c.crc_extra, c.unpacker, tuple(c.ordered_fieldnames))
+    for c in (
+        mavlink.MAVLink_heartbeat_message,
+        mavlink.MAVLink_mission_request_message,
+        mavlink.MAVLink_mission_request_int_message,
+        mavlink.MAVLink_mission_item_int_message,
+        mavlink.MAVLink_mission_item_message,
+        mavlink.MAVLink_mission_ack_message,
+        mavlink.MAVLink_mission_count_message,
+    )
+}
 
 
 def check_loopback(host: str) -> str:
@@ -408,11 +422,47 @@ class Vehicle:
         """Send ``msg`` to ``addr`` (None: to the ground and every recent peer)."""
         if self.down or self.transport is None:
             return
-        buf = msg.pack(self.mav)
+        buf = self.pack(msg)
         self.mav.seq = (self.mav.seq + 1) % 256
         targets = [addr] if addr is not None else self._stream_targets()
         for target in targets:
             self._emit(buf, target)
+
+    def pack(self, msg: Any) -> bytes:
+        """``msg`` framed with the next sequence number, as ``msg.pack(self.mav)`` frames it.
+
+        The mission protocol's messages and the heartbeat of an unsigned vehicle are framed
+        here (struct payload, trailing zeros cut, CRC in C): pymavlink's generic framing
+        costs several times as much. Signed vehicles and other messages go to pymavlink."""
+        mav = self.mav
+        msgid = type(msg).id  # not msg.id: a field of that name (STATUSTEXT's) shadows it
+        spec = _FAST_PACK.get(msgid)
+        if spec is None or mav.signing.sign_outgoing:
+            return bytes(msg.pack(mav))
+        crc_extra, unpacker, fields = spec
+        payload = unpacker.pack(*[getattr(msg, f) for f in fields])
+        n = len(payload)
+        while n > 1 and payload[n - 1] == 0:
+            n -= 1
+        body = (
+            bytes(
+                (
+                    0xFD,
+                    n,
+                    0,
+                    0,
+                    mav.seq,
+                    mav.srcSystem,
+                    mav.srcComponent,
+                    msgid & 0xFF,
+                    (msgid >> 8) & 0xFF,
+                    msgid >> 16,
+                )
+            )
+            + payload[:n]
+        )
+        crc = mcrf4xx(body[1:] + bytes((crc_extra,)))
+        return body + bytes((crc & 0xFF, crc >> 8))
 
     def broadcast(self, msg: Any) -> None:
         self.send(msg, None)

@@ -364,3 +364,32 @@ def test_latency_delays_every_answer(rig):
     assert m is not None
     assert time.monotonic() - t0 >= 0.3  # a lower bound: 0.15 s each way
     v.faults.latency_s = 0.0
+
+
+def test_fast_framing_matches_pymavlink_byte_for_byte():
+    # Vehicle.pack frames the mission protocol and the heartbeat itself (unsigned): the same
+    # bytes pymavlink's pack gives, NaN, zero tails and large values included
+    from sitl.clock import SimClock
+    from sitl.vehicle import _FAST_PACK, Vehicle
+
+    v = Vehicle(7, (30.75, 103.93, 500.0), SimClock(), streams="heartbeat")
+    mav = v.mav
+    nan = float("nan")
+    msgs = [
+        mav.heartbeat_encode(2, 3, 217, 3, 4),
+        mav.mission_request_encode(255, 190, 199, 0),
+        mav.mission_request_int_encode(255, 190, 0, 1),
+        mav.mission_count_encode(255, 190, 200, 0),
+        mav.mission_ack_encode(255, 190, 0, 0),
+        mav.mission_ack_encode(255, 190, 13, 1),
+        mav.mission_item_int_encode(
+            255, 190, 5, 3, 16, 0, 1, 0.0, 0.0, 0.0, nan, 307503000, 1039306000, 10.25, 0
+        ),
+        mav.mission_item_int_encode(255, 190, 0, 0, 0, 0, 0, 0.0, 0.0, 0.0, 0.0, 0, 0, 0.0, 0),
+        mav.mission_item_encode(255, 190, 3, 3, 16, 0, 1, 1.0, 2.0, 3.0, 4.0, 30.7, 103.9, 5.0, 0),
+    ]
+    assert {type(m).id for m in msgs} == set(_FAST_PACK)
+    msgs.append(mav.statustext_encode(4, b"PreArm: x", 7, 0))  # a field named id (pymavlink's)
+    for seq, msg in enumerate(msgs):
+        mav.seq = (seq * 37) % 256
+        assert v.pack(msg) == bytes(msg.pack(mav)), msg.get_type()

@@ -953,13 +953,14 @@ class NetworkLink:
                 return
             v = self.vehicles.get(sysid)
             signed = magic == 0xFD and bool(data[i + 2] & 0x01)
+            packet = data if i == 0 and size == n else data[i : i + size]
             if v is None:
                 self.stray += 1
             elif v.address is not None and addr != v.address and self.remote is None:
                 # the address is pinned at the first valid heartbeat: another source of this
                 # sysid is noted (the drone then fails) and never answered
                 if msgid == mavlink.MAVLINK_MSG_ID_HEARTBEAT:
-                    msg = self.decode_one(data[i : i + size])
+                    msg = self.decode_one(packet)
                     if msg is not None and msg.autopilot != mavlink.MAV_AUTOPILOT_INVALID:
                         v.other_addresses.add(addr)
                     elif msg is None and self.codec.signed and not signed:
@@ -967,7 +968,7 @@ class NetworkLink:
             elif msgid in self.decoded_ids:
                 if signed:
                     v.signed_seen += 1
-                msg = self.decode_one(data[i : i + size])
+                msg = self.decode_one(packet)
                 if msg is not None:
                     if self.codec.signed and not signed:
                         v.unsigned_accepted += 1

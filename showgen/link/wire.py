@@ -72,6 +72,7 @@ def read_signing_key(path: str | Path) -> bytes:
 # dialect's own struct layouts. Signed links keep pymavlink (its signature and replay rules).
 
 _REV8 = bytes(int(f"{i:08b}"[::-1], 2) for i in range(256))
+_BYTE = tuple(bytes((i,)) for i in range(256))
 
 
 def x25_crc(data: bytes | bytearray | memoryview) -> int:
@@ -231,13 +232,14 @@ class Codec:
             return None
         name, crc_extra, unpacker, fields = spec
         n = packet[1]
-        if len(packet) < 12 + n:
+        end = 10 + n
+        if len(packet) < end + 2:
             return None
-        data = bytes(packet[: 10 + n])
-        got = packet[10 + n] | (packet[11 + n] << 8)
-        if x25_crc(data[1:] + bytes((crc_extra,))) != got:
+        got = packet[end] | (packet[end + 1] << 8)
+        c = binascii.crc_hqx((bytes(packet[1:end]) + _BYTE[crc_extra]).translate(_REV8), 0xFFFF)
+        if ((_REV8[c & 0xFF] << 8) | _REV8[c >> 8]) != got:
             return FastMessage("BAD_DATA", -1, 0, 0, 0)
-        payload = data[10:]
+        payload = bytes(packet[10:end])
         size = unpacker.size
         if n < size:
             payload = payload + bytes(size - n)
