@@ -329,8 +329,9 @@ def main() -> int:
         print(
             f"where the time goes at {b['drones']}: ground {b['ground_cpu_s'] / cpu:.0%} and fleet "
             f"{b['sitl_cpu_s'] / cpu:.0%} of {cpu:.1f} CPU s over {b['wall_s']:.1f} s wall on "
-            f"{os.cpu_count()} cores; each item costs 4 datagrams (request, item; up and back) "
-            f"and ~{2 * (enc_us + dec_us):.0f} us of pymavlink on the ground side alone"
+            f"{os.cpu_count()} cores; each item costs 4 datagrams (request, item; up and back), "
+            "framed and read by showgen.link.wire's fast path on an unsigned link (pymavlink "
+            f"would take ~{2 * (enc_us + dec_us):.0f} us of them on the ground side alone)"
         )
     return 0
 
