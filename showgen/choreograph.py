@@ -437,6 +437,9 @@ def choreograph(show: Show, displays: tuple[DisplayFormation, ...]) -> Choreogra
     launch = launch_grid(lau, n)
     lifted = launch.copy()
     lifted[:, 2] = layered_heights(lau, n)
+    # Assign on the design points, fly the wire's: the quantised sets are millimetres off
+    # every plane and coinciding group the exact solvers use (16,000 drones: 3 s -> 350 s)
+    lifted_design = lifted
     lifted = _on_wire(show, launch, lifted[:, None])[:, 0]
 
     # (move, hold after it, colours before, colours after, Transition fields)
@@ -465,10 +468,11 @@ def choreograph(show: Show, displays: tuple[DisplayFormation, ...]) -> Choreogra
     plan.append((takeoff, 0.0, black, black, fixed("takeoff", "ground", "takeoff", takeoff)))
 
     here, here_name, here_colors = lifted, "takeoff", black
+    here_design = lifted_design
     for disp_index, disp in enumerate(displays):
         form = disp.formation
         slots = np.asarray(form.positions, dtype=np.float64)
-        a = assign(here, slots, ch.objective)
+        a = assign(here_design, slots, ch.objective)
         goal = _on_wire(show, launch, slots[a.assignment][:, None])[:, 0]
         name = f"{here_name}->{form.name}"
         move = _plan_move(name, here, goal, show, ch.objective, launch)
@@ -496,6 +500,7 @@ def choreograph(show: Show, displays: tuple[DisplayFormation, ...]) -> Choreogra
             )
         )
         here, here_name, here_colors = goal, form.name, colors
+        here_design = slots[a.assignment]
 
     # landing: above the landing slots (layered), then straight down
     if lau.landing == "own_slot":
@@ -505,8 +510,7 @@ def choreograph(show: Show, displays: tuple[DisplayFormation, ...]) -> Choreogra
         method = "own launch slot"
         certificate: dict = {}
     else:
-        approach_slots = lifted
-        la = assign(here, approach_slots, ch.objective)
+        la = assign(here_design, lifted_design, ch.objective)
         certificate = la.certificate_summary()
         land_assign = np.asarray(la.assignment, dtype=np.int64)
         a_cost, a_long, a_solve, objective, method = (
