@@ -100,6 +100,8 @@ def test_cli_upload_to_mavsdk_vehicles_with_one_dead(
             str(report),
             "--heartbeat-timeout",
             "3",
+            "--params",
+            "skip",  # MAVSDK's MissionRawServer is no parameter server
         ]
     )
     captured = capsys.readouterr()
@@ -121,7 +123,18 @@ def test_cli_upload_to_mavsdk_vehicles_with_one_dead(
     assert by_id[2]["items"] == 25
     # re-run just the verified ones: safe, and exit 0
     code = main(
-        ["upload", str(folder), "--fleet", str(fleet), "--only", "1-3", "--heartbeat-timeout", "5"]
+        [
+            "upload",
+            str(folder),
+            "--fleet",
+            str(fleet),
+            "--only",
+            "1-3",
+            "--heartbeat-timeout",
+            "5",
+            "--params",
+            "skip",
+        ]
     )
     out = capsys.readouterr().out
     assert code == 0 and "3 of 3 drones verified" in out

@@ -277,7 +277,7 @@ def test_cli_upload_against_sitl(tmp_path: Path, capsys: pytest.CaptureFixture[s
         report = tmp_path / "upload.json"
         code = main(
             ["upload", str(folder), "--fleet", str(fleet_yaml), "--fence", "--signing-key", str(key_file),
-             "--json", str(report), "--concurrency", "3"]
+             "--json", str(report), "--concurrency", "3", "--params", "skip"]
         )  # fmt: skip
         out = capsys.readouterr().out
         assert code == 0, out
@@ -290,7 +290,7 @@ def test_cli_upload_against_sitl(tmp_path: Path, capsys: pytest.CaptureFixture[s
         fleet.vehicle(4).set_dead(True)
         code = main(
             ["upload", str(folder), "--fleet", str(fleet_yaml), "--signing-key", str(key_file),
-             "--only", "3,4", "--heartbeat-timeout", "2"]
+             "--only", "3,4", "--heartbeat-timeout", "2", "--params", "skip"]
         )  # fmt: skip
         captured = capsys.readouterr()
         assert code == 1
