@@ -234,9 +234,16 @@ def build_missions(show: Show, choreo: Choreography) -> tuple[DroneMission, ...]
     geo = _geo(show, home, points)
     px4 = show.mission.dialect == "px4"
     out = []
+    # each move's per-drone arrays once (a drone reads its row)
+    timing = [
+        (mv.legs.moving(), mv.legs.leg_starts_s())
+        if isinstance(mv.legs, moves_mod.MoveLegs)
+        else (None, None)
+        for mv in choreo.moves
+    ]
     for i in range(n):
         b = _Items(px4)
-        _drone(show, choreo, i, home[i], geo, spans, b)
+        _drone(show, choreo, i, home[i], geo, spans, timing, b)
         if len(b.items) > show.mission.capacity_items:
             raise ShowgenError(
                 f"drone {i + 1}: its mission needs {len(b.items)} items, more than "
@@ -278,6 +285,7 @@ def _drone(
     home: np.ndarray,
     geo: _Geo,
     spans: list[tuple[int, int]],
+    timing: list[tuple[np.ndarray | None, np.ndarray | None]],
     b: _Items,
 ) -> None:
     rel = MAV_FRAME_GLOBAL_RELATIVE_ALT_INT
@@ -332,9 +340,9 @@ def _drone(
             b.path_p.append(legs.start_m[i] + np.array([0.0, 0.0, legs.dz_m[i]]))
             continue
         assert isinstance(legs, moves_mod.MoveLegs)
-        moving = legs.moving()[i]
+        moving = timing[k][0][i]
         flown = np.flatnonzero(moving)
-        starts = legs.leg_starts_s()[i]
+        starts = timing[k][1][i]
         if flown.size:
             _leg_speeds(b, legs, i, int(flown[0]))
         _absolute_delay(b, show, mv.t_start_s)
