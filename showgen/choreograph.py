@@ -336,9 +336,14 @@ def _straight_retimed(
     break the separation (and the end points leave room for it); the safest kept."""
     best: tuple[_Move, ValidationResult] | None = None
     room = min(_min_spacing(start), _min_spacing(goal)) >= show.limits.min_separation_m
+    floor = math.inf
     for scale in STRAIGHT_RETIME_SCALES:
+        if scale >= floor:  # the spread's deviation already slowed the move further
+            continue
         move = _straight_move(name, "transition", start, goal, show, homes, scale)
-        move.details["retimed_speed_scale"] = scale
+        assert isinstance(move.legs, moves.MoveLegs)
+        floor = move.legs.speed_scale
+        move.details["retimed_speed_scale"] = floor
         check, _ = _move_check(move, show.limits)
         if best is None or check.min_separation_m > best[1].min_separation_m:
             best = (move, check)

@@ -110,6 +110,8 @@ class MoveLegs:
     #: (N, 3) show-frame metres per metre of ArduPilot's local frame (east, north, up) at
     #: each drone's home: the legs are built in ArduPilot's metres (``autopilot.location``)
     frame_scale: np.ndarray | None = None
+    #: the fraction of the show's speed limits the move ended up timed at
+    speed_scale: float = 1.0
     _legs: tuple[scurve.SCurveLegs, ...] = field(default=(), repr=False, compare=False)
 
     @property
@@ -261,7 +263,7 @@ def _solve_leg(
     target = float(_leg_durations(wp2, fastest, params, limits_v).max(initial=0.0))
     lo, hi = np.zeros(len(wp2)), fastest.copy()
     safe_limits = np.maximum(limits_v, 1e-9)
-    for _ in range(30):  # bisection per drone (to 1e-9 of the bracket): durations fall with speed
+    for _ in range(22):  # bisection per drone (to 2e-7 of the bracket): durations fall with speed
         mid = 0.5 * (lo + hi)
         ok = _leg_durations(wp2, np.maximum(mid, 1e-3), params, safe_limits) <= target
         hi = np.where(ok, mid, hi)
@@ -315,7 +317,7 @@ def plan_legs(
     scale = speed_scale
     for _ in range(RETIME_ROUNDS):
         legs = _plan_at(wp_ap, lim.max_speed_h_ms * scale, lim.max_speed_v_ms * scale, params)
-        legs = replace(legs, waypoints_m=wp, frame_scale=frame_scale)
+        legs = replace(legs, waypoints_m=wp, frame_scale=frame_scale, speed_scale=scale)
         if spread_deviation_m(legs, params, show.choreography.sample_s) <= SPREAD_DEVIATION_M:
             break
         scale *= RETIME_FACTOR
