@@ -318,9 +318,13 @@ def plan_legs(
     for _ in range(RETIME_ROUNDS):
         legs = _plan_at(wp_ap, lim.max_speed_h_ms * scale, lim.max_speed_v_ms * scale, params)
         legs = replace(legs, waypoints_m=wp, frame_scale=frame_scale, speed_scale=scale)
-        if spread_deviation_m(legs, params, show.choreography.sample_s) <= SPREAD_DEVIATION_M:
+        dev = spread_deviation_m(legs, params, show.choreography.sample_s)
+        if dev <= SPREAD_DEVIATION_M:
             break
-        scale *= RETIME_FACTOR
+        # the lead of a faster autopilot grows about as v^1.5 (v x the difference of the
+        # speed-up times, each ~ sqrt(v / jerk)): step there at once, then by RETIME_FACTOR
+        step = (0.97 * SPREAD_DEVIATION_M / dev) ** (2.0 / 3.0)
+        scale *= min(RETIME_FACTOR, step)
     return legs
 
 
