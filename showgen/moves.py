@@ -280,9 +280,14 @@ def _solve_leg(
 #: a faster autopilot (WPNAV_JERK 20 against the default 1) leads a slower one by about
 #: v x (its shorter speed-up) / 2, so a move is slowed until the spread fits (``plan_legs``).
 SPREAD_DEVIATION_M = 1.0
+#: What the retiming aims at, under that bound: the plan is held to a tenth less, for what
+#: the model cannot see (a vehicle's lag behind its target differs from autopilot to autopilot).
+SPREAD_DEVIATION_TARGET_M = 0.9
 #: Each retiming round lowers a move's speed limits by this factor.
 RETIME_FACTOR = 0.85
 RETIME_ROUNDS = 14
+#: Bisection steps between the last speed too fast for the spread and the first that fits.
+RETIME_REFINE = 3
 
 
 def plan_legs(
@@ -315,16 +320,32 @@ def plan_legs(
     wp_ap = wp if frame_scale is None else wp / frame_scale[:, None, :]
     lim = show.limits
     scale = speed_scale
+
+    def plan(at: float) -> tuple[MoveLegs, float]:
+        legs = _plan_at(wp_ap, lim.max_speed_h_ms * at, lim.max_speed_v_ms * at, params)
+        legs = replace(legs, waypoints_m=wp, frame_scale=frame_scale, speed_scale=at)
+        return legs, spread_deviation_m(legs, params, show.choreography.sample_s)
+
+    too_fast = None
     for _ in range(RETIME_ROUNDS):
-        legs = _plan_at(wp_ap, lim.max_speed_h_ms * scale, lim.max_speed_v_ms * scale, params)
-        legs = replace(legs, waypoints_m=wp, frame_scale=frame_scale, speed_scale=scale)
-        dev = spread_deviation_m(legs, params, show.choreography.sample_s)
-        if dev <= SPREAD_DEVIATION_M:
+        legs, dev = plan(scale)
+        if dev <= SPREAD_DEVIATION_TARGET_M:
             break
+        too_fast = scale
         # the lead of a faster autopilot grows about as v^1.5 (v x the difference of the
         # speed-up times, each ~ sqrt(v / jerk)): step there at once, then by RETIME_FACTOR
-        step = (0.97 * SPREAD_DEVIATION_M / dev) ** (2.0 / 3.0)
+        step = (0.97 * SPREAD_DEVIATION_TARGET_M / dev) ** (2.0 / 3.0)
         scale *= min(RETIME_FACTOR, step)
+    if too_fast is not None and dev <= SPREAD_DEVIATION_TARGET_M:
+        # the step may land well below the fastest speed that fits: close in on it
+        lo, hi = scale, too_fast
+        for _ in range(RETIME_REFINE):
+            mid = 0.5 * (lo + hi)
+            cand, cdev = plan(mid)
+            if cdev <= SPREAD_DEVIATION_TARGET_M:
+                lo, legs = mid, cand
+            else:
+                hi = mid
     return legs
 
 
@@ -520,7 +541,7 @@ def takeoff_move(launch_m: np.ndarray, lifted_m: np.ndarray, show: Show) -> Vert
     # drone within SPREAD_DEVIATION_M of the plan while it climbs
     early_late = max(abs(s - NOMINAL_LIFTOFF_S) for s in SPREAD_LIFTOFF_S)
     climb = min(
-        show.limits.max_speed_v_ms, params.wpnav_speed_up_ms, 0.9 * SPREAD_DEVIATION_M / early_late
+        show.limits.max_speed_v_ms, params.wpnav_speed_up_ms, SPREAD_DEVIATION_TARGET_M / early_late
     )
     return _vertical("takeoff", launch_m, dz, params, float(np.float32(climb)))
 

@@ -64,18 +64,22 @@ def test_per_drone_speeds_make_a_straight_move_arrive_together(show):
 
 
 def test_spread_deviation_of_a_long_leg_is_the_jerk_corners_lead(show):
-    """A long straight leg is retimed until every corner stays within 1 m: it settles at
-    V = 1.209 m/s. Hand figure of the lead there: nominal J = 1, tj = 0.3: V < A*tj + A²/J
-    for A = 2.5, so A solves A² + 0.3A = V: A = 0.9597, T = 2*(0.3 + 0.9597) = 2.519 s.
-    Corner J = 20, tc 0.15 (tj = 0.3): A = 2.5 (A² + 6A = 24.2 gives 2.76 > 2.5),
-    T = 2*(0.3 + 0.125) + (1.209 - 0.75 - 0.3125)/2.5 = 0.909 s. While both cruise the
-    corner leads by V*(2.519 - 0.909)/2 = 0.973 m, the largest of the corners."""
+    """A long straight leg is retimed until every corner stays within the 0.9 m target (the
+    bound is 1 m): it settles near V = 1.13 m/s. Hand figure of the lead at V: nominal J = 1, tj = 0.3: V < A*tj + A²/J
+    for A = 2.5, so A solves A² + 0.3A = V and T = 2*(0.3 + A) (at 1.209: A = 0.9597,
+    T = 2.519 s). Corner J = 20, tc 0.15 (tj = 0.3): A = 2.5 (A² + 6A = 24.2 gives
+    2.76 > 2.5), T = 2*(0.3 + 0.125) + (V - 0.75 - 0.3125)/2.5 (0.909 s at 1.209). While
+    both cruise the corner leads by V*(T1 - T20)/2 (0.973 m at 1.209), the largest."""
     wp = np.array([[[0, 0, 10], [120, 0, 10]], [[0, 3, 10], [60, 3, 10]]], dtype=float)
     legs = moves.plan_legs(wp, show)
-    assert legs.track_speed_ms[0, 0] == pytest.approx(1.209, abs=0.001)
+    v = float(legs.track_speed_ms[0, 0])
+    assert 1.08 <= v <= 1.17
     dev = moves.spread_deviation_m(legs, moves.copter_params(show), show.choreography.sample_s)
-    assert dev <= moves.SPREAD_DEVIATION_M
-    assert dev == pytest.approx(0.973, abs=0.03)
+    assert 0.8 <= dev <= moves.SPREAD_DEVIATION_TARGET_M
+    a = (-0.3 + math.sqrt(0.09 + 4.0 * v)) / 2.0
+    t1 = 2.0 * (0.3 + a)
+    t20 = 2.0 * (0.3 + 0.125) + (v - 0.75 - 0.3125) / 2.5
+    assert dev == pytest.approx(v * (t1 - t20) / 2.0, abs=0.03)
 
 
 def test_multi_leg_move_worst_arrival_bounds_every_corner(show):
