@@ -328,11 +328,19 @@ def _signing_hint(vehicle: Vehicle) -> str:
     return ""
 
 
+#: How long to wait for a heartbeat sent after the armed check starts: ArduPilot sends one a
+#: second, so this is that many heartbeats (a lossy link loses some: at 30 % loss, three in a
+#: row 2.7 % of the time, eight 0.007 %).
+FRESH_HEARTBEAT_S = 8.0
+
+
 async def _fresh_check(vehicle: Vehicle, job: DroneJob, force_armed: bool, when: str) -> None:
-    hb = await vehicle.fresh_heartbeat(3.0)
+    hb = await vehicle.fresh_heartbeat(FRESH_HEARTBEAT_S)
     if hb is None:
         raise TransferFailed(
-            "no_heartbeat", when, f"no fresh HEARTBEAT {when} (3 s): the vehicle went silent"
+            "no_heartbeat",
+            when,
+            f"no fresh HEARTBEAT {when} ({FRESH_HEARTBEAT_S:g} s): the vehicle went silent",
         )
     vehicle.check_live()
     if vehicle.armed and not force_armed:
