@@ -308,7 +308,9 @@ def _corner_result(payload: tuple, corner: Corner) -> CornerResult:
     os.environ["SHOWGEN_WORKERS"] = "1"  # a worker does not fork workers of its own
     show, choreo, commands, nominal = payload
     traj = choreo.trajectories
-    flights = fly_fleet(show, choreo, commands, corner, like=nominal)
+    # the nominal autopilot has flown already (fly_nominal): its flights are reused
+    same = corner.params == moves.corners(show)[0].params and corner.liftoff_s == NOMINAL_LIFTOFF_S
+    flights = nominal if same else fly_fleet(show, choreo, commands, corner, like=nominal)
     pos = positions(show.site, choreo.launch_positions, flights, traj.t)
     check = validate(
         Trajectories(t=traj.t, positions=pos, colors=traj.colors, segments=traj.segments),
