@@ -14,6 +14,7 @@ from pathlib import Path
 import numpy as np
 
 from showgen.fsio import atomic_write_json, atomic_write_text
+from showgen.mission import canonical
 from showgen.mission.manifest import (
     MANIFEST_NAME,
     MANIFEST_VERSION,
@@ -30,19 +31,7 @@ from showgen.mission.wpl import MissionIdentity, format_waypoints
 from showgen.model import MissionItem
 
 # the fields of a mission item that a vehicle keeps as uploaded (``current`` is its state)
-ITEM_FIELDS = (
-    "seq",
-    "frame",
-    "command",
-    "autocontinue",
-    "param1",
-    "param2",
-    "param3",
-    "param4",
-    "x",
-    "y",
-    "z",
-)
+ITEM_FIELDS = tuple(f for f in canonical.ITEM_FIELDS if f != "mission_type")
 
 ORIGIN = GeoPoint(30.7503, 103.9306, 500.0)
 FENCE = (

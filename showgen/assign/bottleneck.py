@@ -106,7 +106,6 @@ def dense_bottleneck(dist: np.ndarray) -> tuple[float, np.ndarray, dict]:
     return float(values[hi]), best, proof
 
 
-DEBUG = False
 EDGE_BUDGET = 6_000_000  # candidate pairs the threshold search may hold
 
 
@@ -157,17 +156,6 @@ class _ThresholdGraph:
             if (m >= 0).all():
                 return True, m
             s, tset = hall_set(n, g.indptr, g.indices, m)
-            if DEBUG:
-                print(
-                    "    round free",
-                    int((m < 0).sum()),
-                    "S",
-                    len(s),
-                    "T",
-                    len(tset),
-                    "edges",
-                    int(ok.sum()),
-                )
             outside = np.setdiff1d(np.arange(n), tset, assume_unique=True)
             reach = t * (1 + 1e-12)
             k = min(4, len(outside))

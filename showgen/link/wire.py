@@ -21,6 +21,7 @@ os.environ["MAVLINK20"] = "1"  # before the dialect import: MAVLink 2 framing an
 from pymavlink.dialects.v20 import ardupilotmega as mavlink  # noqa: E402
 
 from ..errors import ShowgenError  # noqa: E402
+from ..mission.canonical import ITEM_FIELDS  # noqa: E402
 from ..model import MissionItem  # noqa: E402
 
 GCS_SYSID = 255
@@ -352,22 +353,9 @@ def message_to_item(msg: Any) -> MissionItem:
     )
 
 
-# Fields a read-back compares. `current` is left out: on download it reports which item the
-# vehicle is executing now (state, not mission content), and ArduPilot rewrites it.
-COMPARED_FIELDS: tuple[str, ...] = (
-    "seq",
-    "frame",
-    "command",
-    "autocontinue",
-    "param1",
-    "param2",
-    "param3",
-    "param4",
-    "x",
-    "y",
-    "z",
-    "mission_type",
-)
+# Fields a read-back compares: every field of mission content (``current`` is left out: on
+# download it reports which item the vehicle is executing now, and ArduPilot rewrites it).
+COMPARED_FIELDS = ITEM_FIELDS
 _FLOAT_FIELDS = frozenset({"param1", "param2", "param3", "param4", "z"})
 
 

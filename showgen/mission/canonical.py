@@ -65,7 +65,9 @@ MISSION = 0
 FENCE = 1
 
 _F = np.float32
-_ALL_FIELDS = (
+#: Every field of a mission item that is mission content (``current`` is the vehicle's state:
+#: on download it reports the item being executed).
+ITEM_FIELDS: tuple[str, ...] = (
     "seq",
     "frame",
     "command",
@@ -79,6 +81,7 @@ _ALL_FIELDS = (
     "z",
     "mission_type",
 )
+_ALL_FIELDS = ITEM_FIELDS
 _FLOATS = frozenset({"param1", "param2", "param3", "param4", "z"})
 COMMAND_NAMES = {
     16: "NAV_WAYPOINT",
