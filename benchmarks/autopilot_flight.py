@@ -21,7 +21,7 @@ from pathlib import Path
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
 
-from showgen import choreograph, formation, moves  # noqa: E402
+from showgen import choreograph, flight, formation, moves  # noqa: E402
 from showgen.config import load_show  # noqa: E402
 from showgen.mission import builder, flown  # noqa: E402
 
@@ -50,13 +50,13 @@ def main() -> None:
         return out
 
     corners = moves.corners(show)
-    commands = timed("stored commands", flown.commands_of, show, missions)
+    commands = timed("stored commands", flight.commands_of, [m.items for m in missions])
     nominal = timed(
         "fly nominal (both passes)", flown.fly_fleet, show, choreo, commands, corners[0]
     )
     timed(
         "sample on the keyframes",
-        flown.positions,
+        flight.positions,
         show.site,
         choreo.launch_positions,
         nominal,

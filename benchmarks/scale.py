@@ -43,7 +43,7 @@ import numpy as np
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
 
-from showgen import choreograph, mission, parallel, validate  # noqa: E402
+from showgen import choreograph, files, mission, parallel, validate  # noqa: E402
 from showgen.assign import assign  # noqa: E402
 from showgen.config import Display, load_show  # noqa: E402
 from showgen.fsio import staged_folder  # noqa: E402
@@ -419,7 +419,7 @@ def main() -> None:
     def export() -> None:
         # what `showgen build` does: write into a staging folder, sync it, swap it in
         with staged_folder(Path(tmp.name) / show.name) as stage:
-            mission.write_mission_set(stage, show, missions)
+            files.write_mission_set(stage, show, missions)
 
     timed("export", export)
     written_mb = sum(f.stat().st_size for f in (Path(tmp.name) / show.name).iterdir()) / 1e6

@@ -3,7 +3,7 @@
     /work/venv/bin/python benchmarks/upload.py [--sizes 100,500,1000] [--items 200]
         [--concurrency 32] [--profile]
 
-For each size: writes a mission set (showgen.mission's writers) to a temporary folder, starts
+For each size: writes a mission set (showgen.files' writers) to a temporary folder, starts
 the sitl fleet in a subprocess (`python -m sitl --manifest ... --fleet-out ...`), waits for
 its fleet.yaml, uploads and verifies every mission with showgen.link, then ends the fleet by
 its pid. Prints items/s, total time, and where the time goes: the ground process's CPU
@@ -30,10 +30,7 @@ from pathlib import Path
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
 
-from showgen.fsio import atomic_write_json, atomic_write_text  # noqa: E402
-from showgen.link import UploadTimings, prepare_upload, upload_jobs_async  # noqa: E402
-from showgen.link.wire import Codec, item_to_message  # noqa: E402
-from showgen.mission.manifest import (  # noqa: E402
+from showgen.files.manifest import (  # noqa: E402
     MANIFEST_NAME,
     MANIFEST_VERSION,
     DroneEntry,
@@ -43,8 +40,11 @@ from showgen.mission.manifest import (  # noqa: E402
     network_of,
     networks_of,
 )
-from showgen.mission.qgcplan import format_plan, plan_to_dict  # noqa: E402
-from showgen.mission.wpl import MissionIdentity, format_waypoints  # noqa: E402
+from showgen.files.qgcplan import format_plan, plan_to_dict  # noqa: E402
+from showgen.files.wpl import MissionIdentity, format_waypoints  # noqa: E402
+from showgen.fsio import atomic_write_json, atomic_write_text  # noqa: E402
+from showgen.link import UploadTimings, prepare_upload, upload_jobs_async  # noqa: E402
+from showgen.link.wire import Codec, item_to_message  # noqa: E402
 from showgen.model import MissionItem  # noqa: E402
 
 ORIGIN = GeoPoint(30.7503, 103.9306, 500.0)

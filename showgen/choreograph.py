@@ -108,13 +108,13 @@ class _Move:
 def _on_wire(show: Show, homes: np.ndarray, points: np.ndarray) -> np.ndarray:
     """Points (N, P, 3) where the mission items will put them (whole 1e-7 degrees, whole
     centimetres above each drone's home): the plan is timed on what the autopilot flies."""
-    from .mission.geodesy import quantize_to_wire
+    from .files.geodesy import quantize_to_wire
 
     return quantize_to_wire(show.site, homes, points)
 
 
 def _frame_scale(show: Show, homes: np.ndarray) -> np.ndarray:
-    from .mission.geodesy import ardupilot_frame_scale
+    from .files.geodesy import ardupilot_frame_scale
 
     return ardupilot_frame_scale(show.site, homes)
 

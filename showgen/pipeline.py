@@ -421,14 +421,14 @@ def write_show(
     dict
         report.json's content (``summary_of``).
     """
-    from . import mission
+    from .files import write_mission_set
     from .formation import write_formations
     from .fsio import atomic_write_json
     from .report import write_report
 
     with progress.stage("export"):
         write_formations(stage, list(built.displays))
-        mission.write_mission_set(stage, show, built.missions)
+        write_mission_set(stage, show, built.missions)
         summary = summary_of(show, built, progress.timings)
         atomic_write_json(stage / "report.json", summary)
     with progress.stage("report"):

@@ -394,8 +394,8 @@ def test_ardupilot_home_checked_against_the_launch_slot() -> None:
 
 
 def test_home_tolerance_from_the_launch_spacing(mission_set: Path, tmp_path: Path) -> None:
+    from showgen.files import read_manifest
     from showgen.link.prepare import home_tolerance_m
-    from showgen.mission import read_manifest
 
     # upload_kit's slots lie about 0.6 m apart: half of it, at least 0.5 m
     assert home_tolerance_m(read_manifest(mission_set)) == pytest.approx(0.5)

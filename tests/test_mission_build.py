@@ -20,11 +20,11 @@ import numpy as np
 import pytest
 from conftest import make_choreography, make_show
 
-from showgen import moves, pipeline
+from showgen import flight, moves, pipeline
 from showgen.autopilot import auto
 from showgen.errors import ShowgenError
-from showgen.mission import build_missions, flown, geodesy, reconstruct_trajectories, spread_check
-from showgen.mission.mavcmd import (
+from showgen.files import geodesy
+from showgen.files.mavcmd import (
     MAV_CMD_DO_CHANGE_SPEED,
     MAV_CMD_NAV_DELAY,
     MAV_CMD_NAV_LAND,
@@ -32,6 +32,7 @@ from showgen.mission.mavcmd import (
     MAV_CMD_NAV_WAYPOINT,
     MAV_FRAME_GLOBAL,
 )
+from showgen.mission import build_missions, flown, reconstruct_trajectories, spread_check
 
 NAV_LAST = 95
 
@@ -136,7 +137,7 @@ def test_flown_trajectories_are_the_plan_within_a_few_cm(built):
 
 
 def _commands(show, missions):
-    return flown.commands_of(show, missions)
+    return flight.commands_of([m.items for m in missions])
 
 
 def _renumber(cmds):

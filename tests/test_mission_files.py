@@ -13,9 +13,8 @@ from pymavlink import mavwp
 
 from showgen.config import load_show
 from showgen.errors import ShowgenError
-from showgen.fsio import staged_folder
-from showgen.mission import export as export_mod
-from showgen.mission import (
+from showgen.files import export as export_mod
+from showgen.files import (
     format_waypoints,
     parse_waypoints,
     read_fence,
@@ -25,6 +24,7 @@ from showgen.mission import (
     verify_files,
     write_mission_set,
 )
+from showgen.fsio import staged_folder
 from showgen.model import DroneMission, MissionItem
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -305,8 +305,8 @@ def test_timed_path_rebuilt_from_the_files_alone(built_sets):
     every absolute NAV_DELAY ends within a tick (2.5 ms, + 1 ms of millis) after its
     planned UTC second. PX4 timing is not modelled: its files are checked item for item
     above."""
+    from showgen import flight, moves
     from showgen.autopilot import auto
-    from showgen.mission import flown
 
     choreo, sets = built_sets
     traj = choreo.trajectories
@@ -317,22 +317,22 @@ def test_timed_path_rebuilt_from_the_files_alone(built_sets):
         items = read_waypoints(folder / e.files["waypoints"])
         read.append(dataclasses.replace(m, items=tuple(items)))
     homes = choreo.launch_positions
-    pos = flown.fly_items(
+    pos = flight.fly_items(
         show.site,
         show.timing.start_utc,
         [m.items for m in read],
         homes,
         traj.t,
-        flown.moves.copter_params(show),
+        moves.copter_params(show),
     )
     assert np.linalg.norm(pos - traj.positions, axis=2).max() < 0.05
     starts = [mv.t_start_s for mv in choreo.moves]
     flights = auto.fly_missions(
-        flown.commands_of(show, read),
+        flight.commands_of([m.items for m in read]),
         homes,
-        flown.moves.corners(show)[0],
-        flown.MISSION_START_S,
-        flown.epoch_ms(show),
+        moves.corners(show)[0],
+        flight.MISSION_START_S,
+        flight.epoch_ms(show.timing.start_utc),
     )
     for f in flights:
         ends = np.array([r.t_end_s for r in f.delays if r.absolute])
@@ -369,7 +369,7 @@ def test_manifest_fields_match_the_missions(built_sets):
 def test_each_mission_file_names_its_drone(tmp_path):
     """The .waypoints' line after the header and the .plan's top-level "showgen" key name the
     drone and its address; each has a version that is checked on read."""
-    from showgen.mission.wpl import (
+    from showgen.files.wpl import (
         MissionIdentity,
         identity_line,
         parse_mission_file,
@@ -420,9 +420,9 @@ def test_each_mission_file_names_its_drone(tmp_path):
 
 
 def test_bulk_writers_name_the_drones_as_the_single_ones_do():
-    from showgen.mission.manifest import GeoPoint
-    from showgen.mission.qgcplan import format_plan, format_plans, plan_to_dict
-    from showgen.mission.wpl import ItemTexts, MissionIdentity
+    from showgen.files.manifest import GeoPoint
+    from showgen.files.qgcplan import format_plan, format_plans, plan_to_dict
+    from showgen.files.wpl import ItemTexts, MissionIdentity
 
     ms = [_items(k) for k in (1, 2)]
     ids = [MissionIdentity(1, 0, 1), MissionIdentity(2, 1, 2)]

@@ -8,10 +8,10 @@ import numpy as np
 import pytest
 from conftest import make_choreography, make_show
 
+from showgen.files.export import fence_polygons, launch_point, launch_points
+from showgen.files.qgcplan import format_plan, format_plans, plan_to_dict
+from showgen.files.wpl import format_waypoints, format_waypoints_many
 from showgen.mission import build_missions
-from showgen.mission.export import fence_polygons, launch_point, launch_points
-from showgen.mission.qgcplan import format_plan, format_plans, plan_to_dict
-from showgen.mission.wpl import format_waypoints, format_waypoints_many
 
 
 @pytest.mark.parametrize("dialect", ["ardupilot", "px4"])
@@ -75,7 +75,7 @@ def test_plans_and_waypoints_texts_are_the_reference_texts(dialect):
 def test_manifest_text_is_what_json_writes():
     import json
 
-    from showgen.mission.manifest import (
+    from showgen.files.manifest import (
         DroneEntry,
         FenceEntry,
         GeoPoint,

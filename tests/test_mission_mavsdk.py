@@ -22,7 +22,8 @@ from mavsdk import ComponentType, Configuration, Mavsdk
 from mavsdk.plugins.mission_raw.mission_raw import MissionRaw
 from pymavlink.dialects.v20 import common as mav2
 
-from showgen.mission import build_missions, read_manifest, write_mission_set
+from showgen.files import read_manifest, write_mission_set
+from showgen.mission import build_missions
 
 MAV_FRAME_GLOBAL_INT = 5
 

@@ -18,7 +18,7 @@ from conftest import make_show
 from showgen import moves
 from showgen.autopilot import params as ap
 from showgen.errors import ShowgenError
-from showgen.mission import geodesy
+from showgen.files import geodesy
 
 TICK = 0.0025
 

@@ -11,9 +11,10 @@ import pytest
 from conftest import make_choreography, make_show
 
 from showgen import parallel, validate
+from showgen.files import export as export_mod
+from showgen.files import write_mission_set
 from showgen.fsio import staged_folder
-from showgen.mission import build_missions, reconstruct_trajectories, write_mission_set
-from showgen.mission import export as export_mod
+from showgen.mission import build_missions, reconstruct_trajectories
 
 
 def _pid(_payload, _arg) -> int:

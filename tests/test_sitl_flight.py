@@ -433,9 +433,9 @@ def test_showgen_mission_over_udp_flies_as_the_builders_model(tmp_path):
     """A mission from showgen's builder, uploaded and flown at 20x: the telemetry is the
     model the builder validates (``mission.flown``) within the message's resolution."""
     choreo_helpers = pytest.importorskip("choreo_helpers")
-    from showgen import choreograph, mission
+    from showgen import choreograph, flight, mission, moves
+    from showgen.files.export import launch_point
     from showgen.mission import flown as mflown
-    from showgen.mission.export import launch_point
 
     show = choreo_helpers.small_show(tmp_path, n=4, rows=2, cols=2)
     choreo = choreograph.choreograph(show, choreo_helpers.small_displays(4))
@@ -443,7 +443,7 @@ def test_showgen_mission_over_udp_flies_as_the_builders_model(tmp_path):
     drone = 1
     dm = missions[drone]
     flights = mflown.fly_fleet(
-        show, choreo, mflown.commands_of(show, missions), mflown.moves.corners(show)[0]
+        show, choreo, flight.commands_of([m.items for m in missions]), moves.corners(show)[0]
     )
     ref = flights[drone]
     lp = launch_point(show, dm)

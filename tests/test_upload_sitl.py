@@ -29,7 +29,7 @@ def holds(vehicle: Any, items: tuple[MissionItem, ...], mission_type: int = 0) -
     written apart. Seq 0 (home) is the vehicle's own and not compared."""
     from dataclasses import replace
 
-    from showgen.mission.canonical import canonical_item
+    from showgen.files.canonical import canonical_item
 
     stored = vehicle.mission(mission_type)
     if len(stored) != len(items):

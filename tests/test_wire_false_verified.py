@@ -16,10 +16,10 @@ from test_upload_sitl import by_id, run, sitl_show
 from upload_kit import make_items
 
 from showgen.errors import ShowgenError
+from showgen.files import read_manifest
+from showgen.files.canonical import canonical_item, dropped_fields
+from showgen.files.paramsheet import format_param_sheet, parse_param_sheet, read_param_sheet
 from showgen.link import RetryPolicy, prepare_upload, upload_jobs
-from showgen.mission import read_manifest
-from showgen.mission.canonical import canonical_item, dropped_fields
-from showgen.mission.paramsheet import format_param_sheet, parse_param_sheet, read_param_sheet
 from showgen.model import MissionItem
 from sitl.mavlink import mavlink
 from sitl.mission_server import Item, stored_form
@@ -103,7 +103,7 @@ def test_swapped_entries_with_a_recomputed_digest_are_refused_naming_both(
 ) -> None:
     """A digest is no secret (anyone can recompute it): the identity inside each mission file
     still ties it to its drone, and nothing is sent."""
-    from showgen.mission.manifest import _parse, manifest_digest
+    from showgen.files.manifest import _parse, manifest_digest
 
     with sitl_show(tmp_path, drones=3) as (folder, fleet_yaml, fleet):
         path = folder / "manifest.json"

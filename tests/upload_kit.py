@@ -1,6 +1,6 @@
 """Helpers for the upload tests: hand-made missions, a hand-written mission set, free ports.
 
-Mission sets are written with showgen.mission's own writers (waypoints, plan, manifest), so the
+Mission sets are written with showgen.files' own writers (waypoints, plan, manifest), so the
 uploader reads exactly what `showgen build` would write.
 """
 
@@ -13,9 +13,8 @@ from pathlib import Path
 
 import numpy as np
 
-from showgen.fsio import atomic_write_json, atomic_write_text
-from showgen.mission import canonical
-from showgen.mission.manifest import (
+from showgen.files import canonical
+from showgen.files.manifest import (
     MANIFEST_NAME,
     MANIFEST_VERSION,
     DroneEntry,
@@ -26,8 +25,9 @@ from showgen.mission.manifest import (
     network_of,
     networks_of,
 )
-from showgen.mission.qgcplan import FencePolygon, fence_items, format_plan, plan_to_dict
-from showgen.mission.wpl import MissionIdentity, format_waypoints
+from showgen.files.qgcplan import FencePolygon, fence_items, format_plan, plan_to_dict
+from showgen.files.wpl import MissionIdentity, format_waypoints
+from showgen.fsio import atomic_write_json, atomic_write_text
 from showgen.model import MissionItem
 
 # the fields of a mission item that a vehicle keeps as uploaded (``current`` is its state)

@@ -124,7 +124,7 @@ def _upload(args: argparse.Namespace) -> int:
     # the mission set has one and says so when it has none
     params_mode = getattr(args, "params", None)
     if params_mode is None:
-        from ..mission import read_manifest as _rm
+        from ..files import read_manifest as _rm
 
         folder = Path(args.missions)
         has_sheet = folder.is_dir() and getattr(_rm(folder), "params", None) is not None

@@ -94,8 +94,7 @@ def prepare_upload(
     """Check the mission set and the fleet; ShowgenError names the first problem.
 
     ``params_mode`` "set" / "check" needs the manifest's parameter sheet (params.parm)."""
-    from ..mission import read_fence, read_manifest, verify_files
-    from ..mission.wpl import read_mission_file
+    from ..files import read_fence, read_manifest, read_mission_file, verify_files
 
     folder = Path(missions)
     if not folder.is_dir():
@@ -137,7 +136,7 @@ def prepare_upload(
     if params_mode not in PARAMS_MODES:
         raise ShowgenError(f"--params {params_mode!r}: use one of {', '.join(PARAMS_MODES)}")
     if params_mode != "skip":
-        from ..mission.paramsheet import read_param_sheet
+        from ..files import read_param_sheet
 
         entry = getattr(manifest, "params", None)
         if entry is None:
@@ -204,7 +203,7 @@ def identity_problem(entry: Any, name: str, identity: Any) -> str | None:
 
 def read_plan_identity(folder: Path, entry: Any) -> Any:
     """The drone a ``.plan`` names (its top-level ``showgen`` key), or None."""
-    from ..mission.qgcplan import read_plan
+    from ..files import read_plan
 
     return read_plan(folder / entry.files["plan"]).identity
 

@@ -107,14 +107,14 @@ def compare_items(
     """None if the vehicle holds ``expected``; else the first difference in words.
 
     With ``dialect`` ("ardupilot" or "px4") each item is compared in that autopilot's
-    canonical terms (``showgen.mission.canonical``): the fields it stores, at its precision,
+    canonical terms (``showgen.files.canonical``): the fields it stores, at its precision,
     in the frame it returns; a field it drops is not compared. Without, every field is
     compared float32-exact (NaN equal to NaN), ``current`` excepted. With
     ``home_tolerance_m``, item 0 of a mission (ArduPilot's home) may differ in x, y, z by up
     to that distance (horizontal; 10 m vertical) — the vehicle reports its own home there;
     how far it is from the launch slot goes to ``notes``, and farther is a failure.
     """
-    from ..mission.canonical import NotStorable, canonical_item, compare_stored
+    from ..files.canonical import NotStorable, canonical_item, compare_stored
 
     kind = MISSION_TYPE_NAMES.get(mission_type, str(mission_type))
     if len(actual) != len(expected):

@@ -21,7 +21,7 @@ os.environ["MAVLINK20"] = "1"  # before the dialect import: MAVLink 2 framing an
 from pymavlink.dialects.v20 import ardupilotmega as mavlink  # noqa: E402
 
 from ..errors import ShowgenError  # noqa: E402
-from ..mission.canonical import ITEM_FIELDS  # noqa: E402
+from ..files.canonical import ITEM_FIELDS  # noqa: E402
 from ..model import MissionItem  # noqa: E402
 
 GCS_SYSID = 255

@@ -36,10 +36,9 @@ import numpy as np
 from .. import moves as moves_mod
 from ..config import Show
 from ..errors import ShowgenError
-from ..model import Choreography, DroneMission, MissionItem
-from . import geodesy
-from .manifest import network_of
-from .mavcmd import (
+from ..files import geodesy
+from ..files.manifest import network_of
+from ..files.mavcmd import (
     MAV_CMD_DO_CHANGE_SPEED,
     MAV_CMD_DO_SEND_SCRIPT_MESSAGE,
     MAV_CMD_DO_SET_SERVO,
@@ -56,6 +55,7 @@ from .mavcmd import (
     SPEED_TYPE_DESCENT,
     SPEED_TYPE_GROUNDSPEED,
 )
+from ..model import Choreography, DroneMission, MissionItem
 
 
 @dataclass

@@ -1,6 +1,6 @@
-"""What the drones fly from their missions: each mission stored as ArduPilot stores it
-(``canonical``), flown by the one model of ArduCopter (``autopilot.auto``), at the nominal
-autopilot and at every corner of the parameter spread.
+"""What the drones fly from their missions: each mission stored as ArduPilot stores it and
+flown by the one model of ArduCopter (``showgen.flight``), at the nominal autopilot and at
+every corner of the parameter spread.
 
 ``fly_fleet`` gives the flown trajectories (the validator checks those, not the plan);
 ``spread_check`` flies the corners and says, per corner, the least separation, the absolute
@@ -10,7 +10,6 @@ the flight strays from the plan.
 
 from __future__ import annotations
 
-import datetime as dt
 import math
 from collections.abc import Sequence
 from dataclasses import dataclass
@@ -18,59 +17,15 @@ from dataclasses import dataclass
 import numpy as np
 
 from .. import moves
-from ..autopilot import auto, location
-from ..autopilot.params import NOMINAL_LIFTOFF_S, CopterParams, Corner
-from ..config import Show, Site
+from ..autopilot import auto
+from ..autopilot.params import NOMINAL_LIFTOFF_S, Corner
+from ..config import Show
 from ..errors import ShowgenError
-from ..model import Choreography, DroneMission, MissionItem, Trajectories
-from . import canonical, geodesy
+from ..flight import MISSION_START_S, commands_of, epoch_ms, positions
+from ..model import Choreography, DroneMission, Trajectories
 
-#: AUTO is entered (armed on the ground) this long before liftoff in the model; the first
-#: NAV_DELAY waits the rest (its absolute time is what matters, not this lead).
-MISSION_START_S = -30.0
 #: An absolute NAV_DELAY that waits longer than this was reached after its time of day.
 MISSED_WAIT_S = 12 * 3600.0
-
-
-def epoch_ms(show: Show) -> int:
-    return int(round(show.timing.start_utc.timestamp() * 1000.0))
-
-
-def commands_of(show: Show, missions: Sequence[DroneMission]) -> list[list[auto.Command]]:
-    """Every drone's stored commands (ArduPilot canonical form), locations in ArduPilot's own
-    local frame around the drone's home (``autopilot.location``: metres east, north, up)."""
-    return _commands(missions)
-
-
-def _commands(missions: Sequence[DroneMission]) -> list[list[auto.Command]]:
-    out: list[list[auto.Command]] = []
-    for m in missions:
-        stored = [canonical.canonical_item(it, "ardupilot").item for it in m.items]
-        home = stored[0] if stored and stored[0].seq == 0 else None
-        if home is None:
-            raise ShowgenError(f"drone {m.drone_id}: the mission has no home item (seq 0)")
-        xs = np.array([it.x for it in stored], dtype=np.int64)
-        ys = np.array([it.y for it in stored], dtype=np.int64)
-        east, north = location.en_from_origin(xs, ys, home.x, home.y)
-        cmds = []
-        for k, it in enumerate(stored):
-            pos = (math.nan, math.nan, math.nan)
-            if it.seq > 0 and it.frame in (0, 3) and not (it.x == 0 and it.y == 0):
-                z = it.z - home.z if it.frame == 0 else it.z
-                pos = (float(east[k]), float(north[k]), math.nan if it.z == 0 else float(z))
-            cmds.append(
-                auto.Command(it.seq, it.command, it.param1, it.param2, it.param3, it.param4, pos)
-            )
-        out.append(cmds)
-    return out
-
-
-def to_show_frame(site: Site, homes_m: np.ndarray, positions_ap: np.ndarray) -> np.ndarray:
-    """(N, K, 3) show-frame positions of (N, K, 3) positions in each drone's ArduPilot
-    frame around its home (``geodesy.ardupilot_frame_scale``)."""
-    homes = np.asarray(homes_m, dtype=np.float64).reshape(-1, 3)
-    scale = geodesy.ardupilot_frame_scale(site, homes)
-    return homes[:, None, :] + positions_ap * scale[:, None, :]
 
 
 def fly_fleet(
@@ -83,43 +38,10 @@ def fly_fleet(
     """Every drone's flight from its stored commands, starting AUTO at ``MISSION_START_S``;
     ``like``: flights of the same missions by an autopilot differing in jerk and snap only,
     whose legs' speeds are reused."""
-    ep = epoch_ms(show)
+    ep = epoch_ms(show.timing.start_utc)
     origin = np.zeros((len(commands), 3))  # each drone's frame is around its home
     first = [s for f in like for s in f.specs] if like is not None else None
     return auto.fly_missions(commands, origin, corner, MISSION_START_S, ep, first_pass=first)
-
-
-def positions(
-    site: Site, homes_m: np.ndarray, flights: Sequence[auto.Flight], t_s: np.ndarray
-) -> np.ndarray:
-    """(N, K, 3) show-frame positions of the flights at times ``t_s`` (K,), drone i flown
-    in its own ArduPilot frame around ``homes_m[i]``."""
-    return to_show_frame(site, homes_m, auto.positions_at(flights, t_s))
-
-
-def fly_items(
-    site: Site,
-    start_utc: dt.datetime,
-    items: Sequence[Sequence[MissionItem]],
-    homes_m: np.ndarray,
-    t_s: np.ndarray,
-    params: CopterParams,
-) -> np.ndarray:
-    """(N, K, 3) where the nominal autopilot with ``params`` flies missions given as items
-    (read from the mission files, say), drone i from its launch slot ``homes_m[i]``; t = 0
-    is ``start_utc``."""
-    missions = [
-        DroneMission(i + 1, 0, 1, np.zeros(0), np.zeros((0, 3)), tuple(it))
-        for i, it in enumerate(items)
-    ]
-    flights = auto.fly_missions(
-        _commands(missions),
-        np.zeros((len(missions), 3)),
-        Corner("nominal", params, NOMINAL_LIFTOFF_S),
-        MISSION_START_S,
-        int(round(start_utc.timestamp() * 1000.0)),
-    )
-    return positions(site, homes_m, flights, t_s)
 
 
 def reconstruct_trajectories(
@@ -138,7 +60,9 @@ def fly_nominal(
     traj = choreo.trajectories
     if show.mission.dialect == "px4":
         return traj, []  # not modelled: PX4 timing is unverified (the build says so)
-    flights = fly_fleet(show, choreo, commands_of(show, missions), moves.corners(show)[0])
+    flights = fly_fleet(
+        show, choreo, commands_of([m.items for m in missions]), moves.corners(show)[0]
+    )
     check_legs(choreo, flights)
     flown = Trajectories(
         t=traj.t,
@@ -216,7 +140,7 @@ def spread_check(
 
     if show.mission.dialect == "px4":
         return ()
-    commands = commands_of(show, missions)
+    commands = commands_of([m.items for m in missions])
     corners = moves.corners(show)
     if len(missions) > SPREAD_FLIGHT_MAX_DRONES:
         # a large fleet: the corners from the plan's moves rebuilt with each corner's jerk,

@@ -114,8 +114,8 @@ def clock_plan(
 
 def _plan_from_show(path: Path, opts: RehearsalOptions) -> Plan:
     """Build the show as ``showgen build --no-report`` does, once, and take its choreography."""
+    from ..files import read_manifest
     from ..fsio import LAST_PUBLISH
-    from ..mission import read_manifest
     from ..pipeline import Progress, build_show, load_checked_show, publish_show
     from ..report import one_line
 
@@ -158,7 +158,7 @@ def _plan_from_show(path: Path, opts: RehearsalOptions) -> Plan:
 def _plan_from_folder(folder: Path) -> Plan:
     """The plan rebuilt from the mission files (the autopilot model flying each mission with
     the folder's params.parm), its time line, limits and tolerances from report.json."""
-    from ..mission import read_manifest, verify_files
+    from ..files import read_manifest, verify_files
     from ..report.summary import read_report
 
     manifest = read_manifest(folder)
@@ -202,7 +202,8 @@ def fly_mission_files(folder: Path, manifest: Any, site: Site, t: np.ndarray) ->
     """(N, K, 3) show-frame metres at the times ``t`` (K,) s: every drone's mission file flown
     by the one ArduCopter model (``showgen.autopilot``, nominal autopilot), each from its
     launch slot; ``site`` the show frame's origin and heading."""
-    from ..mission import fly_items, geodesy, read_waypoints
+    from ..files import geodesy, read_waypoints
+    from ..flight import fly_items
 
     items, homes = [], []
     for i, d in enumerate(manifest.drones):
@@ -219,7 +220,7 @@ def _folder_params(folder: Path, manifest: Any) -> Any:
     """The parameters the drones fly with: the folder's params.parm (ArduCopter's defaults
     where a parameter is not on it, or for a folder built before the sheet existed)."""
     from ..autopilot.params import from_sheet
-    from ..mission.paramsheet import read_param_sheet
+    from ..files import read_param_sheet
 
     if manifest.params is None:
         return from_sheet({})
@@ -481,7 +482,7 @@ def _tracks(ground: Ground, manifest: Any, plan: Plan, t_min: float) -> list[Flo
 def rehearse(target: str | Path, opts: RehearsalOptions) -> tuple[dict[str, Any], int]:
     """Rehearse ``target`` (show.yaml or missions/<show>); (rehearsal.json dict, exit code).
     Writes rehearsal.json and rehearsal.png into the missions folder or ``opts.out``."""
-    from ..mission import read_manifest
+    from ..files import read_manifest
 
     if not 0.0 <= opts.loss < 1.0:
         raise ShowgenError(f"--loss {opts.loss}: give a fraction in [0, 1), e.g. --loss 0.2")
