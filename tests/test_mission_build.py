@@ -262,3 +262,14 @@ def test_stored_altitudes_are_the_plans_to_the_centimetre(built):
             plan_cm = (a - home_alt[0]) * 100.0
             assert abs(plan_cm - round(plan_cm)) < 1e-6  # the plan is on whole cm
             assert stored_cm == round(plan_cm)
+
+
+def test_the_autopilot_models_command_numbers_are_mavlinks():
+    """showgen.autopilot (pure: no pymavlink) keeps its own copy of the commands it flies;
+    each is the number pymavlink's enum gives (``files.mavcmd``)."""
+    from showgen.files.mavcmd import mav_cmd
+
+    names = [n for n in dir(auto) if n.startswith("MAV_CMD_") and n != "MAV_CMD_NAV_LAST"]
+    assert "MAV_CMD_NAV_DELAY" in names
+    for name in names:
+        assert getattr(auto, name) == mav_cmd(name.removeprefix("MAV_CMD_")), name

@@ -59,10 +59,33 @@ import numpy as np
 
 from ..errors import ShowgenError
 from ..model import MissionItem
+from .mavcmd import (
+    MAV_CMD_DO_JUMP,
+    MAV_CMD_NAV_FENCE_CIRCLE_EXCLUSION,
+    MAV_CMD_NAV_FENCE_CIRCLE_INCLUSION,
+    MAV_CMD_NAV_FENCE_POLYGON_VERTEX_EXCLUSION,
+    MAV_CMD_NAV_FENCE_POLYGON_VERTEX_INCLUSION,
+    MAV_CMD_NAV_FENCE_RETURN_POINT,
+    MAV_CMD_NAV_LOITER_TO_ALT,
+    MAV_CMD_NAV_LOITER_TURNS,
+    MAV_CMD_NAV_WAYPOINT,
+    MAV_FRAME_GLOBAL,
+    MAV_FRAME_GLOBAL_INT,
+    MAV_FRAME_GLOBAL_RELATIVE_ALT,
+    MAV_FRAME_GLOBAL_RELATIVE_ALT_INT,
+    MAV_FRAME_GLOBAL_TERRAIN_ALT,
+    MAV_FRAME_GLOBAL_TERRAIN_ALT_INT,
+    MAV_FRAME_MISSION,
+    MAV_MISSION_TYPE_FENCE,
+    MAV_MISSION_TYPE_MISSION,
+    mav_cmd,
+)
 
 DIALECTS = ("ardupilot", "px4")
-MISSION = 0
-FENCE = 1
+MISSION = MAV_MISSION_TYPE_MISSION
+FENCE = MAV_MISSION_TYPE_FENCE
+_VERTEX = (MAV_CMD_NAV_FENCE_POLYGON_VERTEX_INCLUSION, MAV_CMD_NAV_FENCE_POLYGON_VERTEX_EXCLUSION)
+_CIRCLE = (MAV_CMD_NAV_FENCE_CIRCLE_INCLUSION, MAV_CMD_NAV_FENCE_CIRCLE_EXCLUSION)
 
 _F = np.float32
 #: Every field of a mission item that is mission content (``current`` is the vehicle's state:
@@ -84,31 +107,34 @@ ITEM_FIELDS: tuple[str, ...] = (
 _ALL_FIELDS = ITEM_FIELDS
 _FLOATS = frozenset({"param1", "param2", "param3", "param4", "z"})
 COMMAND_NAMES = {
-    16: "NAV_WAYPOINT",
-    17: "NAV_LOITER_UNLIM",
-    18: "NAV_LOITER_TURNS",
-    19: "NAV_LOITER_TIME",
-    20: "NAV_RETURN_TO_LAUNCH",
-    21: "NAV_LAND",
-    22: "NAV_TAKEOFF",
-    93: "NAV_DELAY",
-    112: "CONDITION_DELAY",
-    114: "CONDITION_DISTANCE",
-    115: "CONDITION_YAW",
-    177: "DO_JUMP",
-    178: "DO_CHANGE_SPEED",
-    179: "DO_SET_HOME",
-    181: "DO_SET_RELAY",
-    183: "DO_SET_SERVO",
-    189: "DO_LAND_START",
-    201: "DO_SET_ROI",
-    217: "DO_SEND_SCRIPT_MESSAGE",
-    5000: "NAV_FENCE_RETURN_POINT",
-    5001: "NAV_FENCE_POLYGON_VERTEX_INCLUSION",
-    5002: "NAV_FENCE_POLYGON_VERTEX_EXCLUSION",
-    5003: "NAV_FENCE_CIRCLE_INCLUSION",
-    5004: "NAV_FENCE_CIRCLE_EXCLUSION",
-    5100: "NAV_RALLY_POINT",
+    mav_cmd(name): name
+    for name in (
+        "NAV_WAYPOINT",
+        "NAV_LOITER_UNLIM",
+        "NAV_LOITER_TURNS",
+        "NAV_LOITER_TIME",
+        "NAV_RETURN_TO_LAUNCH",
+        "NAV_LAND",
+        "NAV_TAKEOFF",
+        "NAV_DELAY",
+        "CONDITION_DELAY",
+        "CONDITION_DISTANCE",
+        "CONDITION_YAW",
+        "DO_JUMP",
+        "DO_CHANGE_SPEED",
+        "DO_SET_HOME",
+        "DO_SET_RELAY",
+        "DO_SET_SERVO",
+        "DO_LAND_START",
+        "DO_SET_ROI",
+        "DO_SEND_SCRIPT_MESSAGE",
+        "NAV_FENCE_RETURN_POINT",
+        "NAV_FENCE_POLYGON_VERTEX_INCLUSION",
+        "NAV_FENCE_POLYGON_VERTEX_EXCLUSION",
+        "NAV_FENCE_CIRCLE_INCLUSION",
+        "NAV_FENCE_CIRCLE_EXCLUSION",
+        "NAV_RALLY_POINT",
+    )
 }
 
 
@@ -171,94 +197,113 @@ def _sign_ccw(v: float) -> float:
     return -1.0 if (not math.isnan(f) and f < 0) else 1.0
 
 
+def _commands(names: str) -> frozenset[int]:
+    """The numbers of the MAV_CMDs named (space-separated, without ``MAV_CMD_``)."""
+    return frozenset(mav_cmd(n) for n in names.split())
+
+
 _Conv = Callable[[float], float]
 # ArduPilot Copter: per command, what param1..param4 come back as (mavlink_int_to_mission_cmd
 # then mission_cmd_to_mavlink_int); None: the command is not stored.
 _AP_PARAMS: dict[int, tuple[_Conv, _Conv, _Conv, _Conv]] = {
-    16: (_u16, _zero, _zero, _zero),  # NAV_WAYPOINT: cmd.p1 = hold seconds
-    17: (
+    mav_cmd("NAV_WAYPOINT"): (_u16, _zero, _zero, _zero),  # cmd.p1 = hold seconds
+    mav_cmd("NAV_LOITER_UNLIM"): (
         _zero,
         _zero,
         lambda v: math.copysign(
             float(_trunc_i32(abs(_f32(v))) & 0xFFFF), -1.0 if _f32(v) < 0 else 1.0
         ),
         _zero,
-    ),  # noqa: E501  LOITER_UNLIM radius
-    19: (
+    ),  # param3: radius
+    mav_cmd("NAV_LOITER_TIME"): (
         _u16,
         _zero,
         lambda v: -1.0 if _f32(v) < 0 else 1.0,
         lambda v: 1.0 if _f32(v) > 0 else 0.0,
-    ),  # noqa: E501  LOITER_TIME
-    20: (_zero, _zero, _zero, _zero),  # RTL
-    21: (_u16, _zero, _zero, _sign_ccw),  # NAV_LAND
-    22: (_u16, _zero, _zero, _zero),  # NAV_TAKEOFF
-    30: (_u16, _zero, _zero, _zero),  # CONTINUE_AND_CHANGE_ALT
-    82: (_u16, _zero, _zero, _zero),  # SPLINE_WAYPOINT
-    92: (_u16, _zero, _zero, _zero),  # GUIDED_ENABLE
-    93: (_fl, _i8, _i8, _i8),  # NAV_DELAY: seconds float, hour/min/sec int8
-    112: (_fl, _zero, _zero, _zero),  # CONDITION_DELAY
-    114: (_fl, _zero, _zero, _zero),  # CONDITION_DISTANCE
-    115: (_fl, _fl, _i8, _u8),  # CONDITION_YAW
-    177: (_u16, _i16, _zero, _zero),  # DO_JUMP
-    178: (_u8, _fl, _fl, _zero),  # DO_CHANGE_SPEED
-    179: (_u16, _zero, _zero, _zero),  # DO_SET_HOME
-    181: (_u8, _u8, _zero, _zero),  # DO_SET_RELAY
-    182: (_u8, _i16, _fl, _zero),  # DO_REPEAT_RELAY
-    183: (_u8, _u16, _zero, _zero),  # DO_SET_SERVO
-    184: (_u8, _u16, _i16, _fl),  # DO_REPEAT_SERVO
-    189: (_zero, _zero, _zero, _zero),  # DO_LAND_START
-    191: (_zero, _zero, _zero, _zero),  # DO_GO_AROUND
-    193: (_u16, _zero, _zero, _zero),  # DO_PAUSE_CONTINUE
-    201: (_u16, _zero, _zero, _zero),  # DO_SET_ROI
-    205: (_fl, _fl, _fl, _zero),  # DO_MOUNT_CONTROL
-    206: (_fl, _zero, _u8, _zero),  # DO_SET_CAM_TRIGG_DIST
-    207: (_u16, _zero, _zero, _zero),  # DO_FENCE_ENABLE
-    208: (_u16, _zero, _zero, _zero),  # DO_PARACHUTE
-    210: (_u16, _zero, _zero, _zero),  # DO_INVERTED_FLIGHT
-    211: (_u8, _u8, _zero, _zero),  # DO_GRIPPER
-    212: (_u16, _zero, _zero, _zero),  # DO_AUTOTUNE_ENABLE
-    213: (_fl, _fl, _u8, _zero),  # NAV_SET_YAW_SPEED
-    215: (_u16, _zero, _zero, _zero),  # DO_SET_RESUME_REPEAT_DIST
-    216: (_u16, _zero, _zero, _zero),  # DO_SPRAYER
-    217: (_u16, _fl, _fl, _fl),  # DO_SEND_SCRIPT_MESSAGE
-    218: (lambda v: float(_trunc_i32(v) & 0xFFFF), _u8, _zero, _zero),  # DO_AUX_FUNCTION
-    222: (_u16, _fl, _fl, _fl),  # DO_GUIDED_LIMITS
-    600: (_u16, _zero, _zero, _zero),  # JUMP_TAG
-    601: (_u16, _i16, _zero, _zero),  # DO_JUMP_TAG
-    42600: (_u8, _u8, _fl, _fl),  # DO_WINCH
+    ),
+    mav_cmd("NAV_RETURN_TO_LAUNCH"): (_zero, _zero, _zero, _zero),
+    mav_cmd("NAV_LAND"): (_u16, _zero, _zero, _sign_ccw),
+    mav_cmd("NAV_TAKEOFF"): (_u16, _zero, _zero, _zero),
+    mav_cmd("NAV_CONTINUE_AND_CHANGE_ALT"): (_u16, _zero, _zero, _zero),
+    mav_cmd("NAV_SPLINE_WAYPOINT"): (_u16, _zero, _zero, _zero),
+    mav_cmd("NAV_GUIDED_ENABLE"): (_u16, _zero, _zero, _zero),
+    mav_cmd("NAV_DELAY"): (_fl, _i8, _i8, _i8),  # seconds float, hour/min/sec int8
+    mav_cmd("CONDITION_DELAY"): (_fl, _zero, _zero, _zero),
+    mav_cmd("CONDITION_DISTANCE"): (_fl, _zero, _zero, _zero),
+    mav_cmd("CONDITION_YAW"): (_fl, _fl, _i8, _u8),
+    mav_cmd("DO_JUMP"): (_u16, _i16, _zero, _zero),
+    mav_cmd("DO_CHANGE_SPEED"): (_u8, _fl, _fl, _zero),
+    mav_cmd("DO_SET_HOME"): (_u16, _zero, _zero, _zero),
+    mav_cmd("DO_SET_RELAY"): (_u8, _u8, _zero, _zero),
+    mav_cmd("DO_REPEAT_RELAY"): (_u8, _i16, _fl, _zero),
+    mav_cmd("DO_SET_SERVO"): (_u8, _u16, _zero, _zero),
+    mav_cmd("DO_REPEAT_SERVO"): (_u8, _u16, _i16, _fl),
+    mav_cmd("DO_LAND_START"): (_zero, _zero, _zero, _zero),
+    mav_cmd("DO_GO_AROUND"): (_zero, _zero, _zero, _zero),
+    mav_cmd("DO_PAUSE_CONTINUE"): (_u16, _zero, _zero, _zero),
+    mav_cmd("DO_SET_ROI"): (_u16, _zero, _zero, _zero),
+    mav_cmd("DO_MOUNT_CONTROL"): (_fl, _fl, _fl, _zero),
+    mav_cmd("DO_SET_CAM_TRIGG_DIST"): (_fl, _zero, _u8, _zero),
+    mav_cmd("DO_FENCE_ENABLE"): (_u16, _zero, _zero, _zero),
+    mav_cmd("DO_PARACHUTE"): (_u16, _zero, _zero, _zero),
+    mav_cmd("DO_INVERTED_FLIGHT"): (_u16, _zero, _zero, _zero),
+    mav_cmd("DO_GRIPPER"): (_u8, _u8, _zero, _zero),
+    mav_cmd("DO_AUTOTUNE_ENABLE"): (_u16, _zero, _zero, _zero),
+    mav_cmd("NAV_SET_YAW_SPEED"): (_fl, _fl, _u8, _zero),
+    mav_cmd("DO_SET_RESUME_REPEAT_DIST"): (_u16, _zero, _zero, _zero),
+    mav_cmd("DO_SPRAYER"): (_u16, _zero, _zero, _zero),
+    mav_cmd("DO_SEND_SCRIPT_MESSAGE"): (_u16, _fl, _fl, _fl),
+    mav_cmd("DO_AUX_FUNCTION"): (lambda v: float(_trunc_i32(v) & 0xFFFF), _u8, _zero, _zero),
+    mav_cmd("DO_GUIDED_LIMITS"): (_u16, _fl, _fl, _fl),
+    mav_cmd("JUMP_TAG"): (_u16, _zero, _zero, _zero),
+    mav_cmd("DO_JUMP_TAG"): (_u16, _i16, _zero, _zero),
+    mav_cmd("DO_WINCH"): (_u8, _u8, _fl, _fl),
 }
 # AP_Mission::stored_in_location
-_AP_LOCATION = frozenset({16, 17, 18, 19, 21, 22, 30, 31, 82, 92, 179, 189, 191, 201, 84, 85, 223})
+_AP_LOCATION = _commands(
+    "NAV_WAYPOINT NAV_LOITER_UNLIM NAV_LOITER_TURNS NAV_LOITER_TIME NAV_LAND NAV_TAKEOFF "
+    "NAV_CONTINUE_AND_CHANGE_ALT NAV_LOITER_TO_ALT NAV_SPLINE_WAYPOINT NAV_GUIDED_ENABLE "
+    "DO_SET_HOME DO_LAND_START DO_GO_AROUND DO_SET_ROI NAV_VTOL_TAKEOFF NAV_VTOL_LAND "
+    "DO_ENGINE_CONTROL"
+)
 # AP_Mission::sanity_check_params: the commands whose param4 may be NaN
-_AP_NAN_P4 = frozenset({16, 21, 22, 84})
+_AP_NAN_P4 = _commands("NAV_WAYPOINT NAV_LAND NAV_TAKEOFF NAV_VTOL_TAKEOFF")
 _LOCATION_ALT_MAX_M = 83000.0
-_RELATIVE = {3, 6}
-_TERRAIN = {10, 11}
-_ABSOLUTE = {0, 2, 5}
+_RELATIVE = {MAV_FRAME_GLOBAL_RELATIVE_ALT, MAV_FRAME_GLOBAL_RELATIVE_ALT_INT}
+_TERRAIN = {MAV_FRAME_GLOBAL_TERRAIN_ALT, MAV_FRAME_GLOBAL_TERRAIN_ALT_INT}
+_ABSOLUTE = {MAV_FRAME_GLOBAL, MAV_FRAME_MISSION, MAV_FRAME_GLOBAL_INT}
 
-# PX4: MAV_FRAME_MISSION commands it accepts, and per global command the params it keeps
-_PX4_MISSION_FRAME = frozenset(
-    {177, 201, 42600, 211, 178, 179, 189, 2003, 203, 204, 205, 1000, 2000, 2001, 2500, 2501,
-     200, 206, 260, 214, 530, 534, 3000, 93, 20, 195, 197, 112, 114, 187}
-)  # fmt: skip
+# PX4: the global frames it accepts, the MAV_FRAME_MISSION commands it accepts, and per
+# global command the params it keeps
+_PX4_GLOBAL = _RELATIVE | {MAV_FRAME_GLOBAL, MAV_FRAME_GLOBAL_INT}
+_PX4_MISSION_FRAME = _commands(
+    "DO_JUMP DO_SET_ROI DO_WINCH DO_GRIPPER DO_CHANGE_SPEED DO_SET_HOME DO_LAND_START "
+    "DO_TRIGGER_CONTROL DO_DIGICAM_CONTROL DO_MOUNT_CONFIGURE DO_MOUNT_CONTROL "
+    "DO_GIMBAL_MANAGER_PITCHYAW IMAGE_START_CAPTURE IMAGE_STOP_CAPTURE VIDEO_START_CAPTURE "
+    "VIDEO_STOP_CAPTURE DO_CONTROL_VIDEO DO_SET_CAM_TRIGG_DIST OBLIQUE_SURVEY "
+    "DO_SET_CAM_TRIGG_INTERVAL SET_CAMERA_MODE SET_CAMERA_SOURCE DO_VTOL_TRANSITION NAV_DELAY "
+    "NAV_RETURN_TO_LAUNCH DO_SET_ROI_LOCATION DO_SET_ROI_NONE CONDITION_DELAY "
+    "CONDITION_DISTANCE DO_SET_ACTUATOR"
+)
 _PX4_KEEP: dict[int, tuple[bool, bool, bool, bool]] = {
-    16: (True, True, False, True),
-    17: (False, False, True, True),
-    19: (True, True, True, True),
-    21: (False, True, False, True),
-    22: (False, False, False, True),
-    31: (True, True, False, True),
-    84: (False, False, False, True),
-    85: (False, False, False, True),
-    5000: (False, False, False, False),
-    5001: (True, False, False, False),
-    5002: (True, False, False, False),
-    5003: (True, False, False, False),
-    5004: (True, False, False, False),
-    5100: (False, False, False, False),
+    mav_cmd("NAV_WAYPOINT"): (True, True, False, True),
+    mav_cmd("NAV_LOITER_UNLIM"): (False, False, True, True),
+    mav_cmd("NAV_LOITER_TIME"): (True, True, True, True),
+    mav_cmd("NAV_LAND"): (False, True, False, True),
+    mav_cmd("NAV_TAKEOFF"): (False, False, False, True),
+    mav_cmd("NAV_LOITER_TO_ALT"): (True, True, False, True),
+    mav_cmd("NAV_VTOL_TAKEOFF"): (False, False, False, True),
+    mav_cmd("NAV_VTOL_LAND"): (False, False, False, True),
+    mav_cmd("NAV_FENCE_RETURN_POINT"): (False, False, False, False),
+    mav_cmd("NAV_FENCE_POLYGON_VERTEX_INCLUSION"): (True, False, False, False),
+    mav_cmd("NAV_FENCE_POLYGON_VERTEX_EXCLUSION"): (True, False, False, False),
+    mav_cmd("NAV_FENCE_CIRCLE_INCLUSION"): (True, False, False, False),
+    mav_cmd("NAV_FENCE_CIRCLE_EXCLUSION"): (True, False, False, False),
+    mav_cmd("NAV_RALLY_POINT"): (False, False, False, False),
 }
-_PX4_YAW_P4 = frozenset({16, 17, 21, 22, 84, 85})
+_PX4_YAW_P4 = _commands(
+    "NAV_WAYPOINT NAV_LOITER_UNLIM NAV_LAND NAV_TAKEOFF NAV_VTOL_TAKEOFF NAV_VTOL_LAND"
+)
 
 
 @dataclass(frozen=True)
@@ -320,21 +365,24 @@ def _ardupilot(item: MissionItem, home: MissionItem | None) -> Stored:
     if int(item.seq) == 0:
         # home: the vehicle's own (AP_Mission::read_cmd_from_storage index 0)
         h = home if home is not None else item
-        out = MissionItem(0, 0, 16, 0, 1, 0.0, 0.0, 0.0, 0.0, int(h.x), int(h.y), _f32(h.z), mt)
+        out = MissionItem(
+            0, MAV_FRAME_GLOBAL, MAV_CMD_NAV_WAYPOINT, 0, 1, 0.0, 0.0, 0.0, 0.0,
+            int(h.x), int(h.y), _f32(h.z), mt,
+        )  # fmt: skip
         return Stored(out, ("seq", "command", "mission_type"))
     if cmd in (0, 1):
         raise NotStorable(f"item {item.seq}: command {cmd} is reserved", "MAV_MISSION_INVALID")
     convs = _AP_PARAMS.get(cmd)
-    if convs is None and cmd not in (18, 31):
+    if convs is None and cmd not in (MAV_CMD_NAV_LOITER_TURNS, MAV_CMD_NAV_LOITER_TO_ALT):
         raise NotStorable(
             f"item {item.seq}: {command_name(cmd)} is not a command ArduPilot's mission stores "
             "(or not one showgen models)",
             "MAV_MISSION_UNSUPPORTED",
         )
     _ap_check(item)
-    if cmd == 18:
+    if cmd == MAV_CMD_NAV_LOITER_TURNS:
         params = _loiter_turns(item)
-    elif cmd == 31:
+    elif cmd == MAV_CMD_NAV_LOITER_TO_ALT:
         r = float(_trunc_i32(abs(_f32(item.param2))) & 0xFFFF)
         params = (
             0.0,
@@ -356,11 +404,16 @@ def _ardupilot(item: MissionItem, home: MissionItem | None) -> Stored:
             kept.append(name)
     if cmd in _AP_LOCATION:
         frame = int(item.frame)
-        out_frame = 3 if frame in _RELATIVE else (10 if frame in _TERRAIN else 0)
+        if frame in _RELATIVE:
+            out_frame = MAV_FRAME_GLOBAL_RELATIVE_ALT
+        elif frame in _TERRAIN:
+            out_frame = MAV_FRAME_GLOBAL_TERRAIN_ALT
+        else:
+            out_frame = MAV_FRAME_GLOBAL
         x, y, z = int(item.x), int(item.y), ardupilot_altitude(item.z)
         kept += ["x", "y", "z"]
     else:
-        out_frame, x, y, z = 0, 0, 0, 0.0
+        out_frame, x, y, z = MAV_FRAME_GLOBAL, 0, 0, 0.0
     p1, p2, p3, p4 = params
     out = MissionItem(int(item.seq), out_frame, cmd, 0, 1, p1, p2, p3, p4, x, y, z, mt)
     return Stored(out, tuple(kept))
@@ -394,20 +447,21 @@ def _loiter_turns(item: MissionItem) -> tuple[float, float, float, float]:
 
 def _ardupilot_fence(item: MissionItem) -> Stored:
     cmd = int(item.command)
-    if cmd == 5000:
+    if cmd == MAV_CMD_NAV_FENCE_RETURN_POINT:
         p1 = 0.0
         kept = ("seq", "command", "mission_type", "x", "y")
-    elif cmd in (5001, 5002):
+    elif cmd in _VERTEX:
         p1 = _u8(item.param1)
         kept = ("seq", "command", "mission_type", "x", "y", "param1")
-    elif cmd in (5003, 5004):
+    elif cmd in _CIRCLE:
         p1 = _f32(item.param1)
         kept = ("seq", "command", "mission_type", "x", "y", "param1")
     else:
         raise NotStorable(f"fence item {item.seq}: {command_name(cmd)}", "MAV_MISSION_UNSUPPORTED")
     out = MissionItem(
-        int(item.seq), 0, cmd, 0, 0, p1, 0.0, 0.0, 0.0, int(item.x), int(item.y), 0.0, FENCE
-    )
+        int(item.seq), MAV_FRAME_GLOBAL, cmd, 0, 0, p1, 0.0, 0.0, 0.0,
+        int(item.x), int(item.y), 0.0, FENCE,
+    )  # fmt: skip
     return Stored(out, kept)
 
 
@@ -415,18 +469,26 @@ def _px4(item: MissionItem) -> Stored:
     cmd = int(item.command)
     frame = int(item.frame)
     base = ["seq", "command", "mission_type", "frame", "autocontinue"]
-    if frame == 2:
+    if frame == MAV_FRAME_MISSION:
         if cmd not in _PX4_MISSION_FRAME:
             raise NotStorable(
                 f"item {item.seq}: PX4 does not accept {command_name(cmd)} in a mission",
                 "MAV_MISSION_UNSUPPORTED",
             )
         p = [_f32(item.param1), _f32(item.param2), _f32(item.param3), _f32(item.param4)]
-        if cmd == 177:
+        if cmd == MAV_CMD_DO_JUMP:
             p[0], p[1] = float(_trunc_i32(p[0]) & 0xFFFF), float(_trunc_i32(p[1]) & 0xFFFF)
-        out = replace(item, frame=2, current=0, param1=p[0], param2=p[1], param3=p[2], param4=p[3])
+        out = replace(
+            item,
+            frame=MAV_FRAME_MISSION,
+            current=0,
+            param1=p[0],
+            param2=p[1],
+            param3=p[2],
+            param4=p[3],
+        )
         return Stored(out, tuple(base + ["param1", "param2", "param3", "param4", "x", "y", "z"]))
-    if frame not in (0, 3, 5, 6):
+    if frame not in _PX4_GLOBAL:
         raise NotStorable(
             f"item {item.seq}: PX4 does not accept frame {frame}", "MAV_MISSION_UNSUPPORTED_FRAME"
         )
@@ -444,12 +506,12 @@ def _px4(item: MissionItem) -> Stored:
         if k and name == "param4" and cmd in _PX4_YAW_P4:
             v = v % 360.0 if math.isfinite(v) else v
             yaw = ("param4",)
-        if k and cmd in (5001, 5002) and i == 0:
+        if k and cmd in _VERTEX and i == 0:
             v = float(int(_f32(v) + 0.5) & 0xFFFF)
         params.append(v)
         if k:
             kept.append(name)
-    out_frame = 6 if frame in (3, 6) else 5
+    out_frame = MAV_FRAME_GLOBAL_RELATIVE_ALT_INT if frame in _RELATIVE else MAV_FRAME_GLOBAL_INT
     out = replace(
         item,
         frame=out_frame,

@@ -30,6 +30,7 @@ from .manifest import (
     network_of,
     networks_of,
 )
+from .mavcmd import MAV_FRAME_GLOBAL
 from .qgcplan import FencePolygon, fence_items, format_plan, format_plans_of, plan_to_dict
 from .wpl import ItemTexts, MissionIdentity
 
@@ -71,7 +72,11 @@ def drone_file_stem(drone_id: int) -> str:
 
 def launch_point(show: Show, mission: DroneMission) -> GeoPoint:
     """The drone's launch slot in WGS84, int32 × 1e7 exact (ArduPilot: its home item)."""
-    if show.mission.dialect == "ardupilot" and mission.items and mission.items[0].frame == 0:
+    if (
+        show.mission.dialect == "ardupilot"
+        and mission.items
+        and mission.items[0].frame == MAV_FRAME_GLOBAL
+    ):
         h = mission.items[0]
         return GeoPoint(h.x / 1e7, h.y / 1e7, float(h.z))
     lat, lon, alt = geodesy.enu_to_geodetic(show.site, mission.waypoints[:1])
@@ -87,7 +92,7 @@ def launch_points(show: Show, missions: tuple[DroneMission, ...]) -> list[GeoPoi
     out: list[GeoPoint | None] = [None] * len(missions)
     need = []
     for i, m in enumerate(missions):
-        if show.mission.dialect == "ardupilot" and m.items and m.items[0].frame == 0:
+        if show.mission.dialect == "ardupilot" and m.items and m.items[0].frame == MAV_FRAME_GLOBAL:
             h = m.items[0]
             out[i] = GeoPoint(h.x / 1e7, h.y / 1e7, float(h.z))
         else:

@@ -30,6 +30,23 @@ import numpy as np
 from ..errors import ShowgenError
 from ..model import MissionItem
 from .manifest import GeoPoint
+from .mavcmd import (
+    MAV_AUTOPILOT_ARDUPILOTMEGA,
+    MAV_AUTOPILOT_PX4,
+    MAV_CMD_NAV_FENCE_CIRCLE_EXCLUSION,
+    MAV_CMD_NAV_FENCE_CIRCLE_INCLUSION,
+    MAV_CMD_NAV_FENCE_POLYGON_VERTEX_EXCLUSION,
+    MAV_CMD_NAV_FENCE_POLYGON_VERTEX_INCLUSION,
+    MAV_CMD_NAV_WAYPOINT,
+    MAV_FRAME_GLOBAL,
+    MAV_FRAME_GLOBAL_INT,
+    MAV_FRAME_GLOBAL_RELATIVE_ALT,
+    MAV_FRAME_GLOBAL_RELATIVE_ALT_INT,
+    MAV_FRAME_GLOBAL_TERRAIN_ALT,
+    MAV_FRAME_GLOBAL_TERRAIN_ALT_INT,
+    MAV_MISSION_TYPE_FENCE,
+    MAV_TYPE_QUADROTOR,
+)
 from .wpl import MissionIdentity
 
 PLAN_VERSION = 1
@@ -39,14 +56,16 @@ PLAN_RALLY_VERSION = 2
 PLAN_IDENTITY_KEY = "showgen"
 PLAN_IDENTITY_VERSION = 1
 GROUND_STATION = "showgen"
-MAV_AUTOPILOT_ARDUPILOTMEGA = 3
-MAV_AUTOPILOT_PX4 = 12
-MAV_TYPE_QUADROTOR = 2
 FIRMWARE_TYPE = {"ardupilot": MAV_AUTOPILOT_ARDUPILOTMEGA, "px4": MAV_AUTOPILOT_PX4}
-# Frames whose x/y are latitude/longitude (degrees × 1e7 on the wire).
-GLOBAL_FRAMES = frozenset({0, 3, 5, 6, 10, 11})
-MAV_FRAME_GLOBAL = 0
-MAV_CMD_NAV_WAYPOINT = 16
+#: Frames whose altitude is above home (QGC's AltitudeMode 1; the others' is AMSL, 2).
+RELATIVE_FRAMES = frozenset({MAV_FRAME_GLOBAL_RELATIVE_ALT, MAV_FRAME_GLOBAL_RELATIVE_ALT_INT})
+#: Frames whose x/y are latitude/longitude (degrees × 1e7 on the wire).
+GLOBAL_FRAMES = RELATIVE_FRAMES | {
+    MAV_FRAME_GLOBAL,
+    MAV_FRAME_GLOBAL_INT,
+    MAV_FRAME_GLOBAL_TERRAIN_ALT,
+    MAV_FRAME_GLOBAL_TERRAIN_ALT_INT,
+}
 
 
 @dataclass(frozen=True)
@@ -108,7 +127,7 @@ def _simple_item(it: MissionItem, jump_id: int) -> dict[str, Any]:
     if glob:
         d["AMSLAltAboveTerrain"] = None
         d["Altitude"] = _jf(it.z)
-        d["AltitudeMode"] = 1 if it.frame in (3, 6) else 2
+        d["AltitudeMode"] = 1 if it.frame in RELATIVE_FRAMES else 2
     d.update(
         {
             "autoContinue": bool(it.autocontinue),
@@ -347,13 +366,6 @@ def read_plan(path: str | Path) -> QgcPlan:
         return parse_plan(data)
     except (_Bad, KeyError, TypeError, ValueError) as exc:
         raise ShowgenError(f"{path}: {exc}; rebuild the mission set") from None
-
-
-MAV_MISSION_TYPE_FENCE = 1
-MAV_CMD_NAV_FENCE_POLYGON_VERTEX_INCLUSION = 5001
-MAV_CMD_NAV_FENCE_POLYGON_VERTEX_EXCLUSION = 5002
-MAV_CMD_NAV_FENCE_CIRCLE_INCLUSION = 5003
-MAV_CMD_NAV_FENCE_CIRCLE_EXCLUSION = 5004
 
 
 def fence_items(

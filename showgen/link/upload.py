@@ -157,10 +157,12 @@ def _home_difference(
 
     import pymap3d
 
+    from ..files.mavcmd import MAV_CMD_NAV_WAYPOINT
+
     if canonical:
         # AP_Mission::read_cmd_from_storage(0): a NAV_WAYPOINT at the vehicle's home; none
         # of the uploaded item 0 comes back, so only its position is checked
-        if int(got.command) != 16:
+        if int(got.command) != MAV_CMD_NAV_WAYPOINT:
             return f"field command: file {int(want.command)}, vehicle {int(got.command)}"
     else:
         diff = first_difference(replace(want, x=got.x, y=got.y, z=got.z), got)
