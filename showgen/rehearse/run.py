@@ -159,7 +159,7 @@ def _plan_from_folder(folder: Path) -> Plan:
     """The plan rebuilt from the mission files (the autopilot model flying each mission with
     the folder's params.parm), its time line, limits and tolerances from report.json."""
     from ..files import read_manifest, verify_files
-    from ..report.summary import read_report
+    from ..report import read_report
 
     manifest = read_manifest(folder)
     verify_files(folder, manifest)

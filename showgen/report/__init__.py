@@ -18,7 +18,9 @@ from typing import Any
 from ..fsio import atomic_write_bytes, atomic_write_text
 from ..model import Choreography, DisplayFormation
 from ._format import num
-from .summary import REPORT_VERSION, ReportFile, read_report, recommend, summarize
+from .recommendation import recommend
+from .report_file import REPORT_VERSION, ReportFile, read_report
+from .summary import summarize
 
 __all__ = [
     "REPORT_VERSION",

@@ -15,7 +15,6 @@ import shutil
 import subprocess
 import tempfile
 from collections.abc import Sequence
-from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
@@ -25,9 +24,8 @@ from scipy.spatial import cKDTree
 
 from ..errors import ShowgenError
 from ..model import DisplayFormation, Trajectories
-from .figures import audience_axes
+from .audience import audience_camera
 
-EYE_HEIGHT_M = 1.7
 MAX_FRAMES = 600  # a cap whatever the settings ask, so the report stays quick
 FRAME_PX = (800, 450)
 # the fixed part of the palette; drone colours take the other entries
@@ -41,51 +39,6 @@ FIXED = (SKY_RGB, GROUND_RGB, HORIZON_RGB, UNLIT_RGB, TEXT_RGB, NOTE_RGB)
 SKY_I, GROUND_I, HORIZON_I, UNLIT_I, TEXT_I, NOTE_I = range(len(FIXED))
 # a dot: every pixel within 2 px of the drone
 _DOT = np.array([(dx, dy) for dx in range(-2, 3) for dy in range(-2, 3) if dx * dx + dy * dy <= 4])
-
-
-@dataclass(frozen=True)
-class Camera:
-    """A pinhole camera in the show frame (metres)."""
-
-    position: np.ndarray  # (3,)
-    forward: np.ndarray  # (3,) unit, the optical axis
-    right: np.ndarray  # (3,) unit
-    up: np.ndarray  # (3,) unit
-    distance_m: float  # horizontal distance to the middle of the displays
-    pitch_deg: float
-
-    def project(self, points: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-        """(M, 3) points -> ((M, 2) image-plane coordinates, (M,) in front of the camera)."""
-        q = points - self.position
-        depth = q @ self.forward
-        front = depth > 0.5
-        safe = np.where(front, depth, 1.0)
-        xy = np.stack([(q @ self.right) / safe, (q @ self.up) / safe], axis=-1)
-        return xy, front
-
-
-def audience_camera(displays: Sequence[DisplayFormation], heading_deg: float) -> Camera:
-    """Where the audience stands: the display's distance in front of the show, facing it."""
-    lit = [np.asarray(d.formation.positions)[np.asarray(d.formation.lit, bool)] for d in displays]
-    pts = np.concatenate([p for p in lit if len(p)] or [np.zeros((1, 3))])
-    centre = pts.mean(axis=0)
-    distances = [d.distance_m for d in displays if d.distance_m is not None]
-    if distances:
-        dist = float(max(distances))
-    else:  # horizontal displays only: stand as far off as they are high
-        dist = float(max([d.altitude_m or 0.0 for d in displays] + [50.0]))
-    across, fwd = audience_axes(heading_deg)
-    position = np.array([centre[0] - fwd[0] * dist, centre[1] - fwd[1] * dist, EYE_HEIGHT_M])
-    # depth of the show along the heading, so the camera is in front of all of it
-    depth = (pts[:, :2] - position[:2]) @ fwd
-    if depth.min() < 0.25 * dist:
-        position[:2] -= fwd * (0.25 * dist - depth.min())
-        dist = float((centre[:2] - position[:2]) @ fwd)
-    pitch = math.atan2(centre[2] - EYE_HEIGHT_M, dist)
-    f = np.array([fwd[0] * math.cos(pitch), fwd[1] * math.cos(pitch), math.sin(pitch)])
-    r = np.array([across[0], across[1], 0.0])
-    u = np.cross(r, f)
-    return Camera(position, f, r, u, dist, math.degrees(pitch))
 
 
 def frame_times(duration_s: float, fps: int, seconds: float) -> np.ndarray:

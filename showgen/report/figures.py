@@ -7,7 +7,6 @@ north, up) or in the audience's frame (across, depth, up) where the audience's v
 
 from __future__ import annotations
 
-import io
 import math
 import textwrap
 from collections.abc import Mapping, Sequence
@@ -27,12 +26,21 @@ from mpl_toolkits.mplot3d.art3d import Line3DCollection  # noqa: E402
 from scipy.spatial import cKDTree  # noqa: E402
 
 from ..model import EDGE_OPERATORS, Choreography, DisplayFormation, Trajectories  # noqa: E402
+from .audience import audience_axes, audience_camera  # noqa: E402
+from .plotting import (  # noqa: E402
+    GROUND,
+    LIMIT,
+    equal_3d,
+    png_bytes,
+    rgb_unit,
+    segment_keyframes,
+    stride,
+    style_3d,
+    style_sky,
+    visible,
+)
 from .summary import wind_series  # noqa: E402
 
-SKY = "#0b1226"  # the night sky behind lit drones
-GROUND = "#8a8f98"  # launch slots and spare drones
-LIMIT = "#d62728"  # every limit line
-DPI = 100
 MAX_TRAILS = 300  # drones drawn per trail figure (evenly over the launch slots)
 MAX_TRAIL_POINTS = 60  # keyframes per trail
 MAX_TIMELINE_KEYFRAMES = 600  # keyframes the separation-over-time curve samples
@@ -46,79 +54,6 @@ class FigureFile:
     title: str
     caption: str
     png: bytes
-
-
-# ---------------------------------------------------------------- helpers
-
-
-def _png(fig: Figure) -> bytes:
-    buf = io.BytesIO()
-    fig.savefig(buf, format="png", dpi=DPI, facecolor=fig.get_facecolor())
-    return buf.getvalue()
-
-
-def _rgb(colors: np.ndarray) -> np.ndarray:
-    return np.asarray(colors, dtype=float).reshape(-1, 3) / 255.0
-
-
-def _visible(rgb: np.ndarray) -> np.ndarray:
-    """Colours lifted so that a dark light still shows on the night sky."""
-    return np.clip(0.25 + 0.75 * rgb, 0.0, 1.0)
-
-
-def audience_axes(heading_deg: float) -> tuple[np.ndarray, np.ndarray]:
-    """(across, forward) unit vectors in (east, north) for an audience facing ``heading_deg``.
-
-    ``forward`` points from the audience towards the show; ``across`` is their right hand.
-    """
-    h = math.radians(heading_deg)
-    forward = np.array([math.sin(h), math.cos(h)])
-    across = np.array([math.cos(h), -math.sin(h)])
-    return across, forward
-
-
-def _style_sky(ax: Any) -> None:
-    ax.set_facecolor(SKY)
-    ax.grid(True, color="#2b3550", lw=0.5)
-
-
-def _equal_3d(ax: Any, pts: np.ndarray) -> None:
-    """Equal metres on every axis; a flat axis (a vertical display's depth) keeps a tenth of
-    the largest span, so it neither vanishes nor crowds its ticks."""
-    lo, hi = pts.min(axis=0), pts.max(axis=0)
-    span = hi - lo
-    span = np.maximum(span, max(0.1 * span.max(), 1.0))
-    mid = 0.5 * (lo + hi)
-    ax.set_xlim(mid[0] - span[0] / 2, mid[0] + span[0] / 2)
-    ax.set_ylim(mid[1] - span[1] / 2, mid[1] + span[1] / 2)
-    ax.set_zlim(mid[2] - span[2] / 2, mid[2] + span[2] / 2)
-    ax.set_box_aspect(tuple(span))
-    for axis, sp in zip((ax.xaxis, ax.yaxis, ax.zaxis), span, strict=True):
-        if sp < 0.2 * span.max():  # a thin axis: two or three ticks are all it has room for
-            axis.set_major_locator(MaxNLocator(2))
-
-
-def _style_3d(ax: Any) -> None:
-    ax.set_xlabel("east (m)")
-    ax.set_ylabel("north (m)")
-    ax.set_zlabel("up (m)")
-    for axis in (ax.xaxis, ax.yaxis, ax.zaxis):
-        axis.set_major_locator(MaxNLocator(5))
-        axis.set_pane_color((0.043, 0.071, 0.149, 1.0))
-        axis._axinfo["grid"]["color"] = (0.25, 0.3, 0.42, 1.0)
-
-
-def _segment_keyframes(t: np.ndarray, t0: float, t1: float) -> tuple[int, int]:
-    k0 = int(np.searchsorted(t, t0 - 1e-9, side="left"))
-    k1 = int(np.searchsorted(t, t1 + 1e-9, side="right")) - 1
-    k0 = min(max(k0, 0), len(t) - 1)
-    return k0, max(k0, min(k1, len(t) - 1))
-
-
-def _stride(n: int, cap: int) -> np.ndarray:
-    if n <= cap:
-        return np.arange(n)
-    return np.unique(np.linspace(0, n - 1, cap).round().astype(int))
 
 
 # ---------------------------------------------------------------- the figures
@@ -165,7 +100,7 @@ def operators_figure(d: DisplayFormation) -> bytes:
     rule = textwrap.fill(f"chosen: {d.operator} ({d.operator_rule})", 130)
     fig.suptitle(f"Display '{d.formation.name}': the five edge operators\n{rule}", fontsize=12)
     fig.tight_layout()
-    return _png(fig)
+    return png_bytes(fig)
 
 
 def launch_figure(launch_positions: np.ndarray, summary: Mapping[str, Any]) -> bytes:
@@ -194,7 +129,7 @@ def launch_figure(launch_positions: np.ndarray, summary: Mapping[str, Any]) -> b
     ax.grid(True, alpha=0.3)
     ax.legend(loc="upper center", bbox_to_anchor=(0.5, -0.1), ncol=3, fontsize=9)
     fig.tight_layout()
-    return _png(fig)
+    return png_bytes(fig)
 
 
 def formation_3d_figure(d: DisplayFormation, launch_positions: np.ndarray) -> bytes:
@@ -210,7 +145,7 @@ def formation_3d_figure(d: DisplayFormation, launch_positions: np.ndarray) -> by
         ax.scatter(
             *pos[lit].T,
             s=7,
-            c=_visible(_rgb(f.colors)[lit]),
+            c=visible(rgb_unit(f.colors)[lit]),
             depthshade=False,
             label=f"lit drones ({int(lit.sum())})",
         )
@@ -224,8 +159,8 @@ def formation_3d_figure(d: DisplayFormation, launch_positions: np.ndarray) -> by
             depthshade=False,
             label=f"spare drones, lights off ({int((~lit).sum())})",
         )
-    _style_3d(ax)
-    _equal_3d(ax, np.vstack([pos, grid]))
+    style_3d(ax)
+    equal_3d(ax, np.vstack([pos, grid]))
     ax.view_init(elev=18, azim=-60)
     ax.legend(loc="upper left", fontsize=9)
     where = (
@@ -237,7 +172,7 @@ def formation_3d_figure(d: DisplayFormation, launch_positions: np.ndarray) -> by
         f"Display '{f.name}' in the show frame: {d.plane} plane, {where}, {d.extent_m:.1f} m across"
     )
     fig.tight_layout()
-    return _png(fig)
+    return png_bytes(fig)
 
 
 def views_figure(d: DisplayFormation, heading_deg: float) -> bytes:
@@ -245,7 +180,7 @@ def views_figure(d: DisplayFormation, heading_deg: float) -> bytes:
     f = d.formation
     pos = np.asarray(f.positions, dtype=float)
     lit = np.asarray(f.lit, dtype=bool)
-    rgb = _visible(_rgb(f.colors))
+    rgb = visible(rgb_unit(f.colors))
     across, forward = audience_axes(heading_deg)
     u = pos[:, :2] @ across
     w = pos[:, :2] @ forward
@@ -257,7 +192,7 @@ def views_figure(d: DisplayFormation, heading_deg: float) -> bytes:
     fig = Figure(figsize=(15, 5.2), facecolor="white")
     axes = fig.subplots(1, 3)
     for ax, (title, x, y, xl, yl) in zip(axes, views, strict=True):
-        _style_sky(ax)
+        style_sky(ax)
         if lit.any():
             ax.scatter(x[lit], y[lit], s=6, c=rgb[lit], linewidths=0, label="lit drone")
         if (~lit).any():
@@ -285,26 +220,26 @@ def views_figure(d: DisplayFormation, heading_deg: float) -> bytes:
         f"spacing {d.spacing_m:.2f} m, closest pair {d.min_pairwise_distance_m:.2f} m" + flat
     )
     fig.tight_layout()
-    return _png(fig)
+    return png_bytes(fig)
 
 
 def trails_figure(traj: Trajectories, name: str, t0: float, t1: float, heading_deg: float) -> bytes:
     """Drone trails through one transition, in 3-D and as the audience sees them (Figs 12–14)."""
-    k0, k1 = _segment_keyframes(traj.t, t0, t1)
+    k0, k1 = segment_keyframes(traj.t, t0, t1)
     n = traj.positions.shape[0]
-    drones = _stride(n, MAX_TRAILS)
-    ks = k0 + _stride(k1 - k0 + 1, MAX_TRAIL_POINTS)
+    drones = stride(n, MAX_TRAILS)
+    ks = k0 + stride(k1 - k0 + 1, MAX_TRAIL_POINTS)
     paths = traj.positions[np.ix_(drones, ks)]  # (n', k', 3)
-    end_rgb = _rgb(traj.colors[drones, k1])
+    end_rgb = rgb_unit(traj.colors[drones, k1])
     lit_end = end_rgb.sum(axis=1) > 0
-    line_rgb = np.where(lit_end[:, None], _visible(end_rgb), np.array([0.55, 0.57, 0.6]))
+    line_rgb = np.where(lit_end[:, None], visible(end_rgb), np.array([0.55, 0.57, 0.6]))
     fig = Figure(figsize=(15, 6.5), facecolor="white")
     ax = fig.add_subplot(1, 2, 1, projection="3d")
     ax.add_collection3d(Line3DCollection(paths, colors=line_rgb, linewidths=0.6, alpha=0.8))
     ax.scatter(*paths[:, 0].T, s=4, c="white", depthshade=False)
     ax.scatter(*paths[:, -1].T, s=6, c=line_rgb, depthshade=False)
-    _style_3d(ax)
-    _equal_3d(ax, paths.reshape(-1, 3))
+    style_3d(ax)
+    equal_3d(ax, paths.reshape(-1, 3))
     ax.view_init(elev=18, azim=-60)
     lit_c = line_rgb[lit_end][0] if lit_end.any() else np.array([0.55, 0.57, 0.6])
     handles = [Line2D([], [], marker="o", ls="", mfc="white", mec="#444", ms=5, label="start")]
@@ -320,7 +255,7 @@ def trails_figure(traj: Trajectories, name: str, t0: float, t1: float, heading_d
     ax.set_title("in the show frame")
     across, _ = audience_axes(heading_deg)
     ax2 = fig.add_subplot(1, 2, 2)
-    _style_sky(ax2)
+    style_sky(ax2)
     u = paths[..., :2] @ across
     segs = np.stack([u, paths[..., 2]], axis=-1)
     ax2.add_collection(LineCollection(segs, colors=line_rgb, linewidths=0.6, alpha=0.8))
@@ -338,7 +273,7 @@ def trails_figure(traj: Trajectories, name: str, t0: float, t1: float, heading_d
         "grey = lights off)"
     )
     fig.tight_layout()
-    return _png(fig)
+    return png_bytes(fig)
 
 
 def _speeds(traj: Trajectories, chunk: int = 2000) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
@@ -363,7 +298,7 @@ def nearest_neighbour_over_time(
     traj: Trajectories, cap: int = MAX_TIMELINE_KEYFRAMES
 ) -> tuple[np.ndarray, np.ndarray]:
     """(times, the closest pair's distance at each) over at most ``cap`` keyframes."""
-    ks = _stride(len(traj.t), cap)
+    ks = stride(len(traj.t), cap)
     d = np.empty(len(ks))
     for j, k in enumerate(ks):
         p = traj.positions[:, k]
@@ -445,7 +380,7 @@ def safety_figure(traj: Trajectories, summary: Mapping[str, Any]) -> bytes:
         f"Safety over time, as planned (keyframes every {summary['choreography']['sample_s']:g} s)"
     )
     fig.tight_layout()
-    return _png(fig)
+    return png_bytes(fig)
 
 
 def wind_figure(summary: Mapping[str, Any]) -> bytes | None:
@@ -485,7 +420,7 @@ def wind_figure(summary: Mapping[str, Any]) -> bytes | None:
         f"gusts of {wf['gust_s']:g} s, seed {wf['seed']}"
     )
     fig.tight_layout()
-    return _png(fig)
+    return png_bytes(fig)
 
 
 def airspace_figure(
@@ -494,8 +429,8 @@ def airspace_figure(
     """The air space: the show's footprint, the box asked for, the geofence and the ceiling."""
     air = summary["airspace"]
     pos = choreo.trajectories.positions
-    drones = _stride(pos.shape[0], 400)
-    ks = _stride(pos.shape[1], 200)
+    drones = stride(pos.shape[0], 400)
+    ks = stride(pos.shape[1], 200)
     sample = pos[np.ix_(drones, ks)].reshape(-1, 3)
     fig = Figure(figsize=(14, 6), facecolor="white")
     axes = fig.subplots(1, 2)
@@ -517,8 +452,6 @@ def airspace_figure(
             ax.plot(poly[:, 0], poly[:, 1], color=LIMIT, lw=1.5, ls="--", label="geofence")
             lp = np.asarray(choreo.launch_positions)
             ax.scatter(lp[:, 0], lp[:, 1], s=2, c="#333", label="launch grid")
-            from .animation import audience_camera  # here: animation imports this module
-
             cam = audience_camera(displays, summary["site"]["heading_deg"])
             ax.plot(*cam.position[:2], marker="*", ms=14, color="#9467bd", ls="", label="audience")
             ax.annotate(
@@ -549,7 +482,7 @@ def airspace_figure(
         f"up to {req['up_m'][1]:g} m above ground; geofence margin {air['geofence_margin_m']:g} m"
     )
     fig.tight_layout()
-    return _png(fig)
+    return png_bytes(fig)
 
 
 # ---------------------------------------------------------------- all of them

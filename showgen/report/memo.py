@@ -14,7 +14,7 @@ from dataclasses import dataclass, field
 from typing import Any
 
 from ._format import num
-from .summary import describe_violation
+from .recommendation import describe_violation
 
 VERDICT_WORDS = {
     "hold": "Hold the show",
