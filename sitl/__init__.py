@@ -10,6 +10,7 @@ showgen's one model of ArduCopter (``showgen.autopilot``, the only part of showg
 
 from .autopilot import MODE, Snapshot, VehicleParams
 from .clock import SimClock, parse_utc
+from .endpoint import check_loopback, signing_key_from_hex
 from .faults import FaultKind, Faults, ProtocolFault
 from .fleet import (
     Fleet,
@@ -20,7 +21,7 @@ from .fleet import (
     read_manifest,
 )
 from .mission_server import FENCE, MISSION, RALLY, Item, MissionSettings
-from .vehicle import Vehicle, check_loopback, signing_key_from_hex
+from .vehicle import Vehicle
 
 __all__ = [
     "FENCE",

@@ -25,6 +25,7 @@ from pathlib import Path
 
 from .autopilot import VehicleParams
 from .clock import SimClock, parse_utc
+from .endpoint import signing_key_from_hex
 from .faults import Faults
 from .fleet import (
     Fleet,
@@ -35,7 +36,6 @@ from .fleet import (
     read_manifest,
     write_fleet_yaml,
 )
-from .vehicle import signing_key_from_hex
 
 
 def _parser() -> argparse.ArgumentParser:

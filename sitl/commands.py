@@ -1,14 +1,15 @@
-"""COMMAND_LONG / COMMAND_INT / SET_MODE handling of a fake vehicle, each with COMMAND_ACK."""
+"""COMMAND_LONG / COMMAND_INT / SET_MODE handling of a fake vehicle, each with COMMAND_ACK.
+
+The handlers reach the vehicle through ``CommandHost``, the little of it a command needs.
+"""
 
 from __future__ import annotations
 
-from typing import TYPE_CHECKING, Any
+from typing import Any, Protocol
 
-from .autopilot import MODE
+from .autopilot import Autopilot
 from .mavlink import mavlink
-
-if TYPE_CHECKING:
-    from .vehicle import Vehicle
+from .telemetry_server import TelemetryServer
 
 ACCEPTED = mavlink.MAV_RESULT_ACCEPTED
 DENIED = mavlink.MAV_RESULT_DENIED
@@ -19,6 +20,20 @@ TEMPORARILY_REJECTED = mavlink.MAV_RESULT_TEMPORARILY_REJECTED
 _FORCE_MAGIC = 21196  # ArduPilot's "force" value of param2 for arm/disarm
 
 
+class CommandHost(Protocol):
+    """What the command handlers need from their vehicle (``vehicle.Vehicle``)."""
+
+    mav: Any
+    autopilot: Autopilot
+    telemetry: TelemetryServer
+
+    def now_s(self) -> float: ...
+    def send(self, msg: Any, addr: tuple[str, int] | None = None) -> None: ...
+    def statustext(self, severity: int, text: str) -> None: ...
+    def after_command(self) -> None: ...
+    def reboot(self, downtime_s: float = 1.0, keep_mission: bool = False) -> None: ...
+
+
 def _params(msg: Any) -> tuple[float, float, float, float, float, float, float]:
     """p1..p7 of a COMMAND_LONG, or of a COMMAND_INT (x, y as degrees for global frames)."""
     if msg.get_type() == "COMMAND_INT":
@@ -26,7 +41,7 @@ def _params(msg: Any) -> tuple[float, float, float, float, float, float, float]:
     return (msg.param1, msg.param2, msg.param3, msg.param4, msg.param5, msg.param6, msg.param7)
 
 
-def handle_command(vehicle: Vehicle, msg: Any, addr: Any) -> None:
+def handle_command(vehicle: CommandHost, msg: Any, addr: Any) -> None:
     """Run one COMMAND_LONG/COMMAND_INT and answer with a COMMAND_ACK to its sender."""
     cmd = msg.command
     p = _params(msg)
@@ -40,7 +55,7 @@ def handle_command(vehicle: Vehicle, msg: Any, addr: Any) -> None:
     vehicle.after_command()
 
 
-def handle_set_mode(vehicle: Vehicle, msg: Any, addr: Any) -> None:
+def handle_set_mode(vehicle: CommandHost, msg: Any, addr: Any) -> None:
     """SET_MODE message: ArduPilot answers it with a COMMAND_ACK whose command is 11."""
     result = _set_mode(vehicle, msg.base_mode, msg.custom_mode)
     ack = vehicle.mav.command_ack_encode(
@@ -50,7 +65,7 @@ def handle_set_mode(vehicle: Vehicle, msg: Any, addr: Any) -> None:
     vehicle.after_command()
 
 
-def _set_mode(vehicle: Vehicle, base_mode: float, custom_mode: float) -> int:
+def _set_mode(vehicle: CommandHost, base_mode: float, custom_mode: float) -> int:
     if not int(base_mode) & mavlink.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED:
         return UNSUPPORTED
     problem = vehicle.autopilot.set_mode(vehicle.now_s(), int(custom_mode))
@@ -60,14 +75,16 @@ def _set_mode(vehicle: Vehicle, base_mode: float, custom_mode: float) -> int:
     return ACCEPTED
 
 
-def _result(vehicle: Vehicle, problem: str | None) -> int:
+def _result(vehicle: CommandHost, problem: str | None) -> int:
     if problem is None:
         return ACCEPTED
     vehicle.statustext(mavlink.MAV_SEVERITY_WARNING, problem)
     return FAILED
 
 
-def _run(vehicle: Vehicle, cmd: int, p: tuple[float, ...], msg: Any, addr: Any) -> tuple[int, Any]:
+def _run(
+    vehicle: CommandHost, cmd: int, p: tuple[float, ...], msg: Any, addr: Any
+) -> tuple[int, Any]:
     """(MAV_RESULT, an action to run after the ACK is sent or None)."""
     ap = vehicle.autopilot
     t = vehicle.now_s()
@@ -97,16 +114,16 @@ def _run(vehicle: Vehicle, cmd: int, p: tuple[float, ...], msg: Any, addr: Any) 
     if cmd == mavlink.MAV_CMD_REQUEST_AUTOPILOT_CAPABILITIES:
         if int(p[0]) != 1:
             return ACCEPTED, None
-        return ACCEPTED, lambda: vehicle.send(vehicle.autopilot_version(), addr)
+        return ACCEPTED, lambda: vehicle.send(vehicle.telemetry.autopilot_version(), addr)
     if cmd == mavlink.MAV_CMD_REQUEST_MESSAGE:
-        built = vehicle.build_message(int(p[0]))
+        built = vehicle.telemetry.build_message(int(p[0]))
         if built is None:
             return FAILED, None
         return ACCEPTED, lambda: vehicle.send(built, addr)
     if cmd == mavlink.MAV_CMD_GET_HOME_POSITION:
-        return ACCEPTED, lambda: vehicle.send(vehicle.build_message(242), addr)
+        return ACCEPTED, lambda: vehicle.send(vehicle.telemetry.build_message(242), addr)
     if cmd == mavlink.MAV_CMD_SET_MESSAGE_INTERVAL:
-        ok = vehicle.set_message_interval(int(p[0]), float(p[1]))
+        ok = vehicle.telemetry.set_message_interval(int(p[0]), float(p[1]))
         return (ACCEPTED if ok else FAILED), None
     if cmd == mavlink.MAV_CMD_PREFLIGHT_REBOOT_SHUTDOWN:
         if int(p[0]) != 1:
@@ -117,4 +134,4 @@ def _run(vehicle: Vehicle, cmd: int, p: tuple[float, ...], msg: Any, addr: Any) 
     return UNSUPPORTED, None
 
 
-__all__ = ["handle_command", "handle_set_mode", "MODE"]
+__all__ = ["CommandHost", "handle_command", "handle_set_mode"]

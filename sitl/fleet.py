@@ -27,9 +27,10 @@ import yaml
 
 from .autopilot import VehicleParams
 from .clock import SimClock, parse_utc
+from .endpoint import check_loopback
 from .faults import Faults
 from .mission_server import MissionSettings
-from .vehicle import Vehicle, check_loopback
+from .vehicle import Vehicle
 
 MANIFEST_VERSION = 1
 FLEET_YAML_VERSION = 1

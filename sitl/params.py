@@ -18,8 +18,10 @@ The protocol follows GCS_MAVLink/GCS_Param.cpp:
 
 from __future__ import annotations
 
+import asyncio
 import math
 from collections.abc import Iterator, Mapping
+from typing import Any, Protocol
 
 import numpy as np
 
@@ -30,6 +32,7 @@ INT16 = mavlink.MAV_PARAM_TYPE_INT16
 INT32 = mavlink.MAV_PARAM_TYPE_INT32
 REAL32 = mavlink.MAV_PARAM_TYPE_REAL32
 _RANGE = {INT8: (-128, 127), INT16: (-32768, 32767), INT32: (-(2**31), 2**31 - 1)}
+_PARAM_BATCH = 25  # PARAM_VALUEs per loop turn while streaming the table
 
 # name: (default, MAV_PARAM_TYPE)
 DEFAULTS: dict[str, tuple[float, int]] = {
@@ -229,4 +232,88 @@ def param_name(raw: str | bytes) -> str:
     return raw.split("\x00", 1)[0]
 
 
-__all__ = ["DEFAULTS", "FLIGHT", "ParamTable", "READ_ONLY", "param_name", "stored_value"]
+class ParamHost(Protocol):
+    """What the parameter server needs from its vehicle (``vehicle.Vehicle``)."""
+
+    mav: Any
+    loop: asyncio.AbstractEventLoop | None
+
+    def send(self, msg: Any, addr: tuple[str, int] | None = None) -> None: ...
+    def broadcast(self, msg: Any) -> None: ...
+    def statustext(self, severity: int, text: str) -> None: ...
+    def flight_params_changed(self) -> None: ...
+
+
+class ParamServer:
+    """The vehicle side of the parameter protocol over ``table`` (see the module doc)."""
+
+    def __init__(self, host: ParamHost, table: ParamTable) -> None:
+        self.host = host
+        self.table = table
+        self._stream: Any = None  # the timer of the PARAM_REQUEST_LIST answer under way
+
+    def handle(self, kind: str, msg: Any, addr: tuple[str, int]) -> None:
+        """PARAM_REQUEST_LIST, PARAM_REQUEST_READ or PARAM_SET ``msg`` from ``addr``."""
+        t = self.table
+        if kind == "PARAM_REQUEST_LIST":
+            self._send_banner(addr)
+            if self._stream is not None:
+                self._stream.cancel()
+            self._stream_params(0, addr)
+            return
+        if kind == "PARAM_REQUEST_READ":
+            if msg.param_index >= 0:
+                name = t.name_at(msg.param_index)
+            else:
+                name = param_name(msg.param_id)
+                name = name if name in t else None
+            if name is not None:
+                self.host.send(self._value(name, t.index_of(name)), addr)
+            return
+        name = param_name(msg.param_id)  # PARAM_SET
+        if name not in t or not math.isfinite(msg.param_value):
+            return  # handle_param_set: unknown names and NaN/inf are ignored
+        if t.set(name, msg.param_value) is None:
+            self.host.statustext(mavlink.MAV_SEVERITY_WARNING, f"Param write denied ({name})")
+            self.host.send(self._value(name, -1), addr)
+            return
+        if name in FLIGHT:
+            self.host.flight_params_changed()
+        self.host.broadcast(self._value(name, -1))
+
+    def _value(self, name: str, index: int) -> Any:
+        t = self.table
+        return self.host.mav.param_value_encode(
+            name.encode("ascii"), t[name], t.type_of(name), len(t), index & 0xFFFF
+        )
+
+    def _stream_params(self, start: int, addr: tuple[str, int]) -> None:
+        """PARAM_VALUE for every parameter, a batch per loop turn (queued_param_send)."""
+        self._stream = None
+        t = self.table
+        end = min(len(t), start + _PARAM_BATCH)
+        for i in range(start, end):
+            name = t.name_at(i)
+            assert name is not None
+            self.host.send(self._value(name, i), addr)
+        loop = self.host.loop
+        if end < len(t) and loop is not None:
+            self._stream = loop.call_later(0.002, self._stream_params, end, addr)
+
+    def _send_banner(self, addr: tuple[str, int]) -> None:
+        """GCS_MAVLINK::send_banner: firmware and frame, as STATUSTEXT."""
+        mav = self.host.mav
+        for text in ("ArduCopter V4.5.7 (sitl)", "Frame: QUAD/X"):
+            self.host.send(mav.statustext_encode(mavlink.MAV_SEVERITY_INFO, text.encode()), addr)
+
+
+__all__ = [
+    "DEFAULTS",
+    "FLIGHT",
+    "ParamHost",
+    "ParamServer",
+    "ParamTable",
+    "READ_ONLY",
+    "param_name",
+    "stored_value",
+]

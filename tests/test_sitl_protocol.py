@@ -370,7 +370,8 @@ def test_fast_framing_matches_pymavlink_byte_for_byte():
     # Vehicle.pack frames the mission protocol and the heartbeat itself (unsigned): the same
     # bytes pymavlink's pack gives, NaN, zero tails and large values included
     from sitl.clock import SimClock
-    from sitl.vehicle import _FAST_PACK, Vehicle
+    from sitl.endpoint import _FAST_PACK
+    from sitl.vehicle import Vehicle
 
     v = Vehicle(7, (30.75, 103.93, 500.0), SimClock(), streams="heartbeat")
     mav = v.mav
