@@ -299,7 +299,7 @@ def build_show(
     refuse_unsafe : raise UnsafeShowError as soon as the plan, the missions as flown or a
         corner of the parameter spread break a limit (unless ``force``); the later stages
         then do not run.
-    wind : run the wind sensitivity (``sensitivity.wind_sensitivity``); ``BuiltShow.wind``
+    wind : run the wind sensitivity (``wind.wind_sensitivity``); ``BuiltShow.wind``
         is None without it.
     wind_runs : wind replays (None: show.yaml's ``wind.runs``).
 
@@ -315,7 +315,8 @@ def build_show(
     WorkBoundError : over the memory budget, or longer than the batteries without ``force``.
     UnsafeShowError : with ``refuse_unsafe``, a broken limit without ``force``.
     """
-    from . import choreograph, formation, mission, sensitivity, validate
+    from . import choreograph, formation, mission, validate
+    from .wind import wind_sensitivity
 
     notes: list[str] = []
     check_config_work(show)
@@ -362,7 +363,7 @@ def build_show(
     wind_result = None
     if wind:
         with progress.stage("wind sensitivity"):
-            wind_result = sensitivity.wind_sensitivity(show, choreo, runs=wind_runs)
+            wind_result = wind_sensitivity(show, choreo, runs=wind_runs)
     return BuiltShow(
         displays=displays,
         choreography=choreo,

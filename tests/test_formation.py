@@ -502,7 +502,7 @@ def _cli(argv: list[str], capsys) -> tuple[int, str]:
 def test_cli_build_reports_formation_errors_in_one_line(
     tmp_path: Path, capsys, edit, words
 ) -> None:
-    pytest.importorskip("showgen.sensitivity")  # cli build imports every stage first
+    pytest.importorskip("showgen.wind")  # cli build imports every stage first
     doc = small_doc()
     edit(doc)
     doc["output"] = "out"

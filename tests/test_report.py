@@ -126,7 +126,7 @@ def _display(name: str, lit_pts: np.ndarray, rgb: tuple[int, int, int]) -> Displ
 
 
 def wind_dict(min_sep: list[float], arrival: list[float]) -> dict:
-    """A sensitivity result of showgen.sensitivity's shape (the keys the report reads)."""
+    """A sensitivity result of showgen.wind's shape (the keys the report reads)."""
     runs = len(min_sep)
     stats = {
         "min": min(min_sep),
@@ -657,7 +657,7 @@ def test_report_command_needs_a_build_from_the_same_show_yaml(
 def test_report_command_rewrites_the_report_of_a_build(
     tmp_path: Path, capsys: pytest.CaptureFixture[str]
 ) -> None:
-    for mod in ("showgen.formation", "showgen.choreograph", "showgen.sensitivity"):
+    for mod in ("showgen.formation", "showgen.choreograph", "showgen.wind"):
         pytest.importorskip(mod)
     from showgen import cli
 

@@ -14,7 +14,7 @@ from scipy.spatial.distance import pdist
 from showgen.config import Show, load_show
 from showgen.errors import ShowgenError
 from showgen.model import Choreography, Segment, Trajectories
-from showgen.sensitivity import replay_wind, summary_text, wind_sensitivity
+from showgen.wind import replay_wind, summary_text, wind_sensitivity
 
 SHOW_YAML = Path(__file__).resolve().parents[1] / "show.yaml"
 SAMPLE_S = 0.5

@@ -21,7 +21,7 @@ def add_parser(sub: Any) -> argparse.ArgumentParser:
 
 
 def run(args: argparse.Namespace) -> int:
-    from .. import sensitivity, validate
+    from .. import validate, wind
 
     args.check_output = False  # validate writes nothing
     show = load_checked_show(args)
@@ -39,5 +39,5 @@ def run(args: argparse.Namespace) -> int:
             f"separation {worst.min_separation_m:.2f} m, {worst.corner})"
         )
     if built.wind is not None:
-        print(sensitivity.summary_text(built.wind))
+        print(wind.summary_text(built.wind))
     return EXIT_OK if built.ok else EXIT_ERROR
