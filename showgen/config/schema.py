@@ -15,6 +15,8 @@ SHOW_FORMAT_VERSION = 1
 
 @dataclass(frozen=True)
 class Site:
+    """Where the show is: the origin on the ground (WGS84) and the audience's heading."""
+
     lat_deg: float
     lon_deg: float
     alt_amsl_m: float
@@ -23,6 +25,8 @@ class Site:
 
 @dataclass(frozen=True)
 class Fleet:
+    """How many drones fly, on which firmware, and how they are reached."""
+
     count: int | None  # None = auto: the most points every display holds
     firmware: str  # "ardupilot" | "px4"
     drones_per_network: int  # <= 250 (MAVLink sysids are 8 bits; 251..255 for ground stations)
@@ -31,6 +35,8 @@ class Fleet:
 
 @dataclass(frozen=True)
 class Launch:
+    """The launch grid on the ground, the takeoff layers and where drones land."""
+
     rows: int
     cols: int
     spacing_m: float
@@ -46,6 +52,8 @@ class Launch:
 
 @dataclass(frozen=True)
 class Geofence:
+    """The air space: a polygon in the show frame between two altitudes (metres)."""
+
     kind: str  # "box" | "polygon"
     polygon_en_m: tuple[tuple[float, float], ...]  # (east, north) corners, show frame
     min_altitude_m: float
@@ -54,6 +62,8 @@ class Geofence:
 
 @dataclass(frozen=True)
 class Limits:
+    """What the validator holds every trajectory to (metres, m/s, m/s²)."""
+
     min_separation_m: float
     max_speed_h_ms: float
     max_speed_v_ms: float
@@ -77,6 +87,8 @@ class Limits:
 
 @dataclass(frozen=True)
 class Display:
+    """One picture and how it is shown."""
+
     name: str
     image: Path  # resolved against show.yaml's folder
     operator: str  # one of EDGE_OPERATORS or "auto"
@@ -113,6 +125,8 @@ class Apf:
 
 @dataclass(frozen=True)
 class Choreography:
+    """How the transitions are assigned, planned and sampled."""
+
     objective: str  # "squared" | "distance" | "bottleneck"
     planner: str  # "auto" | "straight" | "apf"
     apf: Apf
@@ -121,11 +135,15 @@ class Choreography:
 
 @dataclass(frozen=True)
 class Timing:
+    """When the show lifts off."""
+
     start_utc: dt.datetime  # liftoff, whole second, tz-aware UTC
 
 
 @dataclass(frozen=True)
 class Lights:
+    """How the drones' lights are driven: DO_SET_SERVO outputs and their PWM range."""
+
     mode: str  # "off" | "servo" | "script"
     servo_channels: tuple[int, int, int]  # R, G, B servo outputs for DO_SET_SERVO
     pwm_min: int
@@ -134,6 +152,8 @@ class Lights:
 
 @dataclass(frozen=True)
 class MissionSettings:
+    """How the missions are written, and the autopilot's settings they assume."""
+
     dialect: str  # "ardupilot" | "px4"
     capacity_items: int
     wp_accel_ms2: float  # the autopilot's horizontal acceleration (ArduPilot WPNAV_ACCEL)
@@ -146,6 +166,8 @@ class MissionSettings:
 
 @dataclass(frozen=True)
 class Wind:
+    """The bounded random wind of the sensitivity study."""
+
     max_force_ms2: float  # bound on the random wind acceleration
     gust_s: float  # correlation time of the wind
     runs: int
@@ -156,6 +178,8 @@ class Wind:
 
 @dataclass(frozen=True)
 class ReportSettings:
+    """What the report draws, and the battery endurance it compares against."""
+
     enabled: bool
     animation: bool
     animation_fps: int
@@ -165,6 +189,8 @@ class ReportSettings:
 
 @dataclass(frozen=True)
 class RehearsalSettings:
+    """What a rehearsal tolerates between the fleet and the plan (metres)."""
+
     max_deviation_m: float
     arrival_tolerance_m: float
     min_separation_m: float | None  # None = limits.min_separation_m
@@ -172,6 +198,8 @@ class RehearsalSettings:
 
 @dataclass(frozen=True)
 class Show:
+    """The validated show.yaml, every section in its dataclass."""
+
     version: int
     name: str
     source: Path  # the show.yaml this came from

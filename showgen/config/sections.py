@@ -85,6 +85,7 @@ def parse_utc(node: Node, key: str) -> dt.datetime:
 
 
 def read_site(root: Node) -> Site:
+    """site: the show origin (WGS84 degrees, metres above mean sea level) and heading."""
     s = root.section("site", {"origin", "heading_deg"}, required=True)
     o = s.section("origin", {"lat_deg", "lon_deg", "alt_amsl_m"}, required=True)
     return Site(
@@ -96,6 +97,7 @@ def read_site(root: Node) -> Site:
 
 
 def read_fleet(root: Node) -> Fleet:
+    """fleet: the drone count (or auto), firmware and network addressing."""
     f = root.section("fleet", {"count", "firmware", "drones_per_network", "base_port"})
     count_node = f.child("count")
     count: int | None
@@ -112,6 +114,7 @@ def read_fleet(root: Node) -> Fleet:
 
 
 def read_launch(root: Node, min_sep: float) -> Launch:
+    """launch: the grid (default spacing sqrt(2) x the separation), takeoff layers, landing."""
     g = root.section(
         "launch",
         {
@@ -137,6 +140,7 @@ def read_launch(root: Node, min_sep: float) -> Launch:
 
 
 def read_limits(root: Node) -> Limits:
+    """limits: separation, speeds, acceleration, ceiling and the geofence (box or polygon)."""
     keys = {
         "min_separation_m",
         "max_speed_h_ms",
@@ -208,6 +212,7 @@ def read_limits(root: Node) -> Limits:
 
 
 def read_displays(root: Node, base_dir: Path) -> tuple[Display, ...]:
+    """displays: at least one, names unique, exactly one of size_m and pixel_scale_m each."""
     node = root.child("displays")
     if not isinstance(node.value, list) or not node.value:
         raise node.fail("must be a list of at least one display (name, image, ...)")
@@ -260,6 +265,7 @@ def read_displays(root: Node, base_dir: Path) -> tuple[Display, ...]:
 
 
 def read_choreography(root: Node) -> Choreography:
+    """choreography: assignment objective, planner, keyframe spacing and the APF's values."""
     c = root.section("choreography", {"objective", "planner", "apf", "sample_s"})
     a = c.section(
         "apf",
@@ -313,6 +319,7 @@ def read_choreography(root: Node) -> Choreography:
 
 
 def read_mission(root: Node, firmware: str) -> MissionSettings:
+    """mission: dialect, capacity, the autopilot's accelerations and radii, end, lights."""
     m = root.section(
         "mission",
         {

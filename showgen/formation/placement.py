@@ -61,6 +61,7 @@ def display_geometry(show: Any, d: Any, prepared: Prepared) -> dict[str, Any]:
 
 
 def to_show_frame(xy_m: np.ndarray, geo: dict[str, Any]) -> np.ndarray:
+    """Image metres (x right, y down) -> (M, 3) show-frame ENU metres."""
     return (
         geo["origin"][None, :]
         + xy_m[:, 0:1] * geo["across"][None, :]
@@ -94,6 +95,7 @@ def spare_slots(n: int, d: Any, geo: dict[str, Any], spacing: float) -> np.ndarr
 
 
 def check_airspace(show: Any, i: int, d: Any, positions: np.ndarray, geo: dict[str, Any]) -> None:
+    """Refuse a display above the ceiling, below the geofence floor or outside its polygon."""
     where = _where(show, i)
     lim = show.limits
     ceiling = lim.max_altitude_m

@@ -35,6 +35,7 @@ class Prepared:
 
 
 def _where(show: Any, i: int) -> str:
+    """A display as messages name it: show.yaml's file and line, index and name."""
     d = show.displays[i]
     src = getattr(show, "source", None)
     line = f"{src}:{d.line}: " if src is not None and d.line else ""
@@ -42,6 +43,8 @@ def _where(show: Any, i: int) -> str:
 
 
 def prepare_display(show: Any, i: int) -> Prepared:
+    """Read display i, run the operators, pick one, trace its contours and walk them at
+    the formation spacing (the capacity)."""
     d = show.displays[i]
     where = _where(show, i)
     rgb = read_image_rgb(Path(d.image), where)

@@ -8,6 +8,7 @@ from ..errors import ShowgenError
 
 
 def as_points(name: str, a: np.ndarray) -> np.ndarray:
+    """``a`` as an (N, 3) float array of finite metres, or ShowgenError naming it."""
     a = np.asarray(a, dtype=np.float64)
     if a.ndim != 2 or a.shape[1] != 3:
         raise ShowgenError(f"{name} must be an (N, 3) array of metres, got shape {a.shape}")
