@@ -7,7 +7,7 @@ from __future__ import annotations
 
 from .fleet import Connection, FleetConfig, FleetNetwork, parse_connection, read_fleet
 from .prepare import prepare_upload
-from .protocol import RetryPolicy, TransferFailed
+from .transfer import RetryPolicy, TransferFailed
 from .upload import (
     DroneJob,
     DroneResult,

@@ -2,42 +2,36 @@
 
 One ``NetworkLink`` owns a UDP socket (read by the event loop's selector) and a pymavlink
 codec; it routes every message to the ``Vehicle`` of its source system id and answers each
-vehicle at the address that system id was last heard from. A ``Vehicle`` runs the mission
-protocol (upload, download) as a coroutine with the devguide's timeouts and retries,
+vehicle at the address that system id was last heard from. A ``Vehicle`` holds what is
+known of one (network, sysid) — its heartbeat, address, packet loss, signing — and runs the
+transfers with it: the mission transaction (``mission_transfer``: upload, download) and
+parameters (``param_transfer``), each a coroutine with the devguide's timeouts and retries,
 https://mavlink.io/en/services/mission.html ("Timeouts and Retries": 1500 ms default,
 250 ms for mission items, 5 retries), which are the floor; they stretch with the measured
 round trip (RFC 6298) and back off on a fleet too slow to answer, and the retries grow with
-the loss measured from the vehicle's packet sequence numbers.
-
-ArduPilot's ways are expected: MAV_MISSION_INVALID_SEQUENCE for an item it did not request
-is recoverable; MAV_MISSION_ERROR for an item outside an upload means the final ACK was
-lost (the read-back then decides) or the vehicle forgot the upload (a reboot: start again).
+the loss measured from the vehicle's packet sequence numbers (``transfer.RetryPolicy``).
 """
 
 from __future__ import annotations
 
 import asyncio
-import math
 import socket
-from collections import deque
-from collections.abc import Generator
-from dataclasses import dataclass, field
-from typing import Any, TypeVar
+from typing import Any
 
 from ..errors import ShowgenError
 from ..model import MissionItem
+from . import mission_transfer
 from .fleet import Connection
+from .param_transfer import param_steps
+from .transfer import Inbox, RetryPolicy, TransferFailed, TransferStats
 from .wire import (
     GCS_COMPID,
     GCS_SYSID,
     MISSION_ITEM_INT_CRC_EXTRA,
-    MISSION_TYPE_NAMES,
     MSG_ID_MISSION_ITEM_INT,
     Codec,
     item_payload,
     mavlink,
-    message_to_item,
-    mission_result_name,
 )
 
 _MISSION_MESSAGES = frozenset(
@@ -50,12 +44,6 @@ _MISSION_MESSAGES = frozenset(
         "MISSION_ITEM",
         "PARAM_VALUE",
     }
-)
-# Upload NACKs after which starting again from MISSION_COUNT can succeed (only if the attempt
-# got further than the one before): the vehicle cancelled on its own timeout, or forgot the
-# upload (a reboot; ArduPilot answers an item outside an upload with MAV_MISSION_ERROR).
-_RESTARTABLE_RESULTS = frozenset(
-    {mavlink.MAV_MISSION_OPERATION_CANCELLED, mavlink.MAV_MISSION_ERROR}
 )
 # Messages worth decoding: the heartbeat (armed, component) and the mission protocol.
 _DECODED_IDS = frozenset(
@@ -70,186 +58,9 @@ _DECODED_IDS = frozenset(
         mavlink.MAVLINK_MSG_ID_PARAM_VALUE,
     }
 )
-# An upload's item -> next request time is a round trip only if it is shorter than the
-# vehicle's own re-request period (ArduPilot: 1 s); longer ones are not sampled.
-_UPLOAD_SAMPLE_MAX_S = 0.8
 _READ_BATCH = 256  # datagrams read per selector wake-up at most (others' turn comes after)
 _DATAGRAM_MAX = 2048  # a MAVLink 2 packet is at most 280 bytes; a datagram may hold several
 _SOCKET_BUFFER_BYTES = 4 * 1024 * 1024  # bursts from hundreds of vehicles must not overflow
-_MSG_ID_REQUEST_INT = mavlink.MAVLINK_MSG_ID_MISSION_REQUEST_INT
-_REQUEST_INT_CRC = mavlink.MAVLink_mission_request_int_message.crc_extra
-_TIMER_SLACK_S = 0.001  # a wait's timer may fire this early (the loop's clock resolution)
-_T = TypeVar("_T")
-
-
-@dataclass(frozen=True)
-class RetryPolicy:
-    """Timeouts and retries of the mission protocol (defaults: the MAVLink devguide's).
-
-    ``retries`` is the devguide's 5 on a clean link. On a lossy one (the loss measured from
-    the gaps in the vehicle's MAVLink packet sequence numbers) a step gets as many retries as
-    make its failure less likely than ``step_failure`` (at most ``max_retries``): 30 % loss
-    each way needs 20, where 5 would fail one step in 57. A vehicle that answers nothing
-    on a clean link still fails after 5.
-    ``restarts``: after a step used up its retries, the whole transfer starts again (keeping
-    what a download already holds) — only if the failed attempt made progress.
-    """
-
-    timeout_s: float = 1.5
-    item_timeout_s: float = 0.25
-    retries: int = 5
-    restarts: int = 8
-    step_failure: float = 1e-6
-    max_retries: int = 30
-
-    def retries_at(self, loss: float) -> int:
-        """Retries of one step when a fraction ``loss`` of datagrams is lost each way."""
-        loss = min(max(loss, 0.0), 0.95)
-        p_try = 1.0 - (1.0 - loss) ** 2  # the request or its answer is lost
-        if p_try <= 0.0:
-            return self.retries
-        tries = math.ceil(math.log(self.step_failure) / math.log(p_try))
-        return max(self.retries, min(self.max_retries, tries - 1))
-
-    def item_wait_s(self, tries: int, loss: float = 0.0) -> float:
-        """Wait for an answer about one item after ``tries`` re-sends: the devguide's 250 ms;
-        past half the retries a lossy link needs, doubled each time (at most 2 s), so a fleet
-        that is slow to answer (loaded, a stalled process) is not flooded with duplicates."""
-        steady = max(1, self.retries_at(loss) // 2)
-        factor = 2 ** max(0, tries - steady)
-        return min(self.item_timeout_s * factor, max(2.0, self.item_timeout_s))
-
-    def stall_s(self, loss: float = 0.0) -> float:
-        """How long a transfer may go without progress before it is abandoned."""
-        return self.timeout_s * (self.retries_at(loss) + 1)
-
-
-class TransferFailed(Exception):
-    """A mission transfer that did not complete: ``kind`` is 'timeout', 'rejected' or
-    'protocol'; ``step`` says where; ``result`` is the MAV_MISSION_RESULT name if rejected."""
-
-    def __init__(self, kind: str, step: str, message: str, result: str | None = None) -> None:
-        super().__init__(message)
-        self.kind = kind
-        self.step = step
-        self.result = result
-        self.progressed = False  # set by an attempt that got further than the one before
-        self.highest = -1  # upload: the highest item the vehicle requested so far
-
-
-@dataclass
-class TransferStats:
-    """What one vehicle's transfers cost: retries we made, and the vehicle's recoverable NACKs."""
-
-    retries: int = 0  # messages we re-sent after a timeout
-    restarts: int = 0  # transfers started again after a step ran out of retries
-    invalid_sequence: int = 0  # ArduPilot's NACK for an unrequested item: recoverable
-    rerequests: int = 0  # items the vehicle asked for again (it missed our answer)
-    sent: int = 0
-    received: int = 0
-    acked: bool = True  # False: the final MISSION_ACK never came (the read-back decides)
-    notes: list[str] = field(default_factory=list)
-    retries_by_step: dict[str, int] = field(default_factory=dict)
-
-    def count_retry(self, step: str) -> None:
-        self.retries_by_step[step] = self.retries_by_step.get(step, 0) + 1
-
-
-class Inbox:
-    """A vehicle's mission-protocol messages, handed straight to the transfer in progress.
-
-    A transfer step is a generator that yields how long it waits for the next message and
-    is sent that message (None: the wait ran out). The link's ``datagram_received`` drives
-    it synchronously: no future, timer, task wake-up or loop turn per message. One timer per
-    vehicle, re-armed lazily (a later deadline waits for the one armed to fire), ends waits;
-    the awaiting coroutine wakes once per step. Messages that arrive while no step waits are
-    queued for the next (as an asyncio queue would hold them)."""
-
-    __slots__ = ("_loop", "_queue", "_gen", "_fut", "_deadline", "_timer", "_timer_at")
-
-    def __init__(self, loop: asyncio.AbstractEventLoop) -> None:
-        self._loop = loop
-        self._queue: deque[Any] = deque()
-        self._gen: Generator[float, Any, Any] | None = None
-        self._fut: asyncio.Future[Any] | None = None
-        self._deadline = 0.0
-        self._timer: asyncio.TimerHandle | None = None
-        self._timer_at = 0.0
-
-    def put(self, msg: Any) -> None:
-        if self._gen is not None:
-            self._advance(msg)
-        else:
-            self._queue.append(msg)
-
-    async def run(self, gen: Generator[float, Any, _T]) -> _T:
-        """Drive the step ``gen`` to its end; its return value (or exception)."""
-        fut: asyncio.Future[_T] = self._loop.create_future()
-        self._gen, self._fut = gen, fut
-        self._advance(None)  # runs it to its first wait
-        try:
-            return await fut
-        finally:
-            if self._gen is gen:  # cancelled while waiting
-                self._gen = self._fut = None
-                gen.close()
-
-    def close(self) -> None:
-        """Stop: no step waits any more (the transfer ended), nothing queued is kept."""
-        self._queue.clear()
-        if self._timer is not None:
-            self._timer.cancel()
-            self._timer = None
-
-    def _advance(self, msg: Any) -> None:
-        gen, fut = self._gen, self._fut
-        assert gen is not None and fut is not None
-        queue = self._queue
-        try:
-            wait = gen.send(msg)
-            while True:
-                if queue:
-                    wait = gen.send(queue.popleft())
-                elif wait <= 0:
-                    wait = gen.send(None)
-                else:
-                    break
-        except StopIteration as stop:
-            self._gen = self._fut = None
-            if not fut.done():
-                fut.set_result(stop.value)
-            return
-        except Exception as exc:  # noqa: BLE001 (handed to the awaiting coroutine)
-            self._gen = self._fut = None
-            if not fut.done():
-                fut.set_exception(exc)
-            return
-        deadline = self._loop.time() + wait
-        self._deadline = deadline
-        timer = self._timer
-        if timer is not None:
-            if self._timer_at <= deadline:
-                return  # fires first; re-armed then for what is left
-            timer.cancel()
-        self._timer_at = deadline
-        self._timer = self._loop.call_at(deadline, self._expire)
-
-    def _expire(self) -> None:
-        self._timer = None
-        if self._gen is None:
-            return
-        deadline = self._deadline
-        if self._loop.time() + _TIMER_SLACK_S < deadline:
-            self._timer_at = deadline
-            self._timer = self._loop.call_at(deadline, self._expire)
-            return
-        self._advance(None)
-
-
-def _param_id(raw: str | bytes) -> str:
-    if isinstance(raw, bytes):
-        raw = raw.decode("ascii", "replace")
-    return raw.split("\x00", 1)[0]
 
 
 def _addr(a: tuple[Any, ...]) -> str:
@@ -382,7 +193,7 @@ class Vehicle:
     def send_item(self, items: tuple[MissionItem, ...], seq: int) -> None:
         """MISSION_ITEM_INT ``seq`` of ``items``: each item packed once (re-sends, restarts
         and every vehicle's later re-requests frame the same payload again)."""
-        target = self._target()
+        target = self.target()
         cache = self._payloads
         if cache is None or cache[0] is not items or cache[1] != target:
             cache = self._payloads = (items, target, [None] * len(items))
@@ -396,7 +207,13 @@ class Vehicle:
             self, self.link.codec.frame(MSG_ID_MISSION_ITEM_INT, MISSION_ITEM_INT_CRC_EXTRA, p)
         )
 
-    def _target(self) -> tuple[int, int]:
+    def send_frame(self, packet: bytes) -> None:
+        """A packet already framed by ``link.codec.frame``, counted as sent."""
+        self.stats.sent += 1
+        self.link.send_frame(self, packet)
+
+    def target(self) -> tuple[int, int]:
+        """(sysid, compid) to address: the autopilot's component once its heartbeat named it."""
         return (
             self.sysid,
             self.compid if self.compid is not None else mavlink.MAV_COMP_ID_AUTOPILOT1,
@@ -413,52 +230,14 @@ class Vehicle:
         self.inbox = None
         self.link.active.discard(self)
 
-    # ---- parameters (GCS_Param.cpp on the vehicle) ----------------------------------------
+    # ---- transfers ----------------------------------------------------------------------
 
     async def param(self, name: str, value: float | None, policy: RetryPolicy) -> float:
         """PARAM_SET ``name`` to ``value`` (None: PARAM_REQUEST_READ it) and return the value
         the vehicle reports in PARAM_VALUE. ArduPilot ignores an unknown name (no answer):
         TransferFailed after the retries, naming the parameter."""
         assert self.inbox is not None
-        return await self.inbox.run(self._param(name, value, policy))
-
-    def _param(
-        self, name: str, value: float | None, policy: RetryPolicy
-    ) -> Generator[float, Any, float]:
-        loop = asyncio.get_running_loop()
-        ts, tc = self._target()
-        pid = name.encode("ascii")
-        if value is None:
-            msg = mavlink.MAVLink_param_request_read_message(ts, tc, pid, -1)
-        else:
-            msg = mavlink.MAVLink_param_set_message(
-                ts, tc, pid, float(value), mavlink.MAV_PARAM_TYPE_REAL32
-            )
-        step = f"parameter {name}"
-        for attempt in range(self.retries(policy) + 1):
-            self.check_live()
-            if attempt:
-                self.stats.retries += 1
-                self.stats.count_retry("PARAM_SET" if value is not None else "PARAM_REQUEST_READ")
-            self.send(msg)
-            until = loop.time() + self.link.timeout(policy.timeout_s)
-            while (left := until - loop.time()) > 0:
-                got = yield left
-                if got is None:
-                    break
-                if got.get_type() != "PARAM_VALUE":
-                    continue
-                if _param_id(got.param_id) == name:
-                    return float(got.param_value)
-        verb = "set" if value is not None else "read"
-        raise TransferFailed(
-            "param",
-            step,
-            f"parameter {name}: no PARAM_VALUE after {verb} (sent {attempt + 1} times; "
-            "the vehicle may not have this parameter)",
-        )
-
-    # ---- upload --------------------------------------------------------------------------
+        return await self.inbox.run(param_steps(self, name, value, policy))
 
     async def upload(
         self, items: tuple[MissionItem, ...], mission_type: int, policy: RetryPolicy
@@ -466,351 +245,11 @@ class Vehicle:
         """Upload ``items`` (as ``mission_type``); returns once the vehicle accepted them, or
         once every item was requested and sent but the final ACK never came (stats.acked
         False: the read-back decides). Raises TransferFailed."""
-        best = -1
-        restarts = 0
-        while True:
-            try:
-                await self._upload_attempt(items, mission_type, policy, best)
-                return
-            except TransferFailed as exc:
-                if exc.progressed and restarts < policy.restarts:
-                    restarts += 1
-                    self.stats.restarts += 1
-                    best = exc.highest
-                    continue
-                raise
-
-    async def _upload_attempt(
-        self, items: tuple[MissionItem, ...], mission_type: int, policy: RetryPolicy, best: int
-    ) -> None:
-        assert self.inbox is not None
-        await self.inbox.run(self._upload_steps(items, mission_type, policy, best))
-
-    def _upload_steps(
-        self, items: tuple[MissionItem, ...], mission_type: int, policy: RetryPolicy, best: int
-    ) -> Generator[float, Any, None]:
-        loop = asyncio.get_running_loop()
-        count = len(items)
-        ts, tc = self._target()
-        kind = MISSION_TYPE_NAMES.get(mission_type, str(mission_type))
-        count_msg = mavlink.MAVLink_mission_count_message(ts, tc, count, mission_type)
-        self.send(count_msg)
-        highest = -1  # highest seq requested in this attempt
-        last_sent: int | None = None
-        tries = 0  # re-sends since the last progress
-        sent_at: float | None = None  # when the item now awaiting its successor went out once
-        nacked = False  # the vehicle NACKed our re-send: it has the item, wait for its request
-        strikes = 0  # MAV_MISSION_ERROR / CANCELLED NACKs since the last request
-        first_nack = ""
-        stall_at = loop.time() + self.stall_s(policy)
-
-        def fail(kind_: str, step: str, message: str, result: str | None = None) -> TransferFailed:
-            exc = TransferFailed(kind_, step, message, result)
-            exc.progressed = highest > best
-            exc.highest = max(highest, best)
-            return exc
-
-        def resend() -> None:
-            nonlocal tries, sent_at
-            tries += 1
-            sent_at = None  # Karn: no round-trip sample from a re-sent item
-            self.stats.retries += 1
-            self.stats.count_retry("MISSION_COUNT" if last_sent is None else "upload item")
-            if last_sent is None:
-                self.send(count_msg)
-            else:
-                self.send_item(items, last_sent)
-
-        while True:
-            self.check_live()
-            now = loop.time()
-            if now >= stall_at:
-                if last_sent is None:
-                    raise fail(
-                        "timeout",
-                        "MISSION_COUNT",
-                        f"{kind} upload: no answer to MISSION_COUNT "
-                        f"(sent {tries + 1} times in {self.stall_s(policy):.1f} s)",
-                    )
-                if highest == count - 1:
-                    self.stats.acked = False
-                    self.stats.notes.append(f"no MISSION_ACK after the last {kind} item")
-                    return
-                raise fail(
-                    "timeout",
-                    f"item {highest + 1}",
-                    f"{kind} upload: no request for item {highest + 1} of {count} after "
-                    f"item {last_sent} for {self.stall_s(policy):.1f} s (re-sent it {tries} times)",
-                )
-            # After an item, the devguide's item timeout (250 ms): re-sending it soon gets a
-            # lost item through without waiting for the vehicle's own re-request (ArduPilot:
-            # 1 s). Once the fast re-sends are used up, or the vehicle NACKed one (it has the
-            # item and will ask for the next), wait the default timeout between re-sends.
-            # Both stretch to the measured round trip when the link or the vehicles are slow.
-            fast = last_sent is not None and not nacked and tries < self.retries(policy)
-            wait = self.link.timeout(
-                policy.item_wait_s(tries, self.link_loss()) if fast else policy.timeout_s
-            )
-            msg = yield min(wait, stall_at - now)
-            if msg is None:
-                if loop.time() >= stall_at:
-                    continue  # the stall check above reports it
-                if last_sent is None and tries >= self.retries(policy):
-                    raise fail(
-                        "timeout",
-                        "MISSION_COUNT",
-                        f"{kind} upload: no answer to MISSION_COUNT "
-                        f"(sent {tries + 1} times, {wait:.2g} s apart)",
-                    )
-                if highest == count - 1 and tries >= self.retries(policy):
-                    self.stats.acked = False
-                    self.stats.notes.append(f"no MISSION_ACK after the last {kind} item")
-                    return
-                resend()
-                continue
-            mtype = msg.get_type()
-            if mtype in ("MISSION_REQUEST_INT", "MISSION_REQUEST"):
-                if msg.mission_type != mission_type:
-                    continue
-                seq = msg.seq
-                if not 0 <= seq < count:
-                    continue  # stale, from another transfer; the stall check bounds a loop of them
-                nacked = False
-                strikes = 0
-                if seq > highest:
-                    if sent_at is not None and loop.time() - sent_at < _UPLOAD_SAMPLE_MAX_S:
-                        self.link.rtt_sample(loop.time() - sent_at)
-                    highest = seq
-                    tries = 0
-                    stall_at = loop.time() + self.stall_s(policy)
-                elif seq == last_sent:
-                    self.stats.rerequests += 1
-                if last_sent is None:
-                    tries = 0
-                self.send_item(items, seq)
-                last_sent = seq
-                sent_at = loop.time()
-            elif mtype == "MISSION_ACK":
-                if msg.mission_type != mission_type:
-                    continue
-                result = msg.type
-                if result == mavlink.MAV_MISSION_ACCEPTED:
-                    if highest == count - 1 or count == 0:
-                        return
-                    if last_sent is None:
-                        continue  # an ACK from an earlier transfer
-                    raise fail(
-                        "protocol",
-                        f"item {highest + 1}",
-                        f"{kind} upload: the vehicle sent MISSION_ACK ACCEPTED after item "
-                        f"{highest} of {count}, without requesting the rest",
-                        mission_result_name(result),
-                    )
-                if result == mavlink.MAV_MISSION_INVALID_SEQUENCE:
-                    # ArduPilot's answer to an item it did not request (our re-send crossed
-                    # its next request): recoverable, the vehicle requests again.
-                    self.stats.invalid_sequence += 1
-                    if tries > 0 and self.link_loss() < 0.02:
-                        # it had the item and nothing is being lost: we re-sent too soon
-                        self.link.spurious_resend(wait)
-                    nacked = True
-                    continue
-                name = mission_result_name(result)
-                if result in _RESTARTABLE_RESULTS:
-                    if strikes == 0 and highest == count - 1 and tries > 0:
-                        # We re-sent the last item because its ACK did not come; a vehicle
-                        # that already finished answers an item outside an upload with
-                        # MAV_MISSION_ERROR (ArduPilot does). Whether it stored the mission,
-                        # the read-back says.
-                        self.stats.acked = False
-                        self.stats.notes.append(
-                            f"final {kind} MISSION_ACK lost; the re-sent last item got {name}"
-                        )
-                        return
-                    strikes += 1
-                    if strikes == 1:
-                        # Maybe stale (an answer to an earlier duplicate): ask once more. A
-                        # vehicle that forgot the upload (cancelled, rebooted) NACKs again.
-                        first_nack = name
-                        resend()
-                        continue
-                    name = first_nack
-                step = "MISSION_COUNT" if last_sent is None else f"item {last_sent}"
-                what = (
-                    "in answer to MISSION_COUNT"
-                    if last_sent is None
-                    else f"after item {last_sent} of {count}"
-                )
-                exc = fail("rejected", step, f"{kind} upload rejected with {name} {what}", name)
-                if result not in _RESTARTABLE_RESULTS:
-                    exc.progressed = False  # a refusal of this mission or of us: do not retry
-                raise exc
-
-    # ---- download ------------------------------------------------------------------------
+        await mission_transfer.upload(self, items, mission_type, policy)
 
     async def download(self, mission_type: int, policy: RetryPolicy) -> tuple[MissionItem, ...]:
         """Read the vehicle's ``mission_type`` items back. Raises TransferFailed."""
-        received: dict[int, MissionItem] = {}
-        count_before: int | None = None
-        restarts = 0
-        while True:
-            count = await self._request_count(mission_type, policy)
-            if count_before is not None and count != count_before:
-                received.clear()  # the vehicle's mission changed under us
-            count_before = count
-            have = len(received)
-            try:
-                await self._request_items(count, received, mission_type, policy)
-            except TransferFailed:
-                if len(received) > have and restarts < policy.restarts:
-                    restarts += 1
-                    self.stats.restarts += 1
-                    continue
-                raise
-            ts, tc = self._target()
-            self.send(
-                mavlink.MAVLink_mission_ack_message(
-                    ts, tc, mavlink.MAV_MISSION_ACCEPTED, mission_type
-                )
-            )
-            return tuple(received[i] for i in range(count))
-
-    def _refusal(self, msg: Any, strikes: list[int]) -> str | None:
-        """A download-side error ACK: its MAV_MISSION_RESULT name if it counts as a refusal.
-
-        Answers to our upload's last re-sent items can still be on their way when the
-        download starts (a finished vehicle NACKs them with MAV_MISSION_ERROR); those are
-        ignored for a second (or four round trips), and any other error must answer three
-        requests of one step before it counts: a stale NACK costs one re-send, not the drone.
-        """
-        if msg.type in (mavlink.MAV_MISSION_ACCEPTED, mavlink.MAV_MISSION_INVALID_SEQUENCE):
-            return None
-        loop = asyncio.get_running_loop()
-        if loop.time() - self.last_item_sent_at < max(1.0, 4 * self.link.rto()):
-            note = f"stale {mission_result_name(msg.type)} ignored"
-            if note not in self.stats.notes:
-                self.stats.notes.append(note)
-            return None
-        strikes[0] += 1
-        return mission_result_name(msg.type) if strikes[0] >= 3 else ""
-
-    async def _request_count(self, mission_type: int, policy: RetryPolicy) -> int:
-        assert self.inbox is not None
-        return await self.inbox.run(self._count_steps(mission_type, policy))
-
-    def _count_steps(self, mission_type: int, policy: RetryPolicy) -> Generator[float, Any, int]:
-        ts, tc = self._target()
-        kind = MISSION_TYPE_NAMES.get(mission_type, str(mission_type))
-        request = mavlink.MAVLink_mission_request_list_message(ts, tc, mission_type)
-        loop = asyncio.get_running_loop()
-        attempt = 0
-        strikes = [0]
-        while attempt <= self.retries(policy):
-            if attempt:
-                self.stats.retries += 1
-                self.stats.count_retry("MISSION_REQUEST_LIST")
-            attempt += 1
-            self.send(request)
-            sent_at = loop.time()
-            until = sent_at + self.link.timeout(policy.timeout_s)
-            while (left := until - loop.time()) > 0:
-                msg = yield left
-                if msg is None:
-                    break
-                mtype = msg.get_type()
-                if getattr(msg, "mission_type", 0) != mission_type:
-                    continue
-                if mtype == "MISSION_COUNT":
-                    if attempt == 1:
-                        self.link.rtt_sample(loop.time() - sent_at)
-                    return int(msg.count)
-                if mtype == "MISSION_ACK":
-                    name = self._refusal(msg, strikes)
-                    if name:
-                        raise TransferFailed(
-                            "rejected",
-                            "read-back MISSION_REQUEST_LIST",
-                            f"{kind} read-back refused with {name}",
-                            name,
-                        )
-                    if name == "":
-                        break  # ask again at once
-        raise TransferFailed(
-            "timeout",
-            "read-back MISSION_REQUEST_LIST",
-            f"{kind} read-back: no MISSION_COUNT in answer to MISSION_REQUEST_LIST "
-            f"(sent {attempt} times)",
-        )
-
-    async def _request_items(
-        self, count: int, received: dict[int, MissionItem], mission_type: int, policy: RetryPolicy
-    ) -> None:
-        assert self.inbox is not None
-        await self.inbox.run(self._item_steps(count, received, mission_type, policy))
-
-    def _item_steps(
-        self, count: int, received: dict[int, MissionItem], mission_type: int, policy: RetryPolicy
-    ) -> Generator[float, Any, None]:
-        loop = asyncio.get_running_loop()
-        ts, tc = self._target()
-        kind = MISSION_TYPE_NAMES.get(mission_type, str(mission_type))
-        for seq in range(count):
-            if seq in received:
-                continue
-            # packed once, framed again for each re-send (the fast path; signed: pymavlink)
-            request = self.link.codec.payload(_MSG_ID_REQUEST_INT, (seq, ts, tc, mission_type))
-            got = False
-            attempt = 0
-            strikes = [0]
-            while not got and attempt <= self.retries(policy):
-                self.check_live()
-                if attempt:
-                    self.stats.retries += 1
-                    self.stats.count_retry("read-back item")
-                attempt += 1
-                self.stats.sent += 1
-                self.link.send_frame(
-                    self, self.link.codec.frame(_MSG_ID_REQUEST_INT, _REQUEST_INT_CRC, request)
-                )
-                sent_at = loop.time()
-                until = sent_at + self.link.timeout(
-                    policy.item_wait_s(attempt - 1, self.link_loss())
-                )
-                while (left := until - loop.time()) > 0:
-                    msg = yield left
-                    if msg is None:
-                        break
-                    mtype = msg.get_type()
-                    if getattr(msg, "mission_type", 0) != mission_type:
-                        continue
-                    if mtype in ("MISSION_ITEM_INT", "MISSION_ITEM"):
-                        if msg.seq == seq:
-                            if attempt == 1:
-                                self.link.rtt_sample(loop.time() - sent_at)
-                            received[seq] = message_to_item(msg)
-                            got = True
-                            break
-                        if msg.seq in received:
-                            # a late answer to a request we already re-sent and got: too soon
-                            self.link.spurious_resend(policy.item_wait_s(attempt - 2))
-                        continue  # out of sequence: dropped, as the spec says
-                    if mtype == "MISSION_ACK":
-                        name = self._refusal(msg, strikes)
-                        if name:
-                            raise TransferFailed(
-                                "rejected",
-                                f"read-back item {seq}",
-                                f"{kind} read-back refused at item {seq} of {count} with {name}",
-                                name,
-                            )
-                        if name == "":
-                            break  # ask again at once
-            if not got:
-                raise TransferFailed(
-                    "timeout",
-                    f"read-back item {seq}",
-                    f"{kind} read-back: no item {seq} of {count} (requested {attempt} times)",
-                )
+        return await mission_transfer.download(self, mission_type, policy)
 
 
 class NetworkLink:

@@ -13,7 +13,8 @@ from dataclasses import dataclass, field
 from ..errors import ShowgenError
 from ..model import MissionItem
 from .fleet import FleetConfig
-from .protocol import NetworkLink, RetryPolicy, TransferFailed, Vehicle
+from .protocol import NetworkLink, Vehicle
+from .transfer import RetryPolicy, TransferFailed
 from .wire import (
     MISSION_TYPE_FENCE,
     MISSION_TYPE_MISSION,

@@ -17,8 +17,9 @@ from typing import Any
 import numpy as np
 
 from ..link.fleet import FleetConfig
-from ..link.protocol import NetworkLink, RetryPolicy
+from ..link.protocol import NetworkLink
 from ..link.protocol import Vehicle as LinkVehicle
+from ..link.transfer import RetryPolicy
 from ..link.wire import Codec, mavlink
 
 COPTER_MODE_GUIDED = 4
