@@ -62,6 +62,21 @@ def recommend(s: Mapping[str, Any]) -> dict:
     """The verdict that follows from the numbers of summary ``s``: blockers, conditions, notes.
 
     Every sentence quotes only values of ``s`` (through ``num``), so the memo's test holds.
+    A blocker (a broken limit, planned or flown; an autopilot of the spread that flies too
+    close, misses a NAV_DELAY or reaches a display late; a short battery; the geofence or
+    ceiling crossed; a mission over capacity; wind that typically breaks the separation)
+    means do not hold; a condition (a thin battery reserve, wind that sometimes breaks it)
+    means hold only if it is met.
+
+    Parameters
+    ----------
+    s : the summary (``summary.summarize``) without its ``recommendation``.
+
+    Returns
+    -------
+    dict
+        ``verdict`` ("hold", "hold_if" or "do_not_hold"), ``headline``, and the sentences
+        of ``blockers``, ``conditions`` and ``notes``.
     """
     lim = s["limits"]
     blockers: list[str] = []
