@@ -39,6 +39,7 @@ from .autopilot.params import (
 )
 from .config import Show
 from .errors import ShowgenError
+from .parallel import fork_map, split, workers
 
 #: The relative NAV_DELAY between the legs of a multi-leg move (s): positive, so it is a
 #: relative delay (a zero would wait for the next whole UTC second, AP_RTC::get_time_utc).
@@ -129,6 +130,28 @@ class MoveLegs:
     def moving(self) -> np.ndarray:
         """(N, W) bool: legs with length (a zero-length leg is not flown)."""
         return _moving(self.waypoints_m)
+
+    def rows(self, lo: int, hi: int) -> MoveLegs:
+        """Drones ``lo..hi-1`` of the move (the move's durations stay the whole fleet's)."""
+        cut = lambda a: None if a is None else a[lo:hi]  # noqa: E731
+        return replace(
+            self,
+            **{
+                f: cut(getattr(self, f))
+                for f in (
+                    "waypoints_m",
+                    "speed_xy_ms",
+                    "speed_up_ms",
+                    "speed_dn_ms",
+                    "track_speed_ms",
+                    "durations_s",
+                    "wait_ms",
+                    "arrival_s",
+                    "frame_scale",
+                )
+            },
+            _legs=tuple(legs.rows(lo, hi) for legs in self._legs),
+        )
 
     def leg_starts_s(self) -> np.ndarray:
         """(N, W) nominal start of each leg after the move's start."""
@@ -250,17 +273,30 @@ def _leg_durations(
     return dur[:, 0]
 
 
-def _solve_leg(
-    wp2: np.ndarray, speed_h_ms: float, speed_v_ms: float, params: CopterParams
-) -> tuple[np.ndarray, np.ndarray, float]:
-    """Track speeds (N,) for one leg of every drone (N, 2, 3) so each lasts the slowest's
-    duration at the given per-axis limits, or as near as ArduCopter allows; and that
-    duration."""
+def _leg_limits(
+    wp2: np.ndarray, speed_h_ms: float, speed_v_ms: float
+) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """(fastest track speed (N,), per-axis limits (N, 1), vertical fraction (N,)) of one
+    leg of every drone (N, 2, 3) at the given speed limits."""
     delta = wp2[:, 1] - wp2[:, 0]
-    _, h, z = _unit_parts(delta[:, None, :])
     limits_v = scurve.kinematic_limit(delta[:, None, :], speed_h_ms, speed_v_ms, speed_v_ms)
     fastest = np.where(limits_v[:, 0] > 0, limits_v[:, 0], 1.0)
-    target = float(_leg_durations(wp2, fastest, params, limits_v).max(initial=0.0))
+    return fastest, limits_v, delta
+
+
+def _slot_s(wp2: np.ndarray, speed_h_ms: float, speed_v_ms: float, params: CopterParams) -> float:
+    """The slot of one leg: the slowest drone's duration at the speed limits."""
+    fastest, limits_v, _ = _leg_limits(wp2, speed_h_ms, speed_v_ms)
+    return float(_leg_durations(wp2, fastest, params, limits_v).max(initial=0.0))
+
+
+def _solve_leg(
+    wp2: np.ndarray, speed_h_ms: float, speed_v_ms: float, params: CopterParams, target: float
+) -> np.ndarray:
+    """Track speeds (N,) for one leg of every drone (N, 2, 3) so each lasts ``target`` (the
+    slot, :func:`_slot_s`) at the given per-axis limits, or as near as ArduCopter allows."""
+    fastest, limits_v, delta = _leg_limits(wp2, speed_h_ms, speed_v_ms)
+    _, h, z = _unit_parts(delta[:, None, :])
     lo, hi = np.zeros(len(wp2)), fastest.copy()
     safe_limits = np.maximum(limits_v, 1e-9)
     for _ in range(22):  # bisection per drone (to 2e-7 of the bracket): durations fall with speed
@@ -273,7 +309,30 @@ def _solve_leg(
     v = np.maximum(
         np.minimum(np.maximum(hi, 1e-3)[:, None], limits_v), np.minimum(floor_v, limits_v)
     )
-    return v[:, 0], limits_v[:, 0], target
+    return v[:, 0]
+
+
+def _solve_rows(
+    payload: tuple[np.ndarray, float, float, CopterParams, np.ndarray], rows: tuple[int, int]
+) -> np.ndarray:
+    """(rows, W) track speeds of drones ``rows`` for every leg (one worker's share)."""
+    wp, speed_h_ms, speed_v_ms, params, slots = payload
+    part = wp[rows[0] : rows[1]]
+    out = np.zeros((part.shape[0], part.shape[1] - 1))
+    for j in range(out.shape[1]):
+        out[:, j] = _solve_leg(part[:, j : j + 2], speed_h_ms, speed_v_ms, params, slots[j])
+    return out
+
+
+#: From this many drones a move's timing runs on every core: its drones are split among
+#: forked workers (each drone's legs are solved and sampled on their own, so the result
+#: is the same to the bit); below, forking costs more than it saves.
+PARALLEL_MIN_DRONES = 2000
+
+
+def _row_parts(n: int) -> list[tuple[int, int]]:
+    """Drone ranges for the workers (one range: work here)."""
+    return split(n, workers()) if n >= PARALLEL_MIN_DRONES else [(0, n)]
 
 
 #: The flight of every autopilot of the parameter spread stays this close to the plan (m):
@@ -379,8 +438,18 @@ def corner_durations(legs: MoveLegs, params: CopterParams) -> tuple[float, np.nd
 
 
 def spread_deviation_m(legs: MoveLegs, params: CopterParams, sample_s: float) -> float:
-    """The farthest any autopilot of the spread (its jerk and snap) strays from the plan."""
+    """The farthest any autopilot of the spread (its jerk and snap) strays from the plan (m)."""
     t = np.arange(0.0, legs.worst_duration_s + sample_s, sample_s)
+    parts = fork_map(_deviation_rows, (legs, params, t), _row_parts(legs.waypoints_m.shape[0]))
+    return max(parts, default=0.0)
+
+
+def _deviation_rows(
+    payload: tuple[MoveLegs, CopterParams, np.ndarray], rows: tuple[int, int]
+) -> float:
+    """:func:`spread_deviation_m` over drones ``rows`` (one worker's share)."""
+    whole, params, t = payload
+    legs = whole.rows(*rows)
     plan = legs.positions(t)
     worst = 0.0
     seen = {tracks.jerk_and_snap(params)}
@@ -399,10 +468,9 @@ def _plan_at(
 ) -> MoveLegs:
     n, w = wp.shape[0], wp.shape[1] - 1
     delta = np.diff(wp, axis=1)
-    vv = np.zeros((n, w))
-    slots = np.zeros(w)
-    for j in range(w):
-        vv[:, j], _, slots[j] = _solve_leg(wp[:, j : j + 2], speed_h_ms, speed_v_ms, params)
+    slots = np.array([_slot_s(wp[:, j : j + 2], speed_h_ms, speed_v_ms, params) for j in range(w)])
+    payload = (wp, speed_h_ms, speed_v_ms, params, slots)
+    vv = np.concatenate(fork_map(_solve_rows, payload, _row_parts(n)), axis=0)
     (xy, up, dn), legs, dur = _build(wp, vv.max(axis=1, initial=0.0), params, vv)
     track = scurve.kinematic_limit(delta, xy, up, dn)
     moving = _moving(wp)

@@ -9,6 +9,7 @@ tj = J*pi/(2*snap)) and acceleration A reached where V >= A*tj + A²/J lasts
 from __future__ import annotations
 
 import math
+import os
 import re
 
 import numpy as np
@@ -195,3 +196,46 @@ def test_spread_corners_are_nominal_and_the_eight_corners(show):
     # the show's speeds go to the autopilot: WPNAV_SPEED = limits.max_speed_h_ms
     assert base.wpnav_speed_ms == show.limits.max_speed_h_ms
     assert base.wpnav_speed_up_ms == base.wpnav_speed_dn_ms == show.limits.max_speed_v_ms
+
+
+_SOLVE_ROWS = moves._solve_rows
+
+
+def _solve_rows_noting_pid(payload, rows):
+    """``moves._solve_rows``, noting which process solved the share."""
+    with open(os.environ["SHOWGEN_TEST_PIDS"], "a") as f:
+        f.write(f"{os.getpid()}\n")
+    return _SOLVE_ROWS(payload, rows)
+
+
+def test_a_move_timed_on_every_core_is_the_same_to_the_bit(show, monkeypatch, tmp_path):
+    """A fleet's move split among forked workers (drone rows) is timed exactly as in one
+    process: the same speeds, durations, delays and spread deviation, bit for bit. 300
+    drones on 2-leg moves of random lengths and directions, timed both ways."""
+    rng = np.random.default_rng(7)
+    n = 300
+    start = np.column_stack([rng.uniform(0, 60, n), rng.uniform(0, 60, n), rng.uniform(10, 40, n)])
+    mid = start + rng.normal(0.0, 8.0, (n, 3))
+    end = mid + rng.normal(0.0, 8.0, (n, 3))
+    wp = np.stack([start, mid, end], axis=1)
+    monkeypatch.setenv("SHOWGEN_WORKERS", "1")
+    alone = moves.plan_legs(wp, show)
+    monkeypatch.setenv("SHOWGEN_WORKERS", "2")
+    monkeypatch.setattr(moves, "PARALLEL_MIN_DRONES", 1)
+    assert len(moves._row_parts(n)) == 2
+    pids = tmp_path / "pids"
+    monkeypatch.setenv("SHOWGEN_TEST_PIDS", str(pids))
+    monkeypatch.setattr(moves, "_solve_rows", _solve_rows_noting_pid)
+    shared = moves.plan_legs(wp, show)
+    assert str(os.getpid()) not in pids.read_text().split(), "the shares were not forked"
+    for name in ("speed_xy_ms", "speed_up_ms", "speed_dn_ms", "durations_s", "wait_ms"):
+        assert np.array_equal(getattr(alone, name), getattr(shared, name)), name
+    assert (alone.duration_s, alone.worst_duration_s, alone.speed_scale) == (
+        shared.duration_s,
+        shared.worst_duration_s,
+        shared.speed_scale,
+    )
+    params = moves.copter_params(show)
+    assert moves.spread_deviation_m(alone, params, 0.5) == moves.spread_deviation_m(
+        shared, params, 0.5
+    )

@@ -25,7 +25,7 @@ from __future__ import annotations
 
 import bisect
 import math
-from dataclasses import dataclass
+from dataclasses import dataclass, fields
 
 import numpy as np
 
@@ -534,6 +534,10 @@ class SCurveLegs:
     def decel_start_s(self) -> np.ndarray:
         """(M,) end of cruise (4.5 ``time_turn_out``, 4.6 ``time_decel_start``)."""
         return self.end_time_s[:, SEG_CONST]
+
+    def rows(self, lo: int, hi: int) -> SCurveLegs:
+        """Legs ``lo..hi-1``."""
+        return SCurveLegs(**{f.name: getattr(self, f.name)[lo:hi] for f in fields(self)})
 
     def _table(self) -> _Table:
         tab = _Table.__new__(_Table)
