@@ -20,11 +20,11 @@ import numpy as np
 import pytest
 from conftest import make_choreography, make_show
 
-from showgen import moves, pipeline
+from showgen import flight, moves, pipeline
 from showgen.autopilot import auto
 from showgen.errors import ShowgenError
-from showgen.mission import build_missions, flown, geodesy, reconstruct_trajectories, spread_check
-from showgen.mission.mavcmd import (
+from showgen.files import geodesy
+from showgen.files.mavcmd import (
     MAV_CMD_DO_CHANGE_SPEED,
     MAV_CMD_NAV_DELAY,
     MAV_CMD_NAV_LAND,
@@ -32,6 +32,7 @@ from showgen.mission.mavcmd import (
     MAV_CMD_NAV_WAYPOINT,
     MAV_FRAME_GLOBAL,
 )
+from showgen.mission import build_missions, flown, reconstruct_trajectories, spread_check
 
 NAV_LAST = 95
 
@@ -136,7 +137,7 @@ def test_flown_trajectories_are_the_plan_within_a_few_cm(built):
 
 
 def _commands(show, missions):
-    return flown.commands_of(show, missions)
+    return flight.commands_of([m.items for m in missions])
 
 
 def _renumber(cmds):
@@ -261,3 +262,14 @@ def test_stored_altitudes_are_the_plans_to_the_centimetre(built):
             plan_cm = (a - home_alt[0]) * 100.0
             assert abs(plan_cm - round(plan_cm)) < 1e-6  # the plan is on whole cm
             assert stored_cm == round(plan_cm)
+
+
+def test_the_autopilot_models_command_numbers_are_mavlinks():
+    """showgen.autopilot (pure: no pymavlink) keeps its own copy of the commands it flies;
+    each is the number pymavlink's enum gives (``files.mavcmd``)."""
+    from showgen.files.mavcmd import mav_cmd
+
+    names = [n for n in dir(auto) if n.startswith("MAV_CMD_") and n != "MAV_CMD_NAV_LAST"]
+    assert "MAV_CMD_NAV_DELAY" in names
+    for name in names:
+        assert getattr(auto, name) == mav_cmd(name.removeprefix("MAV_CMD_")), name
