@@ -33,16 +33,18 @@ def epoch_ms(utc: dt.datetime) -> int:
     return int(round(utc.timestamp() * 1000.0))
 
 
-def commands_of(missions: Sequence[Sequence[MissionItem]]) -> list[list[auto.Command]]:
-    """Every drone's stored commands (ArduPilot canonical form), drone i + 1 flying
-    ``missions[i]``, locations in ArduPilot's own local frame around the drone's home
+def commands_of(
+    missions: Sequence[Sequence[MissionItem]], first_drone: int = 1
+) -> list[list[auto.Command]]:
+    """Every drone's stored commands (ArduPilot canonical form), drone ``first_drone + i``
+    flying ``missions[i]``, locations in ArduPilot's own local frame around the drone's home
     (``autopilot.location``: metres east, north, up)."""
     out: list[list[auto.Command]] = []
     for i, items in enumerate(missions):
         stored = [canonical.canonical_item(it, "ardupilot").item for it in items]
         home = stored[0] if stored and stored[0].seq == 0 else None
         if home is None:
-            raise ShowgenError(f"drone {i + 1}: the mission has no home item (seq 0)")
+            raise ShowgenError(f"drone {first_drone + i}: the mission has no home item (seq 0)")
         xs = np.array([it.x for it in stored], dtype=np.int64)
         ys = np.array([it.y for it in stored], dtype=np.int64)
         east, north = location.en_from_origin(xs, ys, home.x, home.y)

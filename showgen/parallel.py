@@ -9,12 +9,15 @@ their locks in whatever state they are), or when ``SHOWGEN_WORKERS=1``.
 
 from __future__ import annotations
 
+import mmap
 import multiprocessing
 import os
 import signal
 import threading
 from collections.abc import Callable, Sequence
 from typing import Any
+
+import numpy as np
 
 _PAYLOAD: Any = None
 
@@ -107,6 +110,14 @@ def _worker_init() -> None:
 
 def _same(result: Any) -> Any:
     return result
+
+
+def shared_array(shape: tuple[int, ...], dtype: type = np.float64) -> np.ndarray:
+    """A zeroed array in memory shared with the workers forked after it (an anonymous
+    shared mapping): each writes its own rows, this process sees them, nothing is pickled."""
+    size = int(np.prod(shape, dtype=np.int64)) * np.dtype(dtype).itemsize
+    buf = mmap.mmap(-1, max(size, 1))  # MAP_SHARED | MAP_ANONYMOUS
+    return np.frombuffer(buf, dtype=dtype, count=int(np.prod(shape, dtype=np.int64))).reshape(shape)
 
 
 def split(n: int, parts: int) -> list[tuple[int, int]]:

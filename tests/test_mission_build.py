@@ -273,3 +273,27 @@ def test_the_autopilot_models_command_numbers_are_mavlinks():
     assert "MAV_CMD_NAV_DELAY" in names
     for name in names:
         assert getattr(auto, name) == mav_cmd(name.removeprefix("MAV_CMD_")), name
+
+
+def test_a_large_fleet_flown_on_every_core_is_the_same_to_the_bit(built, monkeypatch):
+    """Above ``SPREAD_FLIGHT_MAX_DRONES`` the nominal flight is flown in parts by forked
+    workers writing their drones' rows of one shared array: the positions are those of one
+    process, bit for bit; a mission the autopilot would not fly as planned is still
+    refused, naming its drone's number in the fleet (here the last, in the second part)."""
+    show, choreo, missions = built
+    monkeypatch.setenv("SHOWGEN_WORKERS", "2")
+    alone, flights = flown.fly_nominal(show, missions, choreo)
+    assert len(flights) == len(missions)
+    monkeypatch.setattr(flown, "SPREAD_FLIGHT_MAX_DRONES", 1)
+    shared, none = flown.fly_nominal(show, missions, choreo)
+    assert none == [] and np.array_equal(alone.positions, shared.positions)
+    last = missions[-1]
+    faster = tuple(  # every commanded speed of the last drone half as fast again
+        dataclasses.replace(it, param2=it.param2 * 1.5)
+        if it.command == MAV_CMD_DO_CHANGE_SPEED
+        else it
+        for it in last.items
+    )
+    broken = dataclasses.replace(last, items=faster)
+    with pytest.raises(ShowgenError, match=rf"drone {len(missions)}[:,]"):
+        flown.fly_nominal(show, (*missions[:-1], broken), choreo)

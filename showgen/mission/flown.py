@@ -23,6 +23,7 @@ from ..config import Show
 from ..errors import ShowgenError
 from ..flight import MISSION_START_S, commands_of, epoch_ms, positions
 from ..model import Choreography, DroneMission, Trajectories
+from ..parallel import fork_map, shared_array, split, workers
 
 #: An absolute NAV_DELAY that waits longer than this was reached after its time of day.
 MISSED_WAIT_S = 12 * 3600.0
@@ -56,21 +57,40 @@ def reconstruct_trajectories(
 def fly_nominal(
     show: Show, missions: Sequence[DroneMission], choreo: Choreography
 ) -> tuple[Trajectories, list[auto.Flight]]:
-    """``reconstruct_trajectories`` and the flights it samples (for ``spread_check``)."""
+    """``reconstruct_trajectories`` and the flights it samples (for ``spread_check``; none
+    above ``SPREAD_FLIGHT_MAX_DRONES``, whose spread is flown from the plan: that fleet is
+    flown in parts on every core, each part writing its drones' rows)."""
     traj = choreo.trajectories
     if show.mission.dialect == "px4":
         return traj, []  # not modelled: PX4 timing is unverified (the build says so)
-    flights = fly_fleet(
-        show, choreo, commands_of([m.items for m in missions]), moves.corners(show)[0]
-    )
-    check_legs(choreo, flights)
-    flown = Trajectories(
-        t=traj.t,
-        positions=positions(show.site, choreo.launch_positions, flights, traj.t),
-        colors=traj.colors,
-        segments=traj.segments,
-    )
+    n = len(missions)
+    if n > SPREAD_FLIGHT_MAX_DRONES:
+        pos = shared_array((n, len(traj.t), 3))
+        fork_map(_fly_rows, (show, missions, choreo, pos), split(n, workers()))
+        flights: list[auto.Flight] = []
+    else:
+        pos, flights = _fly_part(show, missions, choreo, 0)
+    flown = Trajectories(t=traj.t, positions=pos, colors=traj.colors, segments=traj.segments)
     return flown, flights
+
+
+def _fly_part(
+    show: Show, missions: Sequence[DroneMission], choreo: Choreography, first: int
+) -> tuple[np.ndarray, list[auto.Flight]]:
+    """Drones ``first .. first + len(missions) - 1`` flown by the nominal autopilot and
+    checked (``check_legs``): their (n, K, 3) positions on the plan's keyframes, flights."""
+    commands = commands_of([m.items for m in missions], first_drone=first + 1)
+    flights = fly_fleet(show, choreo, commands, moves.corners(show)[0])
+    check_legs(choreo, flights, first)
+    homes = choreo.launch_positions[first : first + len(missions)]
+    return positions(show.site, homes, flights, choreo.trajectories.t), flights
+
+
+def _fly_rows(payload: tuple, rows: tuple[int, int]) -> None:
+    """One worker's share of ``fly_nominal``: its drones' rows of the shared positions."""
+    show, missions, choreo, out = payload
+    lo, hi = rows
+    out[lo:hi] = _fly_part(show, missions[lo:hi], choreo, lo)[0]
 
 
 #: A leg's built track speed may differ from the plan's by this fraction (the stored
@@ -78,30 +98,33 @@ def fly_nominal(
 SPEED_MATCH_FRACTION = 0.005
 
 
-def check_legs(choreo: Choreography, flights: Sequence[auto.Flight]) -> None:
+def check_legs(choreo: Choreography, flights: Sequence[auto.Flight], first: int = 0) -> None:
     """Every leg flown with the speeds the plan commands for it, in force when ArduCopter
     builds it; no speed change reaching a leg in flight; nothing the model flags. Raises a
-    ShowgenError naming the first drone and leg that breaks this."""
+    ShowgenError naming the first drone and leg that breaks this. ``flights`` are drones
+    ``first``, ``first + 1``, ... of the fleet."""
     planned: list[list[float]] = [[] for _ in flights]
     for mv in choreo.moves:
         if not isinstance(mv.legs, moves.MoveLegs):
             continue
         moving = mv.legs.moving()
         for i in range(len(flights)):
-            planned[i].extend(float(v) for v in mv.legs.track_speed_ms[i][moving[i]])
-    for i, f in enumerate(flights):
+            k = first + i
+            planned[i].extend(float(v) for v in mv.legs.track_speed_ms[k][moving[k]])
+    for i0, f in enumerate(flights):
+        i = first + i0
         if f.problems:
             raise ShowgenError(
                 f"drone {i + 1}: {f.problems[0]}; the mission is not flown as planned"
             )
         rtl = {n.seq for n in f.navs if n.command == auto.MAV_CMD_NAV_RETURN_TO_LAUNCH}
         legs = [leg for leg in f.legs if leg.seq not in rtl]
-        if len(legs) != len(planned[i]):
+        if len(legs) != len(planned[i0]):
             raise ShowgenError(
                 f"drone {i + 1}: the autopilot flies {len(legs)} legs, the plan has "
-                f"{len(planned[i])}; rebuild the missions"
+                f"{len(planned[i0])}; rebuild the missions"
             )
-        for leg, want in zip(legs, planned[i], strict=True):
+        for leg, want in zip(legs, planned[i0], strict=True):
             if leg.late_speed_change or abs(leg.track_speed_ms - want) > SPEED_MATCH_FRACTION * max(
                 want, 0.1
             ):
@@ -136,17 +159,15 @@ def spread_check(
     """Fly the missions at the nominal autopilot and every corner of the spread (the
     corners in the machine's worker processes, ``showgen.parallel``); ``nominal``: the
     nominal flights if already flown (``fly_nominal``)."""
-    from ..parallel import fork_map
-
     if show.mission.dialect == "px4":
         return ()
-    commands = commands_of([m.items for m in missions])
     corners = moves.corners(show)
     if len(missions) > SPREAD_FLIGHT_MAX_DRONES:
         # a large fleet: the corners from the plan's moves rebuilt with each corner's jerk,
         # snap and liftoff (the same legs, speeds and delays the nominal flight of the
         # missions has just been checked to fly: check_legs), vectorised over the fleet
         return tuple(fork_map(_plan_corner_result, (show, choreo), list(corners)))
+    commands = commands_of([m.items for m in missions])
     if not nominal:
         nominal = fly_fleet(show, choreo, commands, corners[0])
     payload = (show, choreo, commands, nominal)
