@@ -1,6 +1,7 @@
 """World-record scale: plan a synthetic three-display show of N drones, stage by stage.
 
     python benchmarks/scale.py 16000
+    python benchmarks/scale.py 1000 16000     # each in turn, and the ratio (issue 17: <= 24x)
 
 Launch grid -> takeoff -> disk -> ring -> rectangle (vertical display planes) -> landing,
 through the real stages: choreograph (assignment, paths, timing), validate, missions
@@ -333,9 +334,46 @@ def assign_only(n: int, k: int) -> None:
     )
 
 
+def compare(sizes: list[int], shuffles: int) -> None:
+    """Build each fleet size in a fresh process, one after the other (the same run: the
+    same machine load, give or take), and print each build's time against the first's;
+    ``--shuffles`` goes to the largest only."""
+    results = []
+    for n in sizes:
+        extra = ["--shuffles", str(shuffles)] if shuffles and n == max(sizes) else []
+        print(f"--- n = {n}", flush=True)
+        proc = subprocess.run(
+            [sys.executable, __file__, str(n), *extra],
+            stdout=subprocess.PIPE,
+            text=True,
+            check=True,
+        )
+        print(proc.stdout, end="", flush=True)
+        results.append(json.loads(proc.stdout.strip().splitlines()[-1]))
+    base = results[0]
+    rows = []
+    for r in results[1:]:
+        wall, cpu = r["total_s"] / base["total_s"], r["total_cpu_s"] / base["total_cpu_s"]
+        rows.append({"n": r["n"], "of_n": base["n"], "wall_ratio": wall, "cpu_ratio": cpu})
+        print(
+            f"n={r['n']} against n={base['n']}: {r['total_s']:.1f} s / {base['total_s']:.1f} s "
+            f"= {wall:.1f}x wall, {cpu:.1f}x CPU ({r['n'] / base['n']:.0f}x the drones; "
+            f"issue 17: <= 24x); peak with workers {r['peak_pss_with_workers_mb']:.0f} MB PSS "
+            "(< 2,000 MB)"
+        )
+    print(json.dumps({"compare": rows, "runs": results}))
+
+
 def main() -> None:
     ap = argparse.ArgumentParser(description="plan a synthetic N-drone show, stage by stage")
-    ap.add_argument("n", type=int, nargs="?", default=1000)
+    ap.add_argument(
+        "n",
+        type=int,
+        nargs="*",
+        default=[1000],
+        help="fleet sizes; several: each built in its own process in turn, then the ratio "
+        "of each build to the first (e.g. 1000 16000: issue 17's <= 24x)",
+    )
     ap.add_argument(
         "--save-choreography", metavar="PICKLE", help="keep the planned choreography in a file"
     )
@@ -358,7 +396,10 @@ def main() -> None:
         help="with --shuffles: time the assignments alone, without building the show",
     )
     args = ap.parse_args()
-    n = args.n
+    if len(args.n) > 1:
+        compare(args.n, args.shuffles)
+        return
+    n = args.n[0]
     if args.assign_only:
         assign_only(n, max(args.shuffles, 1))
         return

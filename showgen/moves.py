@@ -268,9 +268,22 @@ def _legs_for(
 def _leg_durations(
     waypoints: np.ndarray, v: np.ndarray, params: CopterParams, limits_v: np.ndarray
 ) -> np.ndarray:
-    """(N,) durations of one leg per drone (N, 2, 3) at track speeds ``v``."""
-    _, _, dur = _build(waypoints, v, params, limits_v)
-    return dur[:, 0]
+    """(N,) durations of one leg per drone (N, 2, 3) at track speeds ``v`` (the commanded
+    float32 axis speeds those make; the S-curves' end times without their tables)."""
+    _, h, z = _unit_parts(np.diff(waypoints, axis=1))
+    xy, up, dn = _axis_speeds(np.minimum(v[:, None], limits_v), h, z)
+    jerk, snap = tracks.jerk_and_snap(params)
+    return scurve.track_durations(
+        waypoints[:, 0],
+        waypoints[:, 1],
+        xy[:, 0],
+        up[:, 0],
+        dn[:, 0],
+        params.wpnav_accel_mss,
+        params.wpnav_accel_z_mss,
+        jerk,
+        snap,
+    )
 
 
 def _leg_limits(

@@ -161,26 +161,29 @@ def test_kinematic_limit_on_a_climbing_diagonal():
     np.testing.assert_allclose(legs.unit[0], np.array([3, 4, 5]) / math.sqrt(50))
 
 
-def test_leg_duration_is_monotone_in_speed_and_inverse_solves_it():
+def test_leg_duration_is_monotone_in_speed_and_the_tableless_one_agrees():
+    """Durations never rise with the speed (the moves' bisection relies on it), and
+    ``track_durations`` (calculate_path alone: the acceleration S-curve's T7 and V7, cruise
+    max(0, L/V7 - T7)) is the built table's end time to 1e-14 on 20,000 random 3-D legs,
+    short ones too short for their speed, acceleration or jerk included, and 0 where the
+    leg is not built (zero length, a zero speed)."""
     lengths = np.array([0.05, 1.0, 5.0, 20.0, 100.0])
     v = np.linspace(0.2, 15.0, 300)
     d = sc.leg_duration(lengths[:, None], v[None, :], ACCEL, JERK, SNAP)
     assert d.shape == (5, 300)
     assert np.all(np.diff(d, axis=1) <= 1e-12)
-    # the 5 m leg at 1 m/s lasts 7.322375 s: the inverse finds 1 m/s back
-    sol = sc.speed_for_duration(
-        [5.0, 100.0, 5.0, 0.05], [7.322375, 16.8, 2.0, 5.0], ACCEL, JERK, SNAP
-    )
-    assert sol.speed_ms[0] == pytest.approx(1.0, abs=1e-5)
-    assert sol.speed_ms[1] == pytest.approx(10.0, abs=1e-6)
-    assert list(sol.feasible) == [True, True, False, True]
-    # 5 m in 2 s is impossible: the shortest (at 20 m/s) is reported
-    assert sol.min_duration_s[2] == pytest.approx(
-        float(sc.leg_duration(5.0, 20.0, ACCEL, JERK, SNAP))
-    )
-    assert sol.min_duration_s[2] > 2.0
-    assert np.all(sol.duration_s[sol.feasible] <= np.array([7.322375, 16.8, 5.0]) + 1e-9)
-    assert sol.duration_s[1] == pytest.approx(16.8, abs=1e-6)
+    rng = np.random.default_rng(5)
+    m = 20_000
+    a = rng.uniform(-50, 50, (m, 3))
+    b = a + rng.normal(0.0, 1.0, (m, 3)) * rng.choice([0.02, 0.5, 5.0, 60.0], (m, 1))
+    b[:5] = a[:5]  # zero length
+    xy, up, dn = rng.uniform(0.1, 12, m), rng.uniform(0.1, 5, m), rng.uniform(0.1, 3, m)
+    xy[5:10] = 0.0
+    args = (a, b, xy, up, dn, 2.5, 1.0, rng.uniform(0.3, 20, m), rng.uniform(1, 50, m))
+    table = sc.build_tracks(*args).duration_s
+    fast = sc.track_durations(*args)
+    assert np.all(fast[:10] == 0.0) and np.all(table[:10] == 0.0)
+    np.testing.assert_allclose(fast, table, rtol=1e-14, atol=0.0)
 
 
 def test_calculate_path_rejects_and_saturates_like_ardupilot():

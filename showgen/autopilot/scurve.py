@@ -677,13 +677,35 @@ def leg_duration(length_m, speed_ms, accel_mss, jerk_msss, snap_mssss) -> np.nda
     return legs.duration_s.reshape(shape)
 
 
+def track_durations(
+    origin_m,
+    destination_m,
+    speed_xy_ms,
+    speed_up_ms,
+    speed_down_ms,
+    accel_xy_mss,
+    accel_z_mss,
+    jerk_msss,
+    snap_mssss,
+) -> np.ndarray:
+    """(M,) durations of the legs :func:`build_tracks` builds, without their tables (for
+    searches that try many speeds; to about 1e-15 of the table's end time)."""
+    delta = np.atleast_2d(
+        np.asarray(destination_m, dtype=float) - np.asarray(origin_m, dtype=float)
+    )
+    speed, accel = track_limits(
+        delta, speed_xy_ms, speed_up_ms, speed_down_ms, accel_xy_mss, accel_z_mss
+    )
+    return _duration_fast(np.linalg.norm(delta, axis=-1), speed, accel, jerk_msss, snap_mssss)
+
+
 def _duration_fast(length, vel, accel, jerk, snap) -> np.ndarray:
-    """Rest-to-rest duration from ``calculate_path`` alone (same value as the table's).
+    """Rest-to-rest duration from ``calculate_path`` alone (the table's, to rounding).
 
     The acceleration S-curve lasts ``T7 = 4*tj + t2 + t4 + t6`` and ends at
     ``V7 = Jm*(tj + t2)*(2*tj + t2 + t4)``; by its symmetry it covers ``V7*T7/2``, so
     ``add_segments``' cruise is ``max(0, L/V7 - T7)`` and the leg lasts
-    ``T7 + max(T7, L/V7)``. Used inside the bisection; 0 where the leg is invalid.
+    ``T7 + max(T7, L/V7)``; 0 where the leg is invalid.
     """
     L, V, A, J, S = np.broadcast_arrays(
         *(np.asarray(x, dtype=float) for x in (length, vel, accel, jerk, snap))
@@ -703,69 +725,6 @@ def _duration_fast(length, vel, accel, jerk, snap) -> np.ndarray:
     with np.errstate(divide="ignore", invalid="ignore"):
         out = t7 + np.maximum(t7, L / v7)
     return np.where(ok & (v7 > 0.0), out, 0.0)
-
-
-@dataclass(frozen=True)
-class SpeedSolve:
-    """:func:`speed_for_duration` result, each (M,).
-
-    ``speed_ms`` the track speed limit found; ``duration_s`` the leg's duration at that
-    speed (<= the asked time where ``feasible``); ``min_duration_s`` the shortest
-    achievable (at ``speed_max_ms``); ``feasible`` whether the asked time is achievable.
-    """
-
-    speed_ms: np.ndarray
-    duration_s: np.ndarray
-    min_duration_s: np.ndarray
-    feasible: np.ndarray
-
-
-def speed_for_duration(
-    length_m,
-    duration_s,
-    accel_mss,
-    jerk_msss,
-    snap_mssss,
-    *,
-    speed_max_ms=20.0,
-    iterations: int = 50,
-) -> SpeedSolve:
-    """Smallest track speed whose rest-to-rest leg lasts at most ``duration_s``.
-
-    Bisection (vectorised over legs) on :func:`leg_duration`, which does not increase with
-    the speed; bracket ``[length/duration, speed_max_ms]`` (a leg is never shorter than
-    length/speed). Where even ``speed_max_ms`` is too slow the result is that speed with
-    ``feasible`` False and its (shortest) duration. A leg whose duration stops falling
-    before ``speed_max_ms`` (too short to reach the speed) gets the slowest speed that
-    achieves its shortest duration.
-    """
-    L, T, A, J, S, vmax = (
-        np.atleast_1d(x).ravel()
-        for x in np.broadcast_arrays(
-            *(
-                np.asarray(x, dtype=float)
-                for x in (length_m, duration_s, accel_mss, jerk_msss, snap_mssss, speed_max_ms)
-            )
-        )
-    )
-    dmin = leg_duration(L, vmax, A, J, S)
-    feasible = dmin <= T
-    with np.errstate(divide="ignore", invalid="ignore"):
-        lo = np.where(T > 0.0, np.minimum(L / T, vmax), vmax)
-    hi = vmax.copy()
-    target = np.where(feasible, T, dmin)
-    for _ in range(iterations):
-        mid = 0.5 * (lo + hi)
-        ok = _duration_fast(L, mid, A, J, S) <= target
-        hi = np.where(ok, mid, hi)
-        lo = np.where(ok, lo, mid)
-    speed = np.where(feasible, hi, vmax)
-    return SpeedSolve(
-        speed_ms=speed,
-        duration_s=leg_duration(L, speed, A, J, S),
-        min_duration_s=dmin,
-        feasible=feasible,
-    )
 
 
 # --------------------------------------------------------------------------------------------

@@ -66,12 +66,17 @@ def fly_nominal(
     n = len(missions)
     if n > SPREAD_FLIGHT_MAX_DRONES:
         pos = shared_array((n, len(traj.t), 3))
-        fork_map(_fly_rows, (show, missions, choreo, pos), split(n, workers()))
+        parts = split(n, max(workers(), math.ceil(n / FLY_PART_DRONES)))
+        fork_map(_fly_rows, (show, missions, choreo, pos), parts)
         flights: list[auto.Flight] = []
     else:
         pos, flights = _fly_part(show, missions, choreo, 0)
     flown = Trajectories(t=traj.t, positions=pos, colors=traj.colors, segments=traj.segments)
     return flown, flights
+
+
+#: Drones a worker flies at once (their flights are dropped before the next part: memory).
+FLY_PART_DRONES = 1000
 
 
 def _fly_part(
