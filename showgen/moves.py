@@ -150,7 +150,7 @@ class MoveLegs:
                     "frame_scale",
                 )
             },
-            _legs=tuple(legs.rows(lo, hi) for legs in self._legs),
+            _legs=tuple(legs.take(slice(lo, hi)) for legs in self._legs),
         )
 
     def leg_starts_s(self) -> np.ndarray:
@@ -169,14 +169,14 @@ class MoveLegs:
             active = (tau >= 0.0) & moving[:, j : j + 1]
             if not active.any():
                 continue
-            s = legs.sample(np.clip(tau, 0.0, None)).pos_m
+            s = legs.sample_pos(np.clip(tau, 0.0, None))
             frac = (
                 np.minimum(s, legs.length_m[:, None])
                 / np.where(legs.length_m > 0, legs.length_m, 1.0)[:, None]
             )
             a, b = self.waypoints_m[:, j], self.waypoints_m[:, j + 1]
             p = a[:, None, :] + frac[..., None] * (b - a)[:, None, :]
-            out = np.where(active[..., None], p, out)
+            np.copyto(out, p, where=active[..., None])
         return out
 
 

@@ -462,7 +462,13 @@ def _javp(tau, jc, alpha, beta, phi, a0, v0, p0, sin, cos):
     j = jc + alpha * (1.0 - cb)
     a = a0 + jc * tau + alpha * s - (alpha / beta) * sb
     v = v0 + a0 * tau + 0.5 * jc * tau * tau + 0.5 * alpha * s * s + k2 * (cb - 1.0)
-    p = (
+    return j, a, v, _position(tau, s, sb, k2, jc, alpha, beta, a0, v0, p0)
+
+
+def _position(tau, s, sb, k2, jc, alpha, beta, a0, v0, p0):
+    """The position term of :func:`_javp` (``s = tau + phi``, ``sb = sin(beta s)``,
+    ``k2 = alpha / beta^2``)."""
+    return (
         p0
         + v0 * tau
         + 0.5 * a0 * tau * tau
@@ -471,7 +477,12 @@ def _javp(tau, jc, alpha, beta, phi, a0, v0, p0, sin, cos):
         + alpha * s**3 / 6.0
         + (k2 / beta) * sb
     )
-    return j, a, v, p
+
+
+def _p_only(tau, jc, alpha, beta, phi, a0, v0, p0, sin):
+    """Position alone, the same arithmetic as :func:`_javp`'s."""
+    s = tau + phi
+    return _position(tau, s, sin(beta * s), alpha / (beta * beta), jc, alpha, beta, a0, v0, p0)
 
 
 # --------------------------------------------------------------------------------------------
@@ -535,9 +546,9 @@ class SCurveLegs:
         """(M,) end of cruise (4.5 ``time_turn_out``, 4.6 ``time_decel_start``)."""
         return self.end_time_s[:, SEG_CONST]
 
-    def rows(self, lo: int, hi: int) -> SCurveLegs:
-        """Legs ``lo..hi-1``."""
-        return SCurveLegs(**{f.name: getattr(self, f.name)[lo:hi] for f in fields(self)})
+    def take(self, index: slice | np.ndarray) -> SCurveLegs:
+        """The legs ``index`` picks (a slice, indices or a mask)."""
+        return SCurveLegs(**{f.name: getattr(self, f.name)[index] for f in fields(self)})
 
     def _table(self) -> _Table:
         tab = _Table.__new__(_Table)
@@ -553,6 +564,14 @@ class SCurveLegs:
         after the end: segment 22's); position is clipped at 0 below. Vectorised over
         legs and times (rows are processed in chunks of about ``chunk_elems`` samples).
         """
+        out = self._evaluate(t_s, chunk_elems, everything=True)
+        return LegSample(pos_m=out[0], vel_ms=out[1], accel_mss=out[2], jerk_msss=out[3])
+
+    def sample_pos(self, t_s, *, chunk_elems: int = 1 << 16) -> np.ndarray:
+        """``sample(t_s).pos_m`` alone (the same values; less work)."""
+        return self._evaluate(t_s, chunk_elems, everything=False)[0]
+
+    def _evaluate(self, t_s, chunk_elems: int, everything: bool) -> list[np.ndarray]:
         t = np.asarray(t_s, dtype=float)
         m = self.end_time_s.shape[0]
         squeeze = t.ndim == 1
@@ -562,7 +581,7 @@ class SCurveLegs:
             t = np.broadcast_to(t, (m, t.shape[-1]))
         nt = t.shape[1]
         table = np.stack(_eval_coeffs(self._table()), axis=0).reshape(8, -1)  # (8, M*24)
-        out = [np.empty((m, nt)) for _ in range(4)]
+        out = [np.empty((m, nt)) for _ in range(4 if everything else 1)]
         rows = max(1, chunk_elems // max(nt, 1))
         for lo in range(0, m, rows):
             hi = min(m, lo + rows)
@@ -576,12 +595,15 @@ class SCurveLegs:
             idx = np.searchsorted((et + off).ravel(), q.ravel(), side="right").reshape(q.shape)
             idx += np.arange(hi - lo)[:, None] + lo * (N_SEG + 1)
             c = table[:, idx]  # (8, rows, T), each coefficient contiguous
-            j, a, v, p = _javp(tt - c[0], *c[1:], np.sin, np.cos)
-            out[0][lo:hi], out[1][lo:hi], out[2][lo:hi] = np.maximum(p, 0.0), v, a
-            out[3][lo:hi] = j
+            if everything:
+                j, a, v, p = _javp(tt - c[0], *c[1:], np.sin, np.cos)
+                out[1][lo:hi], out[2][lo:hi], out[3][lo:hi] = v, a, j
+            else:
+                p = _p_only(tt - c[0], *c[1:], np.sin)
+            out[0][lo:hi] = np.maximum(p, 0.0)
         if squeeze:
             out = [x[:, 0] for x in out]
-        return LegSample(pos_m=out[0], vel_ms=out[1], accel_mss=out[2], jerk_msss=out[3])
+        return out
 
 
 def _legs_from(length, vel, accel, jerk, snap, unit) -> SCurveLegs:

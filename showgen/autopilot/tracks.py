@@ -78,8 +78,8 @@ class TrackSet:
         """(M, T, 3) points of legs ``index`` (M,) at their own times ``tau_s`` (M, T)."""
         legs = self.legs
         assert legs is not None
-        sub = _subset(legs, np.asarray(index))
-        s = sub.sample(np.asarray(tau_s, dtype=np.float64)).pos_m
+        sub = legs.take(np.asarray(index))
+        s = sub.sample_pos(np.asarray(tau_s, dtype=np.float64))
         s = np.minimum(s, sub.length_m[:, None])
         return self.origin_m[index][:, None, :] + s[..., None] * sub.unit[:, None, :]
 
@@ -108,27 +108,6 @@ def track_speed_ms(spec: TrackSpec) -> float:
     if abs(z / xy) < vertical / spec.speed_xy_ms:
         return spec.speed_xy_ms / xy
     return abs(vertical / z)
-
-
-_LEG_FIELDS = (
-    "end_time_s",
-    "seg_type",
-    "jerk_ref_msss",
-    "end_accel_mss",
-    "end_vel_ms",
-    "end_pos_m",
-    "length_m",
-    "speed_ms",
-    "accel_mss",
-    "jerk_msss",
-    "snap_mssss",
-    "unit",
-    "valid",
-)
-
-
-def _subset(legs: scurve.SCurveLegs, index: np.ndarray) -> scurve.SCurveLegs:
-    return scurve.SCurveLegs(*(getattr(legs, f)[index] for f in _LEG_FIELDS))
 
 
 def wpnav_params(params: CopterParams) -> wpnav.WPNavParams:
