@@ -25,7 +25,7 @@ from __future__ import annotations
 
 import bisect
 import math
-from dataclasses import dataclass
+from dataclasses import dataclass, fields
 
 import numpy as np
 
@@ -462,7 +462,13 @@ def _javp(tau, jc, alpha, beta, phi, a0, v0, p0, sin, cos):
     j = jc + alpha * (1.0 - cb)
     a = a0 + jc * tau + alpha * s - (alpha / beta) * sb
     v = v0 + a0 * tau + 0.5 * jc * tau * tau + 0.5 * alpha * s * s + k2 * (cb - 1.0)
-    p = (
+    return j, a, v, _position(tau, s, sb, k2, jc, alpha, beta, a0, v0, p0)
+
+
+def _position(tau, s, sb, k2, jc, alpha, beta, a0, v0, p0):
+    """The position term of :func:`_javp` (``s = tau + phi``, ``sb = sin(beta s)``,
+    ``k2 = alpha / beta^2``)."""
+    return (
         p0
         + v0 * tau
         + 0.5 * a0 * tau * tau
@@ -471,7 +477,12 @@ def _javp(tau, jc, alpha, beta, phi, a0, v0, p0, sin, cos):
         + alpha * s**3 / 6.0
         + (k2 / beta) * sb
     )
-    return j, a, v, p
+
+
+def _p_only(tau, jc, alpha, beta, phi, a0, v0, p0, sin):
+    """Position alone, the same arithmetic as :func:`_javp`'s."""
+    s = tau + phi
+    return _position(tau, s, sin(beta * s), alpha / (beta * beta), jc, alpha, beta, a0, v0, p0)
 
 
 # --------------------------------------------------------------------------------------------
@@ -535,6 +546,10 @@ class SCurveLegs:
         """(M,) end of cruise (4.5 ``time_turn_out``, 4.6 ``time_decel_start``)."""
         return self.end_time_s[:, SEG_CONST]
 
+    def take(self, index: slice | np.ndarray) -> SCurveLegs:
+        """The legs ``index`` picks (a slice, indices or a mask)."""
+        return SCurveLegs(**{f.name: getattr(self, f.name)[index] for f in fields(self)})
+
     def _table(self) -> _Table:
         tab = _Table.__new__(_Table)
         tab.typ, tab.jref, tab.T = self.seg_type, self.jerk_ref_msss, self.end_time_s
@@ -549,6 +564,14 @@ class SCurveLegs:
         after the end: segment 22's); position is clipped at 0 below. Vectorised over
         legs and times (rows are processed in chunks of about ``chunk_elems`` samples).
         """
+        out = self._evaluate(t_s, chunk_elems, everything=True)
+        return LegSample(pos_m=out[0], vel_ms=out[1], accel_mss=out[2], jerk_msss=out[3])
+
+    def sample_pos(self, t_s, *, chunk_elems: int = 1 << 16) -> np.ndarray:
+        """``sample(t_s).pos_m`` alone (the same values; less work)."""
+        return self._evaluate(t_s, chunk_elems, everything=False)[0]
+
+    def _evaluate(self, t_s, chunk_elems: int, everything: bool) -> list[np.ndarray]:
         t = np.asarray(t_s, dtype=float)
         m = self.end_time_s.shape[0]
         squeeze = t.ndim == 1
@@ -558,7 +581,7 @@ class SCurveLegs:
             t = np.broadcast_to(t, (m, t.shape[-1]))
         nt = t.shape[1]
         table = np.stack(_eval_coeffs(self._table()), axis=0).reshape(8, -1)  # (8, M*24)
-        out = [np.empty((m, nt)) for _ in range(4)]
+        out = [np.empty((m, nt)) for _ in range(4 if everything else 1)]
         rows = max(1, chunk_elems // max(nt, 1))
         for lo in range(0, m, rows):
             hi = min(m, lo + rows)
@@ -572,12 +595,15 @@ class SCurveLegs:
             idx = np.searchsorted((et + off).ravel(), q.ravel(), side="right").reshape(q.shape)
             idx += np.arange(hi - lo)[:, None] + lo * (N_SEG + 1)
             c = table[:, idx]  # (8, rows, T), each coefficient contiguous
-            j, a, v, p = _javp(tt - c[0], *c[1:], np.sin, np.cos)
-            out[0][lo:hi], out[1][lo:hi], out[2][lo:hi] = np.maximum(p, 0.0), v, a
-            out[3][lo:hi] = j
+            if everything:
+                j, a, v, p = _javp(tt - c[0], *c[1:], np.sin, np.cos)
+                out[1][lo:hi], out[2][lo:hi], out[3][lo:hi] = v, a, j
+            else:
+                p = _p_only(tt - c[0], *c[1:], np.sin)
+            out[0][lo:hi] = np.maximum(p, 0.0)
         if squeeze:
             out = [x[:, 0] for x in out]
-        return LegSample(pos_m=out[0], vel_ms=out[1], accel_mss=out[2], jerk_msss=out[3])
+        return out
 
 
 def _legs_from(length, vel, accel, jerk, snap, unit) -> SCurveLegs:
@@ -673,13 +699,35 @@ def leg_duration(length_m, speed_ms, accel_mss, jerk_msss, snap_mssss) -> np.nda
     return legs.duration_s.reshape(shape)
 
 
+def track_durations(
+    origin_m,
+    destination_m,
+    speed_xy_ms,
+    speed_up_ms,
+    speed_down_ms,
+    accel_xy_mss,
+    accel_z_mss,
+    jerk_msss,
+    snap_mssss,
+) -> np.ndarray:
+    """(M,) durations of the legs :func:`build_tracks` builds, without their tables (for
+    searches that try many speeds; to about 1e-15 of the table's end time)."""
+    delta = np.atleast_2d(
+        np.asarray(destination_m, dtype=float) - np.asarray(origin_m, dtype=float)
+    )
+    speed, accel = track_limits(
+        delta, speed_xy_ms, speed_up_ms, speed_down_ms, accel_xy_mss, accel_z_mss
+    )
+    return _duration_fast(np.linalg.norm(delta, axis=-1), speed, accel, jerk_msss, snap_mssss)
+
+
 def _duration_fast(length, vel, accel, jerk, snap) -> np.ndarray:
-    """Rest-to-rest duration from ``calculate_path`` alone (same value as the table's).
+    """Rest-to-rest duration from ``calculate_path`` alone (the table's, to rounding).
 
     The acceleration S-curve lasts ``T7 = 4*tj + t2 + t4 + t6`` and ends at
     ``V7 = Jm*(tj + t2)*(2*tj + t2 + t4)``; by its symmetry it covers ``V7*T7/2``, so
     ``add_segments``' cruise is ``max(0, L/V7 - T7)`` and the leg lasts
-    ``T7 + max(T7, L/V7)``. Used inside the bisection; 0 where the leg is invalid.
+    ``T7 + max(T7, L/V7)``; 0 where the leg is invalid.
     """
     L, V, A, J, S = np.broadcast_arrays(
         *(np.asarray(x, dtype=float) for x in (length, vel, accel, jerk, snap))
@@ -699,69 +747,6 @@ def _duration_fast(length, vel, accel, jerk, snap) -> np.ndarray:
     with np.errstate(divide="ignore", invalid="ignore"):
         out = t7 + np.maximum(t7, L / v7)
     return np.where(ok & (v7 > 0.0), out, 0.0)
-
-
-@dataclass(frozen=True)
-class SpeedSolve:
-    """:func:`speed_for_duration` result, each (M,).
-
-    ``speed_ms`` the track speed limit found; ``duration_s`` the leg's duration at that
-    speed (<= the asked time where ``feasible``); ``min_duration_s`` the shortest
-    achievable (at ``speed_max_ms``); ``feasible`` whether the asked time is achievable.
-    """
-
-    speed_ms: np.ndarray
-    duration_s: np.ndarray
-    min_duration_s: np.ndarray
-    feasible: np.ndarray
-
-
-def speed_for_duration(
-    length_m,
-    duration_s,
-    accel_mss,
-    jerk_msss,
-    snap_mssss,
-    *,
-    speed_max_ms=20.0,
-    iterations: int = 50,
-) -> SpeedSolve:
-    """Smallest track speed whose rest-to-rest leg lasts at most ``duration_s``.
-
-    Bisection (vectorised over legs) on :func:`leg_duration`, which does not increase with
-    the speed; bracket ``[length/duration, speed_max_ms]`` (a leg is never shorter than
-    length/speed). Where even ``speed_max_ms`` is too slow the result is that speed with
-    ``feasible`` False and its (shortest) duration. A leg whose duration stops falling
-    before ``speed_max_ms`` (too short to reach the speed) gets the slowest speed that
-    achieves its shortest duration.
-    """
-    L, T, A, J, S, vmax = (
-        np.atleast_1d(x).ravel()
-        for x in np.broadcast_arrays(
-            *(
-                np.asarray(x, dtype=float)
-                for x in (length_m, duration_s, accel_mss, jerk_msss, snap_mssss, speed_max_ms)
-            )
-        )
-    )
-    dmin = leg_duration(L, vmax, A, J, S)
-    feasible = dmin <= T
-    with np.errstate(divide="ignore", invalid="ignore"):
-        lo = np.where(T > 0.0, np.minimum(L / T, vmax), vmax)
-    hi = vmax.copy()
-    target = np.where(feasible, T, dmin)
-    for _ in range(iterations):
-        mid = 0.5 * (lo + hi)
-        ok = _duration_fast(L, mid, A, J, S) <= target
-        hi = np.where(ok, mid, hi)
-        lo = np.where(ok, lo, mid)
-    speed = np.where(feasible, hi, vmax)
-    return SpeedSolve(
-        speed_ms=speed,
-        duration_s=leg_duration(L, speed, A, J, S),
-        min_duration_s=dmin,
-        feasible=feasible,
-    )
 
 
 # --------------------------------------------------------------------------------------------
