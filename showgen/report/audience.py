@@ -12,20 +12,18 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from ..formation import audience_axes as formation_axes
 from ..model import DisplayFormation
 
 EYE_HEIGHT_M = 1.7
 
 
 def audience_axes(heading_deg: float) -> tuple[np.ndarray, np.ndarray]:
-    """(across, forward) unit vectors in (east, north) for an audience facing ``heading_deg``.
-
-    ``forward`` points from the audience towards the show; ``across`` is their right hand.
-    """
-    h = math.radians(heading_deg)
-    forward = np.array([math.sin(h), math.cos(h)])
-    across = np.array([math.cos(h), -math.sin(h)])
-    return across, forward
+    """(across, forward) unit vectors in (east, north) for an audience facing ``heading_deg``:
+    the displays' own axes (``formation.audience_axes``), horizontal. ``forward`` points
+    from the audience towards the show; ``across`` is their right hand."""
+    forward, right = formation_axes(heading_deg)
+    return right[:2], forward[:2]
 
 
 @dataclass(frozen=True)
