@@ -17,8 +17,9 @@ import time
 from pathlib import Path
 
 from showgen import report
+from showgen.cli.console import Console
 from showgen.config import load_show
-from showgen.pipeline import Progress, build_show, summary_of
+from showgen.pipeline import build_show, summary_of
 from showgen.report import animation, figures
 from showgen.report.memo import FigureRef, memo_blocks, to_html, to_markdown
 
@@ -33,8 +34,7 @@ def main() -> int:
     ap.add_argument("show", nargs="?", default="show.yaml")
     args = ap.parse_args()
     show = load_show(args.show)
-    progress = Progress(total=6, quiet=False)
-    built = build_show(show, progress, force=True)
+    built = build_show(show, Console(total=6), force=True)
     choreo, displays = built.choreography, built.displays
     n, k = choreo.trajectories.positions.shape[:2]
     print(
@@ -49,7 +49,7 @@ def main() -> int:
         rows.append((name, time.perf_counter() - w0, cpu() - c0))
         return out
 
-    summary = timed("summarize", lambda: summary_of(show, built, progress.timings))
+    summary = timed("summarize", lambda: summary_of(show, built))
     figs = timed("figures", lambda: figures.all_figures(show, displays, choreo, summary))
     tmp = Path(tempfile.mkdtemp(prefix="report-bench-"))
     try:

@@ -4,7 +4,8 @@
 the benchmarks all call it); ``write_show`` writes a built show into a folder (formations,
 mission set, report.json, the report) and ``publish_show`` does that into a staging folder
 that replaces the show's output whole. No files, sockets or clocks in ``build_show`` beyond
-the formation stage's image reads; ``Progress`` prints one line per stage on stderr.
+the formation stage's image reads and the stages' timing; a caller's ``Progress`` hears each
+stage start and end (the CLI prints them: ``showgen.cli.console``).
 """
 
 from __future__ import annotations
@@ -12,13 +13,12 @@ from __future__ import annotations
 import datetime as dt
 import math
 import os
-import sys
 import time
 from collections.abc import Callable, Iterator, Mapping
 from contextlib import contextmanager
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from pathlib import Path
-from typing import TYPE_CHECKING, Any
+from typing import TYPE_CHECKING, Any, Protocol
 
 import numpy as np
 
@@ -30,31 +30,32 @@ if TYPE_CHECKING:
     from .mission import CornerResult
 
 
-class Progress:
-    """Per-stage progress lines on stderr: '[3/6] choreography ... 1.2 s'."""
+class Progress(Protocol):
+    """Hears each stage of a build start and end (``showgen.cli.console.Console`` prints
+    them as '[3/8] choreography ... 1.2 s')."""
 
-    def __init__(self, total: int, quiet: bool = False) -> None:
-        self.total = total
-        self.done = 0
-        self.quiet = quiet
-        self.timings: dict[str, float] = {}
+    def stage(self, name: str) -> None:
+        """The stage ``name`` starts."""
 
-    @contextmanager
-    def stage(self, name: str) -> Iterator[None]:
-        self.done += 1
-        tty = sys.stderr.isatty()
-        if not self.quiet:
-            end = "" if tty else "\n"
-            print(f"[{self.done}/{self.total}] {name} ...", end=end, file=sys.stderr, flush=True)
-        t0 = time.perf_counter()
-        yield
-        dt = time.perf_counter() - t0
-        self.timings[name] = dt
-        if not self.quiet:
-            if tty:
-                print(f" {dt:.1f} s", file=sys.stderr, flush=True)
-            else:
-                print(f"[{self.done}/{self.total}] {name} done in {dt:.1f} s", file=sys.stderr)
+    def done(self, name: str, seconds: float) -> None:
+        """The stage ``name`` ended after ``seconds`` of wall time."""
+
+
+@contextmanager
+def timed_stage(
+    name: str, progress: Progress | None, timings: dict[str, float] | None = None
+) -> Iterator[None]:
+    """Time the stage ``name``: ``progress`` hears it start and end, ``timings`` keeps its
+    seconds. A stage that raises is neither done nor timed."""
+    if progress is not None:
+        progress.stage(name)
+    t0 = time.perf_counter()
+    yield
+    seconds = time.perf_counter() - t0
+    if timings is not None:
+        timings[name] = seconds
+    if progress is not None:
+        progress.done(name, seconds)
 
 
 # ---------------------------------------------------------------- bounded work
@@ -255,7 +256,8 @@ class BuiltShow:
     nominal autopilot flies from the missions alone (``flown``); ``spread`` holds the missions
     flown by every autopilot of the parameter spread and ``spread_failures`` one line per
     corner that breaks the show; ``wind`` the wind sensitivity when it was asked for; ``notes``
-    the lines the build says (the battery override, PX4's unverified timing)."""
+    the lines the build says (the battery override, PX4's unverified timing); ``timings`` the
+    wall seconds of each stage ``build_show`` ran (report.json quotes them)."""
 
     displays: tuple[DisplayFormation, ...]
     choreography: Choreography
@@ -267,6 +269,7 @@ class BuiltShow:
     spread_failures: tuple[str, ...]
     wind: Mapping[str, Any] | None = None
     notes: tuple[str, ...] = ()
+    timings: Mapping[str, float] = field(default_factory=dict, compare=False)
 
     @property
     def ok(self) -> bool:
@@ -276,7 +279,7 @@ class BuiltShow:
 
 def build_show(
     show: Show,
-    progress: Progress,
+    progress: Progress | None = None,
     *,
     force: bool = False,
     refuse_unsafe: bool = False,
@@ -292,59 +295,72 @@ def build_show(
 
     Parameters
     ----------
-    show : the validated show.yaml (``config.load_show``).
-    progress : prints one line per stage on stderr and keeps each stage's seconds.
-    force : build a show that outlasts the batteries (its line goes into ``notes``) and,
-        with ``refuse_unsafe``, one that fails validation.
-    refuse_unsafe : raise UnsafeShowError as soon as the plan, the missions as flown or a
-        corner of the parameter spread break a limit (unless ``force``); the later stages
-        then do not run.
-    wind : run the wind sensitivity (``wind.wind_sensitivity``); ``BuiltShow.wind``
-        is None without it.
-    wind_runs : wind replays (None: show.yaml's ``wind.runs``).
+    show : Show
+        The validated show.yaml (``config.load_show``).
+    progress : Progress or None
+        Hears each stage ("formations", "choreography", "validation", "missions",
+        "parameter spread", "wind sensitivity") start and end; None: nobody listens.
+    force : bool
+        Build a show that outlasts the batteries (its line goes into ``notes``) and, with
+        ``refuse_unsafe``, one that fails validation.
+    refuse_unsafe : bool
+        Raise UnsafeShowError as soon as the plan, the missions as flown or a corner of the
+        parameter spread break a limit (unless ``force``); the later stages then do not run.
+    wind : bool
+        Run the wind sensitivity (``wind.wind_sensitivity``); ``BuiltShow.wind`` is None
+        without it.
+    wind_runs : int or None
+        Wind replays (None: show.yaml's ``wind.runs``).
 
     Returns
     -------
     BuiltShow
-        The formations, the choreography (``trajectories``: ``t`` (K,) s, ``positions``
-        (N, K, 3) show-frame metres), the missions (drone order), the flown trajectories on
-        the same time line, the validation of both, the spread, the wind, the notes.
+        ``displays``: one DisplayFormation a display, ``formation.positions`` (N, 3) float64
+        show-frame ENU metres. ``choreography.trajectories``: ``t`` (K,) float64 s from
+        liftoff, ``positions`` (N, K, 3) float64 ENU metres, ``colors`` (N, K, 3) uint8.
+        ``missions``: N DroneMission in drone order, ``waypoints`` (M, 3) ENU metres at
+        ``waypoints_t`` (M,) s. ``flown``: the missions flown by the nominal autopilot model
+        on the same ``t`` (K,). Then the validation of both, the spread, the wind, the
+        notes and each stage's seconds (``timings``).
 
     Raises
     ------
-    WorkBoundError : over the memory budget, or longer than the batteries without ``force``.
-    UnsafeShowError : with ``refuse_unsafe``, a broken limit without ``force``.
+    WorkBoundError
+        Over the memory budget, or longer than the batteries without ``force``.
+    UnsafeShowError
+        With ``refuse_unsafe``, a broken limit without ``force``.
     """
     from . import choreograph, formation, mission, validate
     from .wind import wind_sensitivity
 
     notes: list[str] = []
+    timings: dict[str, float] = {}
     check_config_work(show)
-    with progress.stage("formations"):
+    with timed_stage("formations", progress, timings):
         displays = tuple(formation.build_displays(show))
     least = duration_lower_bound_s(show, [np.asarray(d.formation.positions) for d in displays])
     check_work(show, len(displays[0].formation.positions), least)
     said = check_battery(show, least, force=force, lower_bound=True)
     if said:
         notes.append(said)
-    with progress.stage("choreography"):
+    with timed_stage("choreography", progress, timings):
         choreo = choreograph.choreograph(show, displays)
     duration = float(choreo.trajectories.t[-1])
     said = check_battery(show, duration, force=force, lower_bound=False)
     if said:  # the show's own length replaces the lower bound's line
         notes = [n for n in notes if not n.startswith("the show lasts")] + [said]
-    with progress.stage("validation"):
+    with timed_stage("validation", progress, timings):
         planned = validate.validate(choreo.trajectories, show.limits)
     refuse = refuse_unsafe and not force
     if refuse and not planned.ok:
         raise UnsafeShowError(
             validate.describe(planned) + "; missions not written (--force to override)"
         )
-    with progress.stage("missions"):
+    with timed_stage("missions", progress, timings):
         missions = tuple(mission.build_missions(show, choreo))
         flown, flights = mission.fly_nominal(show, missions, choreo)
         flown_check = validate.validate(flown, show.limits)
-    with progress.stage("parameter spread"):
+    with timed_stage("parameter spread", progress, timings):
         spread = tuple(mission.spread_check(show, choreo, missions, flights))
     failures = tuple(validate.spread_failures(show, spread))
     if refuse and not flown_check.ok:
@@ -362,7 +378,7 @@ def build_show(
         notes.append(PX4_NOTE)
     wind_result = None
     if wind:
-        with progress.stage("wind sensitivity"):
+        with timed_stage("wind sensitivity", progress, timings):
             wind_result = wind_sensitivity(show, choreo, runs=wind_runs)
     return BuiltShow(
         displays=displays,
@@ -375,12 +391,14 @@ def build_show(
         spread_failures=failures,
         wind=wind_result,
         notes=tuple(notes),
+        timings=timings,
     )
 
 
-def summary_of(show: Show, built: BuiltShow, stage_timings: Mapping[str, float]) -> dict:
-    """report.json as a dict (``report.summarize``) with the show's rehearsal tolerances
-    (``rehearsal``, what a rehearsal of the built folder judges by). Needs ``built.wind``."""
+def summary_of(show: Show, built: BuiltShow) -> dict:
+    """report.json as a dict (``report.summarize``, quoting ``built.timings``) with the
+    show's rehearsal tolerances (``rehearsal``, what a rehearsal of the built folder judges
+    by). Needs ``built.wind``."""
     from .report import summarize
     from .report.summary import rehearsal_settings
 
@@ -394,7 +412,7 @@ def summary_of(show: Show, built: BuiltShow, stage_timings: Mapping[str, float])
         check_flown=built.flown_check,
         missions=built.missions,
         wind=built.wind,
-        stage_timings=stage_timings,
+        stage_timings=built.timings,
         spread=built.spread,
     )
     summary["rehearsal"] = rehearsal_settings(show)
@@ -402,7 +420,12 @@ def summary_of(show: Show, built: BuiltShow, stage_timings: Mapping[str, float])
 
 
 def write_show(
-    stage: Path, show: Show, built: BuiltShow, progress: Progress, *, report: bool = True
+    stage: Path,
+    show: Show,
+    built: BuiltShow,
+    progress: Progress | None = None,
+    *,
+    report: bool = True,
 ) -> dict:
     """Write a built show into ``stage``: the formations, the mission set (``.waypoints``,
     ``.plan``, fence, parameter sheet, manifest), report.json and, when ``report`` and
@@ -410,29 +433,35 @@ def write_show(
 
     Parameters
     ----------
-    stage : the folder to write into, usually ``fsio.staged_folder(show.output)``'s.
-    show : the show ``built`` was built from.
-    built : ``build_show``'s result, with its wind sensitivity.
-    progress : the stages "export" and "report" are timed on it; report.json quotes the
-        seconds of the stages before.
-    report : write the figures, animation and memo too (``--no-report`` turns it off).
+    stage : Path
+        The folder to write into, usually ``fsio.staged_folder(show.output)``'s.
+    show : Show
+        The show ``built`` was built from.
+    built : BuiltShow
+        ``build_show``'s result, with its wind sensitivity; report.json quotes its
+        ``timings``.
+    progress : Progress or None
+        Hears the stages "export" and "report" start and end.
+    report : bool
+        Write the figures, animation and memo too (``--no-report`` turns it off); the
+        "report" stage is timed either way.
 
     Returns
     -------
     dict
-        report.json's content (``summary_of``).
+        report.json's content (``summary_of``), as written.
     """
     from .files import write_mission_set
     from .formation import write_formations
     from .fsio import atomic_write_json
     from .report import write_report
 
-    with progress.stage("export"):
+    with timed_stage("export", progress):
         write_formations(stage, list(built.displays))
         write_mission_set(stage, show, built.missions)
-        summary = summary_of(show, built, progress.timings)
+        summary = summary_of(show, built)
         atomic_write_json(stage / "report.json", summary)
-    with progress.stage("report"):
+    with timed_stage("report", progress):
         if report and show.report.enabled:
             write_report(stage / "report", show, built.displays, built.choreography, summary)
     return summary
@@ -441,7 +470,7 @@ def write_show(
 def publish_show(
     show: Show,
     built: BuiltShow,
-    progress: Progress,
+    progress: Progress | None = None,
     *,
     report: bool = True,
     on_kept: Callable[[str], None] | None = None,

@@ -1,9 +1,10 @@
 """The layout DESIGN.md draws, held on the code: no import circle, imports in one direction
-only, no file much over 600 lines (issue 16). Read with ``ast`` (``import_graph``), every
-import counting wherever it is written, including under ``TYPE_CHECKING``."""
+only, prints only in the CLI, no file much over 600 lines (issue 16). Read with ``ast``
+(``import_graph``), every import counting wherever it is written, even under ``TYPE_CHECKING``."""
 
 from __future__ import annotations
 
+import ast
 from pathlib import Path
 
 import import_graph as ig
@@ -24,6 +25,23 @@ def test_no_import_cycle_among_modules(imports: list[ig.Import]) -> None:
 def test_imports_flow_one_way(imports: list[ig.Import], rule: str) -> None:
     bad = ig.broken_rules(imports)[rule]
     assert not bad, f"{rule}, but:\n" + "\n".join(str(i) for i in bad)
+
+
+def test_only_the_cli_prints() -> None:
+    """The stages, the link and the rehearsal hand their words to the CLI (``Progress``,
+    ``Listener``, return values); only showgen.cli prints them."""
+    found = []
+    for name, path in ig.module_files().items():
+        if ig.within(name, "showgen") and not ig.within(name, "showgen.cli"):
+            tree = ast.parse(path.read_text(encoding="utf-8"))
+            found += [
+                f"{path.relative_to(ig.ROOT)}:{node.lineno}"
+                for node in ast.walk(tree)
+                if isinstance(node, ast.Call)
+                and isinstance(node.func, ast.Name)
+                and node.func.id == "print"
+            ]
+    assert not found, "print outside showgen/cli:\n" + "\n".join(found)
 
 
 def test_no_file_over_the_limit() -> None:

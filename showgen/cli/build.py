@@ -3,11 +3,11 @@
 from __future__ import annotations
 
 import argparse
-import sys
 from typing import Any
 
-from ..pipeline import Progress, build_show, publish_show
+from ..pipeline import build_show, publish_show
 from .common import EXIT_OK, kept, load_checked_show
+from .console import Console
 
 #: Stages a build times: formations, choreography, validation, missions, parameter spread,
 #: wind sensitivity, export, report.
@@ -33,12 +33,12 @@ def run(args: argparse.Namespace) -> int:
     from ..fsio import LAST_PUBLISH
 
     show = load_checked_show(args)
-    progress = Progress(total=STAGES, quiet=args.quiet)
-    built = build_show(show, progress, force=args.force, refuse_unsafe=True)
+    console = Console(total=STAGES, quiet=args.quiet)
+    built = build_show(show, console, force=args.force, refuse_unsafe=True)
     for line in built.notes:
-        print(f"showgen build: {line}", file=sys.stderr)
-    summary = publish_show(show, built, progress, report=not args.no_report, on_kept=kept)
+        console.say(f"showgen build: {line}")
+    summary = publish_show(show, built, console, report=not args.no_report, on_kept=kept)
     if LAST_PUBLISH["method"] != "exchange":
-        print(f"showgen build: {LAST_PUBLISH['method']}", file=sys.stderr)
-    print(report.one_line(summary, show.output))
+        console.say(f"showgen build: {LAST_PUBLISH['method']}")
+    console.result(report.one_line(summary, show.output))
     return EXIT_OK

@@ -6,7 +6,9 @@ import argparse
 from pathlib import Path
 from typing import Any
 
+from .build import STAGES
 from .common import kept
+from .console import Console
 
 
 def add_parser(sub: Any) -> argparse.ArgumentParser:
@@ -39,6 +41,7 @@ def run(args: argparse.Namespace) -> int:
         quiet=bool(getattr(args, "quiet", False)),
         allow_past_start=bool(getattr(args, "allow_past_start", False)),
         on_kept=kept,
+        listener=Console(total=STAGES),  # a show.yaml is built as `showgen build` builds
     )
     report, code = rehearse(args.show, opts)
     print(summary_text(report, Path(report["written_to"])))

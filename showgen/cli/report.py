@@ -7,8 +7,9 @@ import json
 from typing import Any
 
 from ..errors import ShowgenError
-from ..pipeline import Progress, build_show, summary_of
+from ..pipeline import build_show, summary_of, timed_stage
 from .common import EXIT_OK
+from .console import Console
 
 #: Stages the report command counts (as it always has; the wind and report stages go past).
 STAGES = 6
@@ -54,12 +55,12 @@ def run(args: argparse.Namespace) -> int:
             f"{args.show} changed since {show.output} was built; run `showgen build {args.show}` "
             "so that the missions and the report agree"
         )
-    progress = Progress(total=STAGES, quiet=getattr(args, "quiet", False))
+    console = Console(total=STAGES, quiet=getattr(args, "quiet", False))
     # the build already weighed the batteries (--force or not); the memo says what follows
-    built = build_show(show, progress, force=True)
-    summary = summary_of(show, built, progress.timings)
-    with progress.stage("report"), staged_folder(show.output / "report") as stage:
+    built = build_show(show, console, force=True)
+    summary = summary_of(show, built)
+    with timed_stage("report", console), staged_folder(show.output / "report") as stage:
         report.write_report(stage, show, built.displays, built.choreography, summary)
     atomic_write_json(built_json, summary)
-    print(report.one_line(summary, show.output))
+    console.result(report.one_line(summary, show.output))
     return EXIT_OK

@@ -6,8 +6,9 @@ import argparse
 from typing import Any
 
 from ..errors import ShowgenError
-from ..pipeline import Progress, build_show
+from ..pipeline import build_show
 from .common import EXIT_ERROR, EXIT_OK, load_checked_show
+from .console import Console
 
 
 def add_parser(sub: Any) -> argparse.ArgumentParser:
@@ -27,8 +28,8 @@ def run(args: argparse.Namespace) -> int:
     show = load_checked_show(args)
     if args.runs is not None and not 1 <= args.runs <= 1000:
         raise ShowgenError(f"--runs {args.runs}: give 1..1000 wind replays")
-    progress = Progress(total=5 + (1 if args.wind else 0), quiet=args.quiet)
-    built = build_show(show, progress, wind=args.wind, wind_runs=args.runs)
+    console = Console(total=5 + (1 if args.wind else 0), quiet=args.quiet)
+    built = build_show(show, console, wind=args.wind, wind_runs=args.runs)
     print(validate.summary_text(built.flown_check, show.limits))
     for line in built.spread_failures:
         print(f"FAIL {line}")

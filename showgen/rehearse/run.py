@@ -13,23 +13,21 @@ import asyncio
 import datetime as dt
 import math
 import socket
-import sys
 import tempfile
 import time
-from collections.abc import Callable
-from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
 import numpy as np
 import pymap3d
 
-from ..config import Site
 from ..errors import ShowgenError
-from ..model import Segment, Trajectories
+from ..model import Trajectories
 from ..rehearsal_compare import FlownTrack, compare, deviation, deviation_by_segment
 from .fleet_process import FleetOptions, FleetProcess
 from .ground import Ground, prepare, show_times, start_show
+from .options import RehearsalOptions
+from .plan import Plan, load_plan
 
 REHEARSAL_VERSION = 1
 EXIT_OK = 0
@@ -45,39 +43,6 @@ OTHER_DATAGRAMS_PER_DRONE_S = 1.4
 MAX_DEFAULT_SPEED = 20.0
 MAX_POSITION_HZ = 50.0  # the fake vehicle's fastest stream (SET_MESSAGE_INTERVAL >= 20 ms)
 MAX_START_WAIT_S = 120.0  # the longest wall wait before liftoff the start window may ask
-
-
-@dataclass(frozen=True)
-class RehearsalOptions:
-    speed: float | None = None  # None: as fast as telemetry keeps up (default_speed)
-    loss: float = 0.0
-    kill: int = 0
-    wind: bool = False
-    seed: int = 0
-    out: Path | None = None
-    quiet: bool = False
-    telemetry_interval_s: float | None = None  # None: from the speed and the budget
-    allow_past_start: bool = False  # a replay of a show whose start has passed
-    # hears what is left on disk should the rehearsal be stopped from then on (the CLI's kept)
-    on_kept: Callable[[str], None] | None = None
-
-
-@dataclass
-class Plan:
-    """What the flight is compared with, and the limits it is judged by."""
-
-    folder: Path
-    trajectories: Trajectories
-    source: str  # "choreography" | "missions (reconstructed)"
-    max_deviation_m: float
-    arrival_tolerance_m: float
-    min_separation_m: float
-    wind_ms2: float
-    notes: list[str] = field(default_factory=list)
-    # the mission files flown by the builder's autopilot model, when the plan is the
-    # choreography: tells a fake vehicle straying from its mission from a mission straying
-    # from the plan
-    model: Trajectories | None = None
 
 
 def positions_budget(drones: int) -> float:
@@ -107,137 +72,6 @@ def clock_plan(
         need = max(drones / positions_budget(drones), 1.0 / MAX_POSITION_HZ) * speed
         interval_s = min(MAX_INTERVAL_S, max(TELEMETRY_INTERVAL_S, need))
     return float(speed), float(interval_s)
-
-
-# ------------------------------------------------------------------ the plan
-
-
-def _plan_from_show(path: Path, opts: RehearsalOptions) -> Plan:
-    """Build the show as ``showgen build --no-report`` does, once, and take its choreography."""
-    from ..files import read_manifest
-    from ..fsio import LAST_PUBLISH
-    from ..pipeline import Progress, build_show, load_checked_show, publish_show
-    from ..report import one_line
-
-    show, said = load_checked_show(path, allow_past_start=opts.allow_past_start)
-    if said:
-        print(f"showgen rehearse: {said}", file=sys.stderr)
-    progress = Progress(total=8, quiet=opts.quiet)  # the stages of a build
-    built = build_show(show, progress, refuse_unsafe=True)
-    for line in built.notes:
-        print(f"showgen build: {line}", file=sys.stderr)
-    summary = publish_show(show, built, progress, report=False, on_kept=opts.on_kept)
-    if LAST_PUBLISH["method"] != "exchange":
-        print(f"showgen build: {LAST_PUBLISH['method']}", file=sys.stderr)
-    print(one_line(summary, show.output))
-    if opts.on_kept is not None:
-        opts.on_kept(
-            f"{show.output} (built for this rehearsal) was kept; the fake fleet was ended and "
-            "its temp folder removed"
-        )
-    reh = summary["rehearsal"]  # the tolerances as report.json keeps them
-    traj = built.choreography.trajectories
-    model = Trajectories(
-        t=traj.t,
-        positions=fly_mission_files(show.output, read_manifest(show.output), show.site, traj.t),
-        colors=traj.colors,
-        segments=traj.segments,
-    )
-    return Plan(
-        folder=show.output,
-        trajectories=traj,
-        model=model,
-        source="choreography",
-        max_deviation_m=float(reh["max_deviation_m"]),
-        arrival_tolerance_m=float(reh["arrival_tolerance_m"]),
-        min_separation_m=float(reh["min_separation_m"]),
-        wind_ms2=show.wind.max_force_ms2,
-    )
-
-
-def _plan_from_folder(folder: Path) -> Plan:
-    """The plan rebuilt from the mission files (the autopilot model flying each mission with
-    the folder's params.parm), its time line, limits and tolerances from report.json."""
-    from ..files import read_manifest, verify_files
-    from ..report import read_report
-
-    manifest = read_manifest(folder)
-    verify_files(folder, manifest)
-    report = read_report(folder / "report.json")
-    step = report.sample_s
-    t_end = max(s.t_end_s for s in report.segments)
-    t = np.arange(0.0, t_end + step / 2, step)
-    if t[-1] < t_end:
-        t = np.append(t, t_end)
-    positions = fly_mission_files(folder, manifest, report.site, t)
-    segs = tuple(
-        Segment(
-            s.name,
-            s.kind,
-            s.t_start_s,
-            s.t_end_s,
-            int(np.argmin(np.abs(t - s.t_start_s))),
-            int(np.argmin(np.abs(t - s.t_end_s))),
-        )
-        for s in report.segments
-    )
-    traj = Trajectories(
-        t=t,
-        positions=positions,
-        colors=np.zeros((len(manifest.drones), len(t), 3), dtype=np.uint8),
-        segments=segs,
-    )
-    return Plan(
-        folder=folder,
-        trajectories=traj,
-        source="missions (reconstructed with the autopilot model)",
-        max_deviation_m=report.rehearsal.max_deviation_m,
-        arrival_tolerance_m=report.rehearsal.arrival_tolerance_m,
-        min_separation_m=report.rehearsal.min_separation_m,
-        wind_ms2=report.wind_max_force_ms2,
-    )
-
-
-def fly_mission_files(folder: Path, manifest: Any, site: Site, t: np.ndarray) -> np.ndarray:
-    """(N, K, 3) show-frame metres at the times ``t`` (K,) s: every drone's mission file flown
-    by the one ArduCopter model (``showgen.autopilot``, nominal autopilot), each from its
-    launch slot; ``site`` the show frame's origin and heading."""
-    from ..files import geodesy, read_waypoints
-    from ..flight import fly_items
-
-    items, homes = [], []
-    for i, d in enumerate(manifest.drones):
-        if d.id != i + 1:
-            raise ShowgenError(f"{folder}: manifest drones are not numbered 1..N; rebuild")
-        items.append(read_waypoints(folder / d.files["waypoints"]))
-        homes.append((d.launch.lat_deg, d.launch.lon_deg, d.launch.alt_amsl_m))
-    h = np.asarray(homes, dtype=np.float64).reshape(-1, 3)
-    enu = geodesy.geodetic_to_enu(site, h[:, 0], h[:, 1], h[:, 2])
-    return fly_items(site, manifest.start_utc, items, enu, t, _folder_params(folder, manifest))
-
-
-def _folder_params(folder: Path, manifest: Any) -> Any:
-    """The parameters the drones fly with: the folder's params.parm (ArduCopter's defaults
-    where a parameter is not on it, or for a folder built before the sheet existed)."""
-    from ..autopilot.params import from_sheet
-    from ..files import read_param_sheet
-
-    if manifest.params is None:
-        return from_sheet({})
-    return from_sheet(read_param_sheet(folder / manifest.params.file))
-
-
-def load_plan(target: str | Path, opts: RehearsalOptions | None = None) -> Plan:
-    """What a rehearsal of ``target`` is compared with: a show.yaml built first (its
-    choreography), or a built folder's missions flown by the autopilot model."""
-    path = Path(target)
-    if path.is_dir():
-        return _plan_from_folder(path)
-    if path.suffix in (".yaml", ".yml") or path.is_file():
-        return _plan_from_show(path, opts or RehearsalOptions())
-    raise ShowgenError(
-        f"{path}: no such show.yaml or mission folder; give a show.yaml or missions/<show>"
-    )
 
 
 # ------------------------------------------------------------------ ports
@@ -270,9 +104,10 @@ def free_base_port(networks: int) -> int:
 # ------------------------------------------------------------------ the flight
 
 
-def _say(quiet: bool, text: str) -> None:
-    if not quiet:
-        print(f"rehearse: {text}", file=sys.stderr, flush=True)
+def _say(opts: RehearsalOptions, text: str) -> None:
+    """A step of the rehearsal, to the listener (unless ``quiet``)."""
+    if opts.listener is not None and not opts.quiet:
+        opts.listener.say(f"rehearse: {text}")
 
 
 async def _fly(
@@ -303,7 +138,7 @@ async def _fly(
         "wall_s": round(timings["upload_s"], 2),
     }
     _say(
-        opts.quiet,
+        opts,
         f"uploaded {len(verified)}/{len(results)} missions, verified by read-back, "
         f"in {timings['upload_s']:.1f} s",
     )
@@ -390,7 +225,7 @@ async def _fly(
                 "started in time stayed on the ground (not_started says which)"
             )
         _say(
-            opts.quiet,
+            opts,
             f"{sum(1 for _, ok, _ in started if ok)} drones armed in AUTO in "
             f"{timings['start_s']:.1f} s; flying at {speed:.3g}x",
         )
@@ -480,8 +315,37 @@ def _tracks(ground: Ground, manifest: Any, plan: Plan, t_min: float) -> list[Flo
 
 
 def rehearse(target: str | Path, opts: RehearsalOptions) -> tuple[dict[str, Any], int]:
-    """Rehearse ``target`` (show.yaml or missions/<show>); (rehearsal.json dict, exit code).
-    Writes rehearsal.json and rehearsal.png into the missions folder or ``opts.out``."""
+    """Fly ``target`` on a fake fleet (``python -m sitl``, a child process on 127.0.0.1) and
+    compare the telemetry with the plan; write rehearsal.json and rehearsal.png.
+
+    Parameters
+    ----------
+    target : str or Path
+        A show.yaml (built first as ``showgen build --no-report`` does; the plan is its
+        choreography) or a built missions/<show> folder (the plan is its missions flown by
+        the autopilot model, ``load_plan``).
+    opts : RehearsalOptions
+        The clock ``speed`` (a multiple of real time, (0, 200]; None: as fast as the
+        telemetry keeps up), the faults (``loss`` fraction in [0, 1), ``kill`` drones silenced
+        mid-show, ``wind``, ``seed``), where to write (``out``; None: the missions folder),
+        and who hears the rehearsal as it goes (``listener``, ``on_kept``).
+
+    Returns
+    -------
+    report : dict
+        rehearsal.json's content: ``verdict`` "pass" or "fail" and the ``breaches`` in words,
+        the deviation from the plan (metres, show-frame ENU; per drone and per segment), the
+        flown minimum separation (m) and where, the arrivals (s late, m off the slot), the
+        clock, the faults, the upload, the timings (wall s) and ``written_to``.
+    code : int
+        ``EXIT_OK`` (0) on a pass, ``EXIT_FAILED`` (1) when the flown show broke a limit.
+
+    Raises
+    ------
+    ShowgenError
+        A bad option or target, a non-ardupilot build, a fleet that cannot start or dies
+        mid-show, a start window the upload used up.
+    """
     from ..files import read_manifest
 
     if not 0.0 <= opts.loss < 1.0:
@@ -536,7 +400,7 @@ def rehearse(target: str | Path, opts: RehearsalOptions) -> tuple[dict[str, Any]
             t0 = time.monotonic()
             fleet_proc.start()
             timings["fleet_start_s"] = time.monotonic() - t0
-            _say(opts.quiet, f"fake fleet of {n} up on 127.0.0.1:{options.base_port}+k")
+            _say(opts, f"fake fleet of {n} up on 127.0.0.1:{options.base_port}+k")
             ground = asyncio.run(
                 _fly(plan, fleet_proc, manifest, opts, options, interval_s, timings, log)
             )
