@@ -4,8 +4,8 @@ Input: one drone's mission as AP_Mission stores it (``Command``: the canonical f
 location already in the show frame), a ``Corner`` (parameters and liftoff delay), the
 mission's start time and the UTC epoch of t = 0. Output: a ``Flight``, a time line of
 pieces (hold, S-curve leg, takeoff climb, landing descent) with a record of every NAV
-command, every NAV_DELAY and every leg's speeds as built. ``sample`` turns flights into
-positions at given times.
+command, every NAV_DELAY and every leg's speeds as built (``fly_missions``, ``fly_mission``).
+``positions_at`` turns flights into positions at given times.
 
 Rules, each from the firmware:
 - ``AP_Mission::update`` / ``advance_current_nav_cmd``: when a NAV command completes, the
@@ -265,20 +265,32 @@ def fly_missions(
 
     Parameters
     ----------
-    missions : per drone, the stored commands in seq order, seq 0 first.
-    homes_m : (N, 3) show-frame metres, the launch slots.
-    corner : the autopilot's parameters and its liftoff delay (s).
-    mission_start_s, epoch_ms : when AUTO starts (s) and the UTC of t = 0 (ms since epoch).
-    start : resume at another item, position or in the air (default: seq 1, on the ground
-        at home), the same for every mission given.
-    first_pass : the legs' specs of an earlier call on the same missions and start with an
+    missions : sequence of (sequence of Command), n_drones long
+        Per drone, the stored commands in seq order, seq 0 (home) first; ``position_m``
+        in show-frame ENU metres.
+    homes_m : (n_drones, 3) float array, show-frame ENU metres
+        The launch slots, where each drone stands when AUTO starts.
+    corner : Corner
+        The autopilot's parameters (``CopterParams``) and its liftoff delay (s).
+    mission_start_s : float
+        When AUTO starts, seconds on the show's time line (t = 0 at ``epoch_ms``).
+    epoch_ms : int
+        The UTC of t = 0, milliseconds since the Unix epoch (what absolute NAV_DELAYs are
+        measured against).
+    start : Start or None
+        Resume at another item, position or in the air, the same for every mission given
+        (None: seq 1, on the ground at home).
+    first_pass : sequence of TrackSpec or None
+        The legs' specs of an earlier call on the same missions and start with an
         autopilot that differs only in jerk and snap (``Flight.specs``); they are given this
         corner's jerk and snap and the first pass is skipped.
 
     Returns
     -------
-    list of Flight : per drone the time line, NAV/NAV_DELAY/leg records and any problems;
-    all flights share one ``TrackSet`` of every leg.
+    list of Flight, n_drones long
+        Per drone the time line (``pieces``, seconds on the show's time line; ``end_s``
+        when its mission ended), the NAV, NAV_DELAY and leg records and any problems; all
+        flights share one ``TrackSet`` of every leg.
 
     Two passes: the legs' speeds do not depend on the clock, so every leg of every drone is
     built first and its S-curve computed in one vectorised call; then each time line is
@@ -323,7 +335,26 @@ def fly_mission(
     mission_start_s: float,
     epoch_ms: int,
 ) -> Flight:
-    """One drone's flight (``fly_missions`` of one)."""
+    """One drone's flight (``fly_missions`` of one).
+
+    Parameters
+    ----------
+    commands : sequence of Command
+        The stored commands in seq order, seq 0 (home) first.
+    home_m : (3,) float array, show-frame ENU metres
+        The launch slot.
+    corner : Corner
+        The autopilot's parameters and its liftoff delay (s).
+    mission_start_s : float
+        When AUTO starts, seconds on the show's time line.
+    epoch_ms : int
+        The UTC of t = 0, milliseconds since the Unix epoch.
+
+    Returns
+    -------
+    Flight
+        The time line, the NAV, NAV_DELAY and leg records and any problems.
+    """
     return fly_missions([commands], np.asarray(home_m)[None, :], corner, mission_start_s, epoch_ms)[
         0
     ]
@@ -735,10 +766,23 @@ def _fly_leg(
 
 
 def positions_at(flights: Sequence[Flight], t_s: np.ndarray) -> np.ndarray:
-    """(N, K, 3) show-frame positions of flights at times ``t_s`` (K,, increasing); before
-    the first piece at its start, after the last at its end. Every piece's keyframe range
-    is found in one vectorised search and the legs of all flights are sampled in one call
-    per shared ``TrackSet``."""
+    """Where each flight is at the times ``t_s``: before its first piece at that piece's
+    start, after its last at its end.
+
+    Every piece's keyframe range is found in one vectorised search and the legs of all
+    flights are sampled in one call per shared ``TrackSet``.
+
+    Parameters
+    ----------
+    flights : sequence of Flight, n_drones long
+        ``fly_missions``' result (or any flights).
+    t_s : (n_samples,) float array, seconds on the show's time line, increasing
+
+    Returns
+    -------
+    positions : (n_drones, n_samples, 3) float array, show-frame ENU metres
+        NaN for a flight without pieces.
+    """
     t_s = np.asarray(t_s, dtype=np.float64)
     out = np.full((len(flights), len(t_s), 3), np.nan)
     rows = [(d, p) for d, f in enumerate(flights) for p in f.pieces]

@@ -33,7 +33,21 @@ def _int8(value: float) -> int:
 
 
 def get_time_utc_ms(hour: int, minute: int, sec: int, ms: int, now_utc_ms: int) -> int:
-    """``AP_RTC::get_time_utc``: ms from ``now_utc_ms`` (ms since the epoch) to the time of day."""
+    """``AP_RTC::get_time_utc``: the wait from now to the next occurrence of a UTC time of day.
+
+    Parameters
+    ----------
+    hour, minute, sec, ms : int
+        The time of day, UTC; -1 is a field not given. The largest field given sets the
+        period in which a passed target rolls over (a day, an hour, a minute, a second).
+    now_utc_ms : int
+        Now, milliseconds since the Unix epoch.
+
+    Returns
+    -------
+    int
+        The wait in milliseconds (0 when no field is given), as the firmware's uint32.
+    """
     if hour != -1:
         largest = 4
     elif minute != -1:
@@ -64,7 +78,22 @@ def get_time_utc_ms(hour: int, minute: int, sec: int, ms: int, now_utc_ms: int) 
 
 
 def nav_delay_ms(p1: float, p2: float, p3: float, p4: float, now_utc_ms: int) -> int:
-    """``ModeAuto::do_nav_delay``: the wait in ms a NAV_DELAY started at ``now_utc_ms`` sets."""
+    """``ModeAuto::do_nav_delay``: the wait a NAV_DELAY started at ``now_utc_ms`` sets.
+
+    Parameters
+    ----------
+    p1 : float
+        Seconds to wait (> 0: a relative delay; otherwise the delay is absolute).
+    p2, p3, p4 : float
+        The UTC hour, minute and second of an absolute delay, stored as int8 (-1: not given).
+    now_utc_ms : int
+        When the NAV_DELAY starts, milliseconds since the Unix epoch.
+
+    Returns
+    -------
+    int
+        The wait in milliseconds: (uint32)(float32 p1 x 1000), or ``get_time_utc_ms``.
+    """
     seconds = np.float32(p1)
     if seconds > 0.0:
         # ``seconds * 1000`` is a float (float32) product in do_nav_delay, then truncated
@@ -73,11 +102,27 @@ def nav_delay_ms(p1: float, p2: float, p3: float, p4: float, now_utc_ms: int) ->
 
 
 def nav_delay_is_absolute(p1: float) -> bool:
+    """A NAV_DELAY with param1 ``p1`` waits for a UTC time of day (p1 not > 0), not seconds."""
     return not float(p1) > 0.0
 
 
 def nav_delay_end_s(start_s: float, wait_ms: int, loop_dt_s: float) -> float:
-    """``verify_nav_delay``: the first loop tick after more than ``wait_ms`` has elapsed."""
+    """``verify_nav_delay``: the first loop tick after more than ``wait_ms`` has elapsed.
+
+    Parameters
+    ----------
+    start_s : float
+        When the NAV_DELAY started, seconds on the show's time line.
+    wait_ms : int
+        The wait it set (``nav_delay_ms``), milliseconds.
+    loop_dt_s : float
+        The main loop's period, seconds (1/400 at SCHED_LOOP_RATE 400).
+
+    Returns
+    -------
+    float
+        When the NAV_DELAY completes, seconds on the same time line.
+    """
     need = wait_ms / 1000.0
     ticks = math.floor(need / loop_dt_s + 1e-9) + 1
     return start_s + ticks * loop_dt_s

@@ -112,7 +112,20 @@ def shape_pos_vel_accel(
 
 def jerk_z_msss(params: CopterParams, accel_z_mss: float) -> float:
     """``AC_PosControl::set_max_speed_accel_z``: PSC_JERK_Z, bounded so the vertical
-    acceleration controller's error filter (PSC_ACCZ_FLTE) can follow it."""
+    acceleration controller's error filter (PSC_ACCZ_FLTE) can follow it.
+
+    Parameters
+    ----------
+    params : CopterParams
+        The autopilot's parameters (PSC_JERK_Z in m/s³, PSC_ACCZ_FLTE in Hz).
+    accel_z_mss : float
+        The vertical acceleration limit in force, m/s² (WPNAV_ACCEL_Z).
+
+    Returns
+    -------
+    float
+        The vertical jerk limit, m/s³.
+    """
     jerk = params.psc_jerk_z_msss
     if params.psc_accz_filt_e_hz > 0.0:
         jerk = min(
@@ -137,8 +150,24 @@ class VerticalProfile:
 
 def takeoff_climb(climb_m: float, speed_up_ms: float, params: CopterParams) -> VerticalProfile:
     """The climb of ``_AutoTakeoff::run`` after liftoff, from rest to ``climb_m`` above the
-    ground at up to ``speed_up_ms`` (the position controller's climb limit: WPNAV_SPEED_UP, or
-    a DO_CHANGE_SPEED climb speed in force)."""
+    ground, stepped at the 400 Hz loop rate (memoised on its inputs).
+
+    Parameters
+    ----------
+    climb_m : float
+        The climb, metres above where the drone lifted off (> 0).
+    speed_up_ms : float
+        The position controller's climb limit, m/s: WPNAV_SPEED_UP, or a DO_CHANGE_SPEED
+        climb speed in force.
+    params : CopterParams
+        WPNAV_ACCEL_Z (m/s²), WPNAV_SPEED_DN (m/s) and the vertical jerk (``jerk_z_msss``).
+
+    Returns
+    -------
+    VerticalProfile
+        ``t_s`` (n_ticks,) s from liftoff, ``dz_m`` (n_ticks,) m above the start, rising to
+        about ``climb_m``; ``duration_s`` when the firmware counts the takeoff complete.
+    """
     a_max = params.wpnav_accel_z_mss
     return _takeoff_climb(
         round(climb_m, 4),
@@ -174,7 +203,23 @@ def _takeoff_climb(
 
 def land_descent(height_m: float, params: CopterParams) -> VerticalProfile:
     """``Mode::land_run_vertical_control`` from rest at ``height_m`` above the ground to
-    touchdown; ``dz_m`` is negative (down)."""
+    touchdown, stepped at the 400 Hz loop rate (memoised on its inputs).
+
+    Parameters
+    ----------
+    height_m : float
+        Height above the ground where the descent starts, metres (> 0).
+    params : CopterParams
+        LAND_SPEED, LAND_SPEED_HIGH (0: WPNAV_SPEED_DN) in m/s, LAND_ALT_LOW (m, at least
+        1), PSC_POSZ_P, WPNAV_ACCEL_Z (m/s²) and the vertical jerk (``jerk_z_msss``).
+
+    Returns
+    -------
+    VerticalProfile
+        ``t_s`` (n_ticks,) s from the start of the descent, ``dz_m`` (n_ticks,) m, negative
+        (down), ending at ``-height_m`` on touchdown; ``duration_s`` the touchdown's time
+        (the land detector's delay is the caller's).
+    """
     a_max = params.wpnav_accel_z_mss
     high = params.land_speed_high_ms if params.land_speed_high_ms > 0 else params.wpnav_speed_dn_ms
     return _land_descent(

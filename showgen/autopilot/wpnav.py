@@ -111,6 +111,19 @@ def scurve_jerk_snap(p: WPNavParams) -> tuple[float, float]:
     the angular-acceleration limit binds. A WPNAV_JERK that is not positive is set to
     WPNAV_ACCEL by ``wp_and_spline_init`` — numerically, in cm/s/s (250 by default), i.e. a
     jerk 100x larger than meant; kept as ArduPilot does it.
+
+    Parameters
+    ----------
+    p : WPNavParams
+        WPNAV_JERK (m/s³), WPNAV_ACCEL (m/s²), ATC_RATE_R/P_MAX (deg/s), ATC_INPUT_TC (s)
+        and ATC_ACCEL_R/P_MAX (deg/s²), in SI as ``WPNavParams`` holds them.
+
+    Returns
+    -------
+    jerk_msss : float
+        The legs' jerk limit, m/s³.
+    snap_mssss : float
+        The legs' snap limit, m/s⁴.
     """
     wp_jerk = p.jerk_msss if p.jerk_msss >= FLT_EPS else p.wp_accel_mss * 100.0
     rate = min(math.radians(p.rate_r_max_degs), math.radians(p.rate_p_max_degs)) * GRAVITY_MSS
@@ -268,7 +281,8 @@ def fly_legs(
     version: str = "4.5",
     t_max_s: float | None = None,
 ) -> FlownLegs:
-    """Fly straight legs through ``points_m`` (N+1, 3; z up) from rest at ``points_m[0]``.
+    """Fly straight legs through ``points_m`` from rest at ``points_m[0]``: the position
+    controller's target as ArduCopter's AC_WPNav steps it, one loop tick at a time.
 
     Leg i goes ``points_m[i] -> points_m[i+1]`` and is built (``SCurve::calculate_track``)
     with ``leg_speeds_ms[i]`` = (horizontal, up, down) m/s (default: the parameters') —
@@ -286,6 +300,38 @@ def fly_legs(
     (:func:`_advance`). A waypoint is reached in the step whose advance finishes its leg
     (fast: at once; a stop: the vehicle is taken to be on its target, so within
     WPNAV_RADIUS). Runs until the last waypoint is reached (or ``t_max_s``).
+
+    Parameters
+    ----------
+    points_m : (n_legs + 1, 3) float array, metres, z up
+        The waypoints, the first where the vehicle stands.
+    params : WPNavParams or None
+        The waypoint parameters (None: ArduCopter 4.5's defaults).
+    leg_speeds_ms : (n_legs, 3) or (3,) float array, m/s, or None
+        Per leg (horizontal, up, down) speed when it is built (None: the parameters').
+    fast : sequence of bool, n_legs long, or None
+        ``fast[i]``: waypoint i+1 is flown through (None: all but the last; the last always
+        stops).
+    speed_changes : sequence of (time_s, xy_ms, up_ms, down_ms)
+        DO_CHANGE_SPEEDs reaching the legs in flight, seconds from the start, m/s.
+    dt_s : float or None
+        The step, seconds (None: 1 / SCHED_LOOP_RATE).
+    version : str
+        "4.5" or "4.6": whose fly-through blend test (``_advance``).
+    t_max_s : float or None
+        Stop after this many seconds (None: a bound far past any sane flight of the legs).
+
+    Returns
+    -------
+    FlownLegs
+        ``t_s`` (n_steps,) s; ``pos_m``, ``vel_ms``, ``accel_mss`` (n_steps, 3) the target
+        in metres, m/s, m/s² (z up); per leg (n_legs,) ``leg_start_s``, ``clock_start_s``,
+        ``reached_s`` in seconds (NaN: not within the run).
+
+    Raises
+    ------
+    ValueError
+        Fewer than two points.
     """
     p = params or WPNavParams()
     pts = np.asarray(points_m, dtype=float)

@@ -385,7 +385,50 @@ async def upload_jobs_async(
     timings: UploadTimings | None = None,
     allow_unsigned: bool = False,
 ) -> list[DroneResult]:
-    """Upload and verify every job; results in job order. Needs a running event loop."""
+    """Upload and verify every job: per drone the parameter sheet (set or checked), the
+    mission and the fence, each read back and compared in the autopilot's storage terms.
+
+    Needs a running event loop; ``upload_jobs`` runs it in its own. One UDP socket a network
+    (``fleet``), every drone's transfer on it concurrently.
+
+    Parameters
+    ----------
+    jobs : list of DroneJob
+        One a drone: its network (0-based) and sysid (1..250), the mission items (on
+        ArduPilot seq 0 is the home), the fence items or None, the parameter sheet and
+        ``params_mode``.
+    fleet : FleetConfig
+        How to reach each network (``read_fleet``); every job's network must be in it.
+    signing_key : bytes or None
+        The 32-byte MAVLink 2 signing key: every packet sent is signed and every packet
+        heard must be; None: unsigned.
+    force_armed : bool
+        Upload to armed vehicles too (otherwise they are left alone, ``failure`` "armed").
+    concurrency : int
+        Transfers in flight per network, at least 1.
+    heartbeat_timeout_s : float
+        Seconds, from the start, within which each vehicle's HEARTBEAT must be heard.
+    policy : RetryPolicy or None
+        The mission protocol's timeouts (s) and retries (None: the MAVLink devguide's).
+    on_result : callable or None
+        Called with each DroneResult as its drone finishes (the CLI's progress lines).
+    timings : UploadTimings or None
+        Filled in: the wall seconds and the datagram counters.
+    allow_unsigned : bool
+        With ``signing_key``: accept unsigned packets from vehicles (not recommended).
+
+    Returns
+    -------
+    list of DroneResult
+        In job order: ``result`` "verified" or "failed", the ``failure`` code and the
+        operator's ``reason``, the seconds and retries it took.
+
+    Raises
+    ------
+    ShowgenError
+        A bad ``concurrency``, a job's network missing from ``fleet``, a socket that cannot
+        open. A drone that fails is a result, not an exception.
+    """
     if concurrency < 1:
         raise ShowgenError(f"--concurrency is {concurrency}; it must be at least 1")
     policy = policy or RetryPolicy()

@@ -215,17 +215,34 @@ def _check_inputs(show: Show, choreo: Choreography) -> None:
 
 
 def build_missions(show: Show, choreo: Choreography) -> tuple[DroneMission, ...]:
-    """One mission per drone, in drone order (drone id = index + 1).
+    """One mission per drone, in drone order (drone id = index + 1): takeoff, the absolute
+    NAV_DELAYs that hold the show's clock, each move's legs at the speeds the autopilot
+    model timed them with, the holds, the lights, landing or RTL.
 
     Parameters
     ----------
-    show : the validated show (dialect, lights, start time, end of mission, fleet networks).
-    choreo : the choreography with its timed ``moves``.
+    show : Show
+        The validated show: ``mission`` (dialect "ardupilot" or "px4", capacity in items,
+        end "land" or "rtl"), ``timing`` (the start, UTC), the lights, ``site`` (the show
+        frame's geodetic origin) and ``fleet.drones_per_network``.
+    choreo : Choreography
+        ``choreograph``'s result: ``launch_positions`` (n_drones, 3) float array, show-frame
+        ENU metres, and the timed ``moves`` (``moves.ScheduledMove``) the items encode.
 
     Returns
     -------
-    tuple of DroneMission : items in the dialect's form, and each drone's nominal path
-    (``waypoints_t`` s after liftoff, ``waypoints`` (M, 3) show-frame metres).
+    tuple of DroneMission, n_drones long
+        Per drone its ``network`` (0-based) and ``sysid`` (1..250), the MAVLink ``items``
+        in the dialect's form (WGS84 positions), and its nominal path: ``waypoints_t``
+        (n_waypoints,) float array, seconds after liftoff, and ``waypoints`` (n_waypoints, 3)
+        float array, show-frame ENU metres.
+
+    Raises
+    ------
+    ShowgenError
+        A choreography the missions cannot fly (landing away from the launch slot with
+        ``mission.end: rtl``, ...), or a drone needing more items than
+        ``mission.capacity_items``.
     """
     _check_inputs(show, choreo)
     n = choreo.launch_positions.shape[0]
