@@ -20,6 +20,7 @@ from showgen import moves
 from showgen.autopilot import params as ap
 from showgen.errors import ShowgenError
 from showgen.files import geodesy
+from showgen.moves import legs as move_legs
 
 TICK = 0.0025
 
@@ -198,11 +199,11 @@ def test_spread_corners_are_nominal_and_the_eight_corners(show):
     assert base.wpnav_speed_up_ms == base.wpnav_speed_dn_ms == show.limits.max_speed_v_ms
 
 
-_SOLVE_ROWS = moves._solve_rows
+_SOLVE_ROWS = move_legs._solve_rows
 
 
 def _solve_rows_noting_pid(payload, rows):
-    """``moves._solve_rows``, noting which process solved the share."""
+    """``moves.legs._solve_rows``, noting which process solved the share."""
     with open(os.environ["SHOWGEN_TEST_PIDS"], "a") as f:
         f.write(f"{os.getpid()}\n")
     return _SOLVE_ROWS(payload, rows)
@@ -221,11 +222,11 @@ def test_a_move_timed_on_every_core_is_the_same_to_the_bit(show, monkeypatch, tm
     monkeypatch.setenv("SHOWGEN_WORKERS", "1")
     alone = moves.plan_legs(wp, show)
     monkeypatch.setenv("SHOWGEN_WORKERS", "2")
-    monkeypatch.setattr(moves, "PARALLEL_MIN_DRONES", 1)
-    assert len(moves._row_parts(n)) == 2
+    monkeypatch.setattr(move_legs, "PARALLEL_MIN_DRONES", 1)
+    assert len(move_legs._row_parts(n)) == 2
     pids = tmp_path / "pids"
     monkeypatch.setenv("SHOWGEN_TEST_PIDS", str(pids))
-    monkeypatch.setattr(moves, "_solve_rows", _solve_rows_noting_pid)
+    monkeypatch.setattr(move_legs, "_solve_rows", _solve_rows_noting_pid)
     shared = moves.plan_legs(wp, show)
     assert str(os.getpid()) not in pids.read_text().split(), "the shares were not forked"
     for name in ("speed_xy_ms", "speed_up_ms", "speed_dn_ms", "durations_s", "wait_ms"):

@@ -47,207 +47,68 @@ from __future__ import annotations
 
 import math
 from collections.abc import Sequence
-from dataclasses import dataclass, field, replace
+from dataclasses import replace
 
 import numpy as np
 
-from . import clock, tracks, vertical, wpnav
-from .params import LOOP_DT_S, WP_SPEED_MIN_MS, CopterParams, Corner
+from . import clock, tracks, vertical
+from .flight_state import (
+    LAND_DETECT_S,
+    MAV_CMD_DO_CHANGE_SPEED,
+    MAV_CMD_NAV_DELAY,
+    MAV_CMD_NAV_LAND,
+    MAV_CMD_NAV_LAST,
+    MAV_CMD_NAV_LOITER_TIME,
+    MAV_CMD_NAV_LOITER_UNLIM,
+    MAV_CMD_NAV_RETURN_TO_LAUNCH,
+    MAV_CMD_NAV_TAKEOFF,
+    MAV_CMD_NAV_WAYPOINT,
+    Command,
+    DelayRecord,
+    Flight,
+    FlightState,
+    LegRecord,
+    NavRecord,
+    Piece,
+    Speeds,
+    Start,
+    later_dos_run,
+    run_do,
+    target_of,
+)
+from .params import LOOP_DT_S, Corner
+from .rtl import (
+    fly_rtl,
+    land,
+)
+from .waypoints import (
+    fly_leg,
+    fly_run,
+    is_fast,
+)
 
-MAV_CMD_NAV_WAYPOINT = 16
-MAV_CMD_NAV_LOITER_UNLIM = 17
-MAV_CMD_NAV_LOITER_TIME = 19
-MAV_CMD_NAV_RETURN_TO_LAUNCH = 20
-MAV_CMD_NAV_LAND = 21
-MAV_CMD_NAV_TAKEOFF = 22
-MAV_CMD_NAV_DELAY = 93
-MAV_CMD_DO_CHANGE_SPEED = 178
-#: AP_Mission::is_nav_cmd: every command id up to MAV_CMD_NAV_LAST (95) is a NAV command.
-MAV_CMD_NAV_LAST = 95
-
-#: A touchdown is declared after the land detector's trigger time (land_detector.cpp,
-#: LAND_DETECTOR_TRIGGER_SEC 1 s) and the mission then ends.
-LAND_DETECT_S = 1.0
-
-
-@dataclass(frozen=True)
-class Command:
-    """One stored mission command; ``position_m`` in the show frame, NaN where the stored
-    field is 0 ("here": lat/lon 0, or altitude 0 = the current altitude)."""
-
-    seq: int
-    command: int
-    p1: float = 0.0
-    p2: float = 0.0
-    p3: float = 0.0
-    p4: float = 0.0
-    position_m: tuple[float, float, float] = (math.nan, math.nan, math.nan)
-
-    @property
-    def is_nav(self) -> bool:
-        return self.command <= MAV_CMD_NAV_LAST
-
-
-@dataclass(frozen=True)
-class Piece:
-    """A stretch of the flight from ``t0_s`` to ``t1_s``: kind "hold" (at ``start_m``),
-    "leg" (``track`` index into the flight's tracks), "climb"/"descent" (``profile``),
-    "run" (a fly-through run sampled at the loop rate: ``run_t_s`` from ``t0_s``,
-    ``run_m`` (T, 3))."""
-
-    kind: str
-    t0_s: float
-    t1_s: float
-    start_m: tuple[float, float, float]
-    end_m: tuple[float, float, float]
-    track: int = -1
-    profile: vertical.VerticalProfile | None = None
-    run_t_s: np.ndarray | None = None
-    run_m: np.ndarray | None = None
-
-
-@dataclass(frozen=True)
-class NavRecord:
-    seq: int
-    command: int
-    t_start_s: float
-    t_end_s: float
-
-
-@dataclass(frozen=True)
-class DelayRecord:
-    """A NAV_DELAY as flown: its start, the wait the firmware set, and what kind it was."""
-
-    seq: int
-    t_start_s: float
-    wait_s: float
-    t_end_s: float
-    absolute: bool
-    announced: str  # the STATUSTEXT "Delaying N sec"
-
-
-@dataclass(frozen=True)
-class LegRecord:
-    """A waypoint leg as built: the speeds (m/s) in force then and what the track got."""
-
-    seq: int
-    t_start_s: float
-    duration_s: float
-    length_m: float
-    speed_xy_ms: float
-    speed_up_ms: float
-    speed_dn_ms: float
-    track_speed_ms: float
-    fast: bool  # flown through (a pre-built next leg blends in)
-    late_speed_change: bool  # a DO_CHANGE_SPEED reached it while it was flying
-
-
-@dataclass(frozen=True)
-class Flight:
-    pieces: tuple[Piece, ...]
-    tracks: tracks.TrackSet
-    navs: tuple[NavRecord, ...]
-    delays: tuple[DelayRecord, ...]
-    legs: tuple[LegRecord, ...]
-    end_s: float
-    problems: tuple[str, ...] = ()
-    specs: tuple[tracks.TrackSpec, ...] = ()  # each leg's inputs to calculate_track
-
-
-@dataclass
-class _Speeds:
-    """The position controller's limits and ModeAuto's overrides (m/s)."""
-
-    xy: float
-    up: float
-    dn: float
-    override_xy: float = 0.0
-    override_up: float = 0.0
-    override_dn: float = 0.0
-
-    @classmethod
-    def initial(cls, p: CopterParams) -> _Speeds:
-        return cls(max(p.wpnav_speed_ms, WP_SPEED_MIN_MS), p.wpnav_speed_up_ms, p.wpnav_speed_dn_ms)
-
-    def wp_and_spline_init(self, p: CopterParams, speed_xy: float = 0.0) -> None:
-        """``AC_WPNav::wp_and_spline_init``: horizontal speed given or WPNAV_SPEED, vertical
-        the parameters."""
-        self.xy = max(speed_xy if speed_xy > 0.0 else p.wpnav_speed_ms, WP_SPEED_MIN_MS)
-        self.up, self.dn = p.wpnav_speed_up_ms, p.wpnav_speed_dn_ms
-
-    def change(self, cmd: Command) -> bool:
-        """``ModeAuto::do_change_speed``; True if a limit of the position controller changed."""
-        speed_type, target = int(cmd.p1), float(cmd.p2)
-        if not target > 0.0:
-            return False
-        before = (self.xy, self.up, self.dn)
-        if speed_type == 2:
-            self.up = self.override_up = target
-        elif speed_type == 3:
-            self.dn = self.override_dn = target
-        else:
-            if target >= WP_SPEED_MIN_MS:
-                self.xy = target
-            self.override_xy = target
-        return before != (self.xy, self.up, self.dn)
-
-
-@dataclass
-class _State:
-    params: CopterParams
-    corner: Corner
-    epoch_ms: int
-    t: float
-    pos: np.ndarray
-    speeds: _Speeds
-    landed: bool = True
-    wp_active: bool = False  # wp_run ran within 200 ms (submode WP)
-    pieces: list[Piece] = field(default_factory=list)
-    legs: list[LegRecord] = field(default_factory=list)
-    leg_specs: list[tracks.TrackSpec] = field(default_factory=list)
-    navs: list[NavRecord] = field(default_factory=list)
-    delays: list[DelayRecord] = field(default_factory=list)
-    problems: list[str] = field(default_factory=list)
-    known: tuple[np.ndarray, int, list[tracks.TrackSpec]] | None = None
-    home: np.ndarray = field(default_factory=lambda: np.zeros(3))
-
-    @property
-    def legs_specs(self) -> list[tracks.TrackSpec]:
-        return self.leg_specs
-
-    def hold_until(self, t1: float) -> None:
-        if t1 > self.t:
-            p = tuple(self.pos)
-            self.pieces.append(Piece("hold", self.t, t1, p, p))
-            self.t = t1
-
-
-def _next_nav(commands: Sequence[Command], start: int) -> Command | None:
-    for cmd in commands[start:]:
-        if cmd.is_nav:
-            return cmd
-    return None
-
-
-def _target(cmd: Command, default: np.ndarray) -> np.ndarray:
-    """``ModeAuto::loc_from_cmd``: lat/lon 0 -> the default's, altitude 0 -> the default's."""
-    p = np.array(cmd.position_m, dtype=np.float64)
-    if math.isnan(p[0]) or math.isnan(p[1]):
-        p[0], p[1] = default[0], default[1]
-    if math.isnan(p[2]):
-        p[2] = default[2]
-    return p
-
-
-@dataclass(frozen=True)
-class Start:
-    """Where a mission run starts when not from the ground at home: the first command
-    (``seq``; AUTO resumes at the current item), the vehicle's position (m) and whether it
-    is flying (then wp_nav is not active: the first leg is built as after a takeoff)."""
-
-    seq: int = 1
-    position_m: tuple[float, float, float] | None = None
-    airborne: bool = False
+__all__ = [
+    "LAND_DETECT_S",
+    "MAV_CMD_DO_CHANGE_SPEED",
+    "MAV_CMD_NAV_DELAY",
+    "MAV_CMD_NAV_LAND",
+    "MAV_CMD_NAV_LAST",
+    "MAV_CMD_NAV_LOITER_TIME",
+    "MAV_CMD_NAV_LOITER_UNLIM",
+    "MAV_CMD_NAV_RETURN_TO_LAUNCH",
+    "MAV_CMD_NAV_TAKEOFF",
+    "MAV_CMD_NAV_WAYPOINT",
+    "Command",
+    "DelayRecord",
+    "Flight",
+    "LegRecord",
+    "NavRecord",
+    "Piece",
+    "Start",
+    "fly_mission",
+    "fly_missions",
+    "positions_at",
+]
 
 
 def fly_missions(
@@ -368,17 +229,17 @@ def _fly(
     epoch_ms: int,
     known: tuple[np.ndarray, int, list[tracks.TrackSpec]] | None,
     start: Start | None = None,
-) -> _State:
+) -> FlightState:
     """Sequence one mission. ``known`` = (durations of all legs, this drone's first leg
     index, their specs) in the second pass; None in the first (legs' durations unknown)."""
     p = corner.params
-    st = _State(
+    st = FlightState(
         p,
         corner,
         int(epoch_ms),
         float(mission_start_s),
         np.array(home_m, float),
-        _Speeds.initial(p),
+        Speeds.initial(p),
     )
     st.known = known
     st.home = np.array(home_m, dtype=float)
@@ -396,13 +257,13 @@ def _fly(
             group.append(cmds[i])
             i += 1
         if group:
-            _run_do(st, group[0])
+            run_do(st, group[0])
         if i >= len(cmds):
             break
         nav = cmds[i]
         i += 1
-        if nav.command == MAV_CMD_NAV_WAYPOINT and _is_fast(nav, cmds, i):
-            i = _fly_run(st, cmds, i - 1, group[1:])
+        if nav.command == MAV_CMD_NAV_WAYPOINT and is_fast(nav, cmds, i):
+            i = fly_run(st, cmds, i - 1, group[1:])
             continue
         t_nav = st.t
         st_end = _run_nav(st, nav, cmds, i, jerk, snap, group[1:])
@@ -412,26 +273,8 @@ def _fly(
     return st
 
 
-def _run_do(st: _State, cmd: Command) -> None:
-    if cmd.command == MAV_CMD_DO_CHANGE_SPEED:
-        st.speeds.change(cmd)
-
-
-def _later_dos_run(st: _State, later: list[Command], t_nav: float, t_end: float) -> list[Command]:
-    """The later DOs of a group that start before the NAV ends (2k-3 ticks after it starts)."""
-    ran = []
-    for k, cmd in enumerate(later, start=2):
-        if t_nav + (2 * k - 3) * LOOP_DT_S < t_end:
-            ran.append(cmd)
-        else:
-            st.problems.append(
-                f"seq {cmd.seq}: the command never runs (its NAV completes before its turn)"
-            )
-    return ran
-
-
 def _run_nav(
-    st: _State,
+    st: FlightState,
     nav: Command,
     cmds: list[Command],
     next_index: int,
@@ -456,17 +299,17 @@ def _run_nav(
                 f"Delaying {wait_ms // 1000} sec",
             )
         )
-        for cmd in _later_dos_run(st, later, t_nav, t_end):
-            _run_do(st, cmd)
+        for cmd in later_dos_run(st, later, t_nav, t_end):
+            run_do(st, cmd)
         st.hold_until(t_end)
         return t_end
 
     if nav.command == MAV_CMD_NAV_TAKEOFF:
-        target = _target(nav, st.pos)
+        target = target_of(nav, st.pos)
         z_goal = max(target[2], st.pos[2] + (1.0 if st.landed else 0.0))
         # later DOs run at once (the climb lasts longer than a few ticks)
-        for cmd in _later_dos_run(st, later, t_nav, math.inf):
-            _run_do(st, cmd)
+        for cmd in later_dos_run(st, later, t_nav, math.inf):
+            run_do(st, cmd)
         if st.landed:
             st.hold_until(st.t + p.mot_spool_time_s + st.corner.liftoff_s)
             st.landed = False
@@ -483,9 +326,9 @@ def _run_nav(
         return st.t
 
     if nav.command == MAV_CMD_NAV_WAYPOINT:
-        target = _target(nav, st.pos)
-        fast = False  # a fly-through waypoint is flown by _fly_run
-        _fly_leg(st, nav.seq, target, jerk, snap, later, fast)
+        target = target_of(nav, st.pos)
+        fast = False  # a fly-through waypoint is flown by fly_run
+        fly_leg(st, nav.seq, target, jerk, snap, later, fast)
         st.hold_until(st.t + max(0, int(nav.p1)))
         return st.t
 
@@ -493,276 +336,19 @@ def _run_nav(
         x, y = nav.position_m[0], nav.position_m[1]
         if not (math.isnan(x) or math.isnan(y)):
             # FlyToLocation at the current altitude (shift_alt_to_current_alt)
-            _fly_leg(st, nav.seq, np.array([x, y, st.pos[2]]), jerk, snap, later, False)
+            fly_leg(st, nav.seq, np.array([x, y, st.pos[2]]), jerk, snap, later, False)
             later = []
-        for cmd in _later_dos_run(st, later, t_nav, math.inf):
-            _run_do(st, cmd)
-        _land(st)
+        for cmd in later_dos_run(st, later, t_nav, math.inf):
+            run_do(st, cmd)
+        land(st)
         return st.t
 
     if nav.command == MAV_CMD_NAV_RETURN_TO_LAUNCH:
-        _fly_rtl(st, nav.seq)
+        fly_rtl(st, nav.seq)
         return st.t
 
     st.problems.append(f"seq {nav.seq}: command {nav.command} is not modelled")
     return st.t
-
-
-#: ModeRTL: RTL_ALT_MIN 200 cm, RTL_MIN_CONE_SLOPE 0.5.
-RTL_ALT_MIN_M = 2.0
-RTL_MIN_CONE_SLOPE = 0.5
-
-
-def _fly_rtl(st: _State, seq: int) -> None:
-    """NAV_RETURN_TO_LAUNCH as ``ModeRTL`` flies it: ``compute_return_target`` (at least
-    RTL_ALT, never under RTL_ALT_MIN or the current altitude plus RTL_CLIMB_MIN, capped by
-    the cone RTL_CONE_SLOPE x the return distance), the climb above the stopping point with
-    the return leg blended in (``climb_start``: set_wp_destination + _next, speeds of
-    ``wp_and_spline_init(RTL_SPEED)``), RTL_LOIT_TIME over home, then the landing descent
-    (RTL_ALT_FINAL 0)."""
-    p = st.params
-    home = st.home
-    dist = float(np.hypot(*(home[:2] - st.pos[:2])))
-    z_home = float(home[2])
-    curr = float(st.pos[2]) - z_home
-    min_alt = max(RTL_ALT_MIN_M, curr + max(0.0, p.rtl_climb_min_m))
-    target = max(p.rtl_alt_m, min_alt)
-    if p.rtl_cone_slope >= RTL_MIN_CONE_SLOPE:
-        target = min(target, max(dist * p.rtl_cone_slope, min_alt))
-    sp = st.speeds
-    sp.wp_and_spline_init(p, p.rtl_speed_ms)
-    st.wp_active = True
-    climb = np.array([st.pos[0], st.pos[1], z_home + target])
-    ret = np.array([home[0], home[1], z_home + target])
-    points = [np.array(st.pos)]
-    for q in (climb, ret):
-        if np.linalg.norm(q - points[-1]) > 1e-6:
-            points.append(q)
-    if len(points) == 3:
-        run = wpnav.fly_legs(
-            np.array(points),
-            tracks.wpnav_params(p),
-            leg_speeds_ms=np.array([(sp.xy, sp.up, sp.dn)] * 2),
-            dt_s=LOOP_DT_S,
-        )
-        st.pieces.append(
-            Piece(
-                "run",
-                st.t,
-                st.t + float(run.t_s[-1]),
-                tuple(points[0]),
-                tuple(points[-1]),
-                run_t_s=run.t_s,
-                run_m=run.pos_m,
-            )
-        )
-        st.t += float(run.t_s[-1])
-        st.pos = points[-1].copy()
-    elif len(points) == 2:
-        jerk, snap = tracks.jerk_and_snap(p)
-        _fly_leg(st, seq, points[1], jerk, snap, [], False)
-    st.hold_until(st.t + p.rtl_loit_time_s)
-    _land(st)
-
-
-def _land(st: _State) -> None:
-    """``land_start`` and the descent to the ground (``vertical.land_descent``), then the
-    land detector's trigger time; the vehicle is landed."""
-    height = st.pos[2] - _ground_z(st)
-    if height > 0.0:
-        prof = vertical.land_descent(height, st.params)
-        start = tuple(st.pos)
-        st.pos = st.pos + np.array([0.0, 0.0, prof.dz_m[-1]])
-        st.pieces.append(
-            Piece("descent", st.t, st.t + prof.duration_s, start, tuple(st.pos), profile=prof)
-        )
-        st.t += prof.duration_s
-    st.hold_until(st.t + LAND_DETECT_S)
-    st.landed = True
-    st.wp_active = False
-
-
-_FLY_ON = (MAV_CMD_NAV_WAYPOINT, MAV_CMD_NAV_LOITER_UNLIM, MAV_CMD_NAV_LOITER_TIME)
-
-
-def _is_fast(nav: Command, cmds: list[Command], next_index: int) -> bool:
-    """``ModeAuto::set_next_wp``: a waypoint without a hold whose next NAV is a waypoint
-    (or a loiter) is flown through: the next leg is built at once."""
-    nxt = _next_nav(cmds, next_index)
-    return nav.p1 <= 0 and nxt is not None and nxt.command in _FLY_ON
-
-
-def _fly_run(st: _State, cmds: list[Command], first: int, later: list[Command]) -> int:
-    """A run of fly-through waypoints from ``cmds[first]`` to the first that stops, flown as
-    ArduCopter blends them (``wpnav.fly_legs``: ``SCurve::advance_target_along_track``
-    with the previous and next legs). Leg k+1 is built when leg k starts, with the speeds in
-    force then (``set_wp_destination_next``); a DO_CHANGE_SPEED inside the run reaches a
-    pre-built leg in flight, so it only counts from the next build (and is recorded as a
-    problem: its effect on the leg in flight is set_speed_max's, not modelled here).
-    Returns the index of the command after the run."""
-    p = st.params
-    sp = st.speeds
-    _wp_start(st)
-    for cmd in _later_dos_run(st, later, st.t, math.inf):
-        if cmd.command == MAV_CMD_DO_CHANGE_SPEED and sp.change(cmd):
-            st.problems.append(
-                f"seq {cmd.seq}: DO_CHANGE_SPEED reaches a fly-through leg in flight"
-            )
-    points = [np.array(st.pos)]
-    speeds = [(sp.xy, sp.up, sp.dn)]  # leg 0, built now
-    navs: list[Command] = []
-    i = first
-    while True:
-        nav = cmds[i]
-        navs.append(nav)
-        points.append(_target(nav, points[-1]))
-        i += 1
-        if not _is_fast(nav, cmds, i):
-            break
-        # the next leg is built now, at this waypoint's start, with the speeds in force
-        speeds.append((sp.xy, sp.up, sp.dn))
-        while i < len(cmds) and not cmds[i].is_nav:
-            if cmds[i].command == MAV_CMD_DO_CHANGE_SPEED and sp.change(cmds[i]):
-                st.problems.append(
-                    f"seq {cmds[i].seq}: DO_CHANGE_SPEED inside a fly-through run reaches a "
-                    "leg in flight (SCurve::set_speed_max); counted from the next leg built"
-                )
-            i += 1
-    pts = np.array(points)
-    moving = np.linalg.norm(np.diff(pts, axis=0), axis=1) > 1e-6
-    if moving.any() and len(pts) > 2:
-        run = wpnav.fly_legs(
-            pts, tracks.wpnav_params(p), leg_speeds_ms=np.array(speeds), dt_s=LOOP_DT_S
-        )
-        t0 = st.t
-        st.pieces.append(
-            Piece(
-                "run",
-                t0,
-                t0 + float(run.t_s[-1]),
-                tuple(pts[0]),
-                tuple(pts[-1]),
-                run_t_s=run.t_s,
-                run_m=run.pos_m,
-            )
-        )
-        starts = [t0, *(t0 + float(r) for r in run.reached_s[:-1])]
-        for k, nav in enumerate(navs):
-            end = t0 + float(run.reached_s[k])
-            st.navs.append(NavRecord(nav.seq, nav.command, starts[k], end))
-            st.legs.append(
-                LegRecord(
-                    nav.seq,
-                    starts[k],
-                    end - starts[k],
-                    float(np.linalg.norm(pts[k + 1] - pts[k])),
-                    *speeds[k],
-                    0.0,
-                    k < len(navs) - 1,
-                    False,
-                )
-            )
-        st.t = t0 + float(run.t_s[-1])
-    else:  # one leg after all (or nothing to fly): a leg from rest
-        jerk, snap = tracks.jerk_and_snap(p)
-        for nav, target in zip(navs, points[1:], strict=True):
-            t_nav = st.t
-            _fly_leg(st, nav.seq, target, jerk, snap, [], False)
-            st.navs.append(NavRecord(nav.seq, nav.command, t_nav, st.t))
-    st.pos = pts[-1].copy()
-    last = navs[-1]
-    st.hold_until(st.t + max(0, int(last.p1)))
-    if st.navs:
-        rec = st.navs[-1]
-        st.navs[-1] = NavRecord(rec.seq, rec.command, rec.t_start_s, st.t)
-    return i
-
-
-#: The ground under every drone is the show frame's z = 0 (a flat site; launch slots on it).
-def _ground_z(st: _State) -> float:
-    return 0.0
-
-
-def _wp_start(st: _State) -> None:
-    """``ModeAuto::wp_start``: wp_nav not active (after a takeoff, from the ground) is
-    initialised with the override's horizontal speed, then the override's climb and
-    descent speeds."""
-    if st.wp_active:
-        return
-    sp = st.speeds
-    sp.wp_and_spline_init(st.params, sp.override_xy)
-    if sp.override_up > 0.0:
-        sp.up = sp.override_up
-    if sp.override_dn > 0.0:
-        sp.dn = sp.override_dn
-    st.wp_active = True
-
-
-def _fly_leg(
-    st: _State,
-    seq: int,
-    target: np.ndarray,
-    jerk: float,
-    snap: float,
-    later: list[Command],
-    fast: bool,
-) -> None:
-    """``wp_start`` + ``set_wp_destination``: build the leg with the speeds in force, fly it."""
-    p = st.params
-    sp = st.speeds
-    _wp_start(st)
-    spec = tracks.TrackSpec(
-        origin_m=tuple(st.pos),
-        destination_m=tuple(target),
-        speed_xy_ms=sp.xy,
-        speed_up_ms=sp.up,
-        speed_dn_ms=sp.dn,
-        accel_xy_mss=p.wpnav_accel_mss,
-        accel_z_mss=p.wpnav_accel_z_mss,
-        jerk_msss=jerk,
-        snap_mssss=snap,
-    )
-    index = len(st.leg_specs)
-    if st.known is None:
-        duration = 0.0  # first pass: only the speeds matter
-    else:
-        durations, first, specs = st.known
-        if specs[first + index] == spec:
-            duration = float(durations[first + index])
-        else:  # a DO dropped in this pass changed the speeds: build this leg alone
-            duration = tracks.duration_s(spec)
-
-    # later DOs of the group start after the leg has started: a speed change then reaches
-    # the leg in flight (set_speed_max), which our missions never rely on
-    late = False
-    dos_until = math.inf if st.known is None else st.t + duration
-    for cmd in _later_dos_run(st, later, st.t, dos_until):
-        if cmd.command == MAV_CMD_DO_CHANGE_SPEED and sp.change(cmd):
-            late = True
-            st.problems.append(
-                f"seq {cmd.seq}: DO_CHANGE_SPEED reaches leg {seq} in flight; "
-                "SCurve::set_speed_max, not the commanded speed, decides that leg"
-            )
-    st.leg_specs.append(spec)
-    start = tuple(st.pos)
-    st.legs.append(
-        LegRecord(
-            seq=seq,
-            t_start_s=st.t,
-            duration_s=duration,
-            length_m=float(np.linalg.norm(target - st.pos)),
-            speed_xy_ms=spec.speed_xy_ms,
-            speed_up_ms=spec.speed_up_ms,
-            speed_dn_ms=spec.speed_dn_ms,
-            track_speed_ms=tracks.track_speed_ms(spec),
-            fast=fast,
-            late_speed_change=late,
-        )
-    )
-    global_index = index + (st.known[1] if st.known is not None else 0)
-    st.pieces.append(Piece("leg", st.t, st.t + duration, start, tuple(target), track=global_index))
-    st.t += duration
-    st.pos = np.array(target, dtype=np.float64)
 
 
 def positions_at(flights: Sequence[Flight], t_s: np.ndarray) -> np.ndarray:

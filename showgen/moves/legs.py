@@ -1,85 +1,31 @@
-"""The show's moves as stock ArduCopter flies them, so that the plan is the flight.
-
-Every move starts from a stop at an absolute NAV_DELAY (a whole second of UTC). A move is a
-chain of waypoint legs flown rest to rest (a straight transition is one leg; an APF path
-is its simplified waypoints with a short relative NAV_DELAY between legs, so no leg is a
-fast waypoint whose next leg ArduCopter would pre-build with the speeds of the previous).
-Each leg is an ArduCopter S-curve (``autopilot.scurve``) with the speeds the mission
-commands for it, set by DO_CHANGE_SPEED while the drone stands still, so they are in force
-when ArduCopter builds the leg (``autopilot.auto``). The takeoff is ArduCopter's auto
-takeoff (spool-up, liftoff, shaped climb) and the landing its descent (``autopilot.vertical``).
-
-Per drone, one track speed for the whole move is solved so that every drone of the move
-arrives when the slowest does (at the show's speed limits); this keeps straight moves close
-to the shared timing curve of the CAPT bound, and the separation is then checked on the
-flown profiles, at the nominal autopilot and at every corner of the parameter spread.
-
-Speeds are commanded per axis so that the axis meant to bind binds whatever the stored
-(quantised) waypoints are: the main axis gets ``v x component`` (horizontal at least
-WPNAV_WP_SPEED_MIN, below which ArduCopter ignores the command), the other axes twice
-their need plus 0.5 m/s, which never binds.
-"""
+"""A move as waypoint legs flown rest to rest, each leg of every drone in one time slot
+(``plan_legs``), retimed until every autopilot of the parameter spread flies within
+``SPREAD_DEVIATION_M`` of the plan."""
 
 from __future__ import annotations
 
-import math
 from dataclasses import dataclass, field, replace
 
 import numpy as np
 
-from .autopilot import clock, scurve, tracks, vertical
-from .autopilot.params import (
+from ..autopilot import scurve, tracks
+from ..autopilot.params import (
     LOOP_DT_S,
-    NOMINAL_LIFTOFF_S,
-    SPREAD_LIFTOFF_S,
     WP_SPEED_MIN_MS,
     CopterParams,
-    Corner,
     spread_corners,
 )
-from .config import Show
-from .errors import ShowgenError
-from .parallel import fork_map, split, workers
-
-#: The relative NAV_DELAY between the legs of a multi-leg move (s): positive, so it is a
-#: relative delay (a zero would wait for the next whole UTC second, AP_RTC::get_time_utc).
-PAUSE_DELAY_S = 0.1
-#: What ArduCopter waits for that NAV_DELAY (verify_nav_delay: the first tick after more).
-PAUSE_MS = int(PAUSE_DELAY_S * 1000)
-PAUSE_S = clock.nav_delay_end_s(0.0, PAUSE_MS, LOOP_DT_S)
-#: Every absolute NAV_DELAY is reached at least this long before its second by the slowest
-#: autopilot of the spread: a stated reserve for what the model does not see (position
-#: lag behind the target, GPS time jitter). A NAV_DELAY reached late waits a day.
-DELAY_RESERVE_S = 1.0
-#: The main axis of a leg binds its speed; the others get this much more than they need.
-NONBINDING_FACTOR, NONBINDING_PLUS_MS = 2.0, 0.5
-#: A leg whose vertical fraction is under this is flat: only its horizontal speed binds
-#: (the stored altitudes are whole centimetres: 1 cm over 10 m is 0.001).
-FLAT_FRACTION = 0.01
-
-
-def keyframe_times(duration_s: float, sample_s: float) -> np.ndarray:
-    """Local keyframe times 0..duration_s inclusive, evenly spaced at most ``sample_s`` apart."""
-    if duration_s <= 0.0:
-        return np.zeros(1)
-    n = max(1, math.ceil(duration_s / sample_s - 1e-9))
-    return np.linspace(0.0, duration_s, n + 1)
-
-
-def copter_params(show: Show) -> CopterParams:
-    """The parameters every drone of the show flies with (written to params.parm)."""
-    lim, m = show.limits, show.mission
-    return CopterParams(
-        wpnav_speed_ms=lim.max_speed_h_ms,
-        wpnav_speed_up_ms=lim.max_speed_v_ms,
-        wpnav_speed_dn_ms=lim.max_speed_v_ms,
-        wpnav_accel_mss=m.wp_accel_ms2,
-        wpnav_accel_z_mss=m.wp_accel_z_ms2,
-        land_speed_ms=m.land_speed_ms,
-        wpnav_radius_m=m.acceptance_radius_m,
-        auto_options=3,
-        wp_yaw_behavior=0,
-    )
+from ..config import Show
+from ..parallel import fork_map, split, workers
+from .common import (
+    FLAT_FRACTION,
+    NONBINDING_FACTOR,
+    NONBINDING_PLUS_MS,
+    PAUSE_MS,
+    PAUSE_S,
+    SPREAD_DEVIATION_TARGET_M,
+    copter_params,
+)
 
 
 @dataclass(frozen=True)
@@ -348,13 +294,6 @@ def _row_parts(n: int) -> list[tuple[int, int]]:
     return split(n, workers()) if n >= PARALLEL_MIN_DRONES else [(0, n)]
 
 
-#: The flight of every autopilot of the parameter spread stays this close to the plan (m):
-#: a faster autopilot (WPNAV_JERK 20 against the default 1) leads a slower one by about
-#: v x (its shorter speed-up) / 2, so a move is slowed until the spread fits (``plan_legs``).
-SPREAD_DEVIATION_M = 1.0
-#: What the retiming aims at, under that bound: the plan is held to a tenth less, for what
-#: the model cannot see (a vehicle's lag behind its target differs from autopilot to autopilot).
-SPREAD_DEVIATION_TARGET_M = 0.9
 #: Each retiming round lowers a move's speed limits by this factor.
 RETIME_FACTOR = 0.85
 RETIME_ROUNDS = 14
@@ -539,124 +478,3 @@ def _worst_over_spread(
         if d > worst:
             worst, name = d, corner.name
     return worst, name
-
-
-@dataclass(frozen=True)
-class VerticalMove:
-    """The takeoff (climb) or the landing (descent) of every drone, nominal autopilot.
-
-    ``start_m`` (N, 3) where each drone starts; ``dz_m`` (N,) signed height change;
-    ``delay_s`` the wait before the vertical motion starts (spool-up and liftoff for a
-    takeoff, 0 for a landing); ``profiles`` per distinct height; ``duration_s`` nominal;
-    ``worst_duration_s`` over the spread (liftoff delay); ``climb_speed_ms`` the takeoff's
-    climb limit (a DO_CHANGE_SPEED before NAV_TAKEOFF).
-    """
-
-    kind: str
-    start_m: np.ndarray
-    dz_m: np.ndarray
-    delay_s: float
-    profile_index: np.ndarray
-    profiles: tuple[vertical.VerticalProfile, ...]
-    duration_s: float
-    worst_duration_s: float
-    climb_speed_ms: float
-
-    def positions(self, t_local_s: np.ndarray) -> np.ndarray:
-        t = np.asarray(t_local_s, dtype=np.float64) - self.delay_s
-        out = np.broadcast_to(self.start_m[:, None, :], (len(self.start_m), len(t), 3)).copy()
-        for k, prof in enumerate(self.profiles):
-            rows = self.profile_index == k
-            out[rows, :, 2] += np.where(
-                t[None, :] > 0.0, prof.at(np.clip(t, 0.0, None))[None, :], 0.0
-            )
-        return out
-
-
-def _vertical(
-    kind: str, start: np.ndarray, dz: np.ndarray, params: CopterParams, climb_ms: float
-) -> VerticalMove:
-    heights = np.round(np.abs(dz), 4)
-    distinct, index = np.unique(heights, return_inverse=True)
-    profiles = []
-    for hgt in distinct:
-        if hgt <= 0:
-            profiles.append(vertical.VerticalProfile(np.array([0.0]), np.array([0.0]), 0.0))
-        elif kind == "takeoff":
-            profiles.append(vertical.takeoff_climb(float(hgt), climb_ms, params))
-        else:
-            profiles.append(vertical.land_descent(float(hgt), params))
-    longest = max((p.duration_s for p in profiles), default=0.0)
-    if kind == "takeoff":
-        spool = params.mot_spool_time_s
-        delay = spool + NOMINAL_LIFTOFF_S
-        worst = spool + max(SPREAD_LIFTOFF_S) + longest
-    else:
-        # RTL over the own launch slot: the cone caps the return altitude at the current one
-        # (ModeRTL::compute_return_target), then RTL_LOIT_TIME before the descent
-        delay = params.rtl_loit_time_s if climb_ms < 0 else 0.0
-        worst = delay + longest
-    return VerticalMove(
-        kind=kind,
-        start_m=np.asarray(start, dtype=np.float64),
-        dz_m=np.asarray(dz, dtype=np.float64),
-        delay_s=delay,
-        profile_index=index.reshape(-1),
-        profiles=tuple(profiles),
-        duration_s=delay + longest,
-        worst_duration_s=worst,
-        climb_speed_ms=climb_ms,
-    )
-
-
-def takeoff_move(launch_m: np.ndarray, lifted_m: np.ndarray, show: Show) -> VerticalMove:
-    """NAV_TAKEOFF from the launch slots to the takeoff layers (``_AutoTakeoff::run``)."""
-    params = copter_params(show)
-    dz = lifted_m[:, 2] - launch_m[:, 2]
-    if np.any(dz < 1.0):
-        raise ShowgenError(
-            "a takeoff layer is less than 1 m above the ground; ArduCopter's takeoff climbs "
-            "at least 1 m (ModeAuto::takeoff_start): raise launch.takeoff_altitude_m"
-        )
-    # liftoff is detected anywhere in the spread: climbing at most this fast keeps every
-    # drone within SPREAD_DEVIATION_M of the plan while it climbs
-    early_late = max(abs(s - NOMINAL_LIFTOFF_S) for s in SPREAD_LIFTOFF_S)
-    climb = min(
-        show.limits.max_speed_v_ms, params.wpnav_speed_up_ms, SPREAD_DEVIATION_TARGET_M / early_late
-    )
-    return _vertical("takeoff", launch_m, dz, params, float(np.float32(climb)))
-
-
-def landing_move(approach_m: np.ndarray, landing_m: np.ndarray, show: Show) -> VerticalMove:
-    """NAV_LAND straight down from the approach points (``land_run_vertical_control``), or
-    with ``mission.end: rtl`` ModeRTL's loiter over home and the same descent."""
-    params = copter_params(show)
-    dz = landing_m[:, 2] - approach_m[:, 2]
-    rtl = -1.0 if show.mission.end == "rtl" else 0.0  # _vertical's flag for the RTL loiter
-    return _vertical("landing", approach_m, dz, params, rtl)
-
-
-def corners(show: Show) -> tuple[Corner, ...]:
-    return spread_corners(copter_params(show))
-
-
-@dataclass(frozen=True)
-class ScheduledMove:
-    """A move on the show's time line: it starts at ``t_start_s`` (a whole second after
-    liftoff, where its absolute NAV_DELAY ends); ``colors`` (N, 3) uint8 the drones show on
-    arrival; ``display`` the display it reaches (None: the takeoff, the landing approach,
-    the landing)."""
-
-    name: str
-    kind: str  # "takeoff" | "transition" | "landing"
-    t_start_s: float
-    legs: MoveLegs | VerticalMove
-    colors: np.ndarray
-    display: str | None = None
-
-    @property
-    def display_at_s(self) -> float:
-        """When the display is formed: the slowest autopilot of the spread has arrived (a
-        multi-leg move's relative NAV_DELAYs carry a slower autopilot's lateness from leg to
-        leg, so its nominal arrival would not be a time every drone keeps)."""
-        return self.t_start_s + self.legs.worst_duration_s
