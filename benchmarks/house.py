@@ -5,7 +5,10 @@ Read with ``ast`` by the same collector ``tests/test_architecture.py`` asserts o
 (``tests/import_graph.py``); nothing is imported or run. A back arrow is an import that
 breaks one of DESIGN.md's layering rules (``import_graph.RULES``).
 
-Run: python benchmarks/house.py [--largest 12]
+Run: python benchmarks/house.py [--largest 12] [--root PATH]
+
+``--root`` reads another tree (a ``git worktree`` of an older commit, say) with this
+collector, so that two trees are counted the same way.
 """
 
 from __future__ import annotations
@@ -30,18 +33,19 @@ def package_of(module: str) -> str:
     return ".".join(parts[:2]) if parts[0] == "showgen" else parts[0]
 
 
-def _folder_of(path: Path) -> str:
-    rel = path.relative_to(ROOT)
+def _folder_of(path: Path, root: Path = ROOT) -> str:
+    """The row of the size table ``path`` counts in: showgen/<package>, sitl, tests, ..."""
+    rel = path.relative_to(root)
     if rel.parts[0] == "showgen" and len(rel.parts) > 1:
         return "showgen/" + Path(rel.parts[1]).stem
     return rel.parts[0]
 
 
-def sizes() -> dict[str, tuple[int, int]]:
+def sizes(root: Path = ROOT) -> dict[str, tuple[int, int]]:
     """showgen/<package>, sitl, tests, benchmarks -> (files, lines) of their ``.py`` files."""
     out: dict[str, list[int]] = {}
-    for path in python_files():
-        row = out.setdefault(_folder_of(path), [0, 0])
+    for path in python_files(root):
+        row = out.setdefault(_folder_of(path, root), [0, 0])
         row[0] += 1
         row[1] += ig.line_count(path)
     # showgen's packages by name, then the other folders in their order
@@ -49,14 +53,14 @@ def sizes() -> dict[str, tuple[int, int]]:
     return {k: (out[k][0], out[k][1]) for k in order if k in out}
 
 
-def python_files() -> list[Path]:
-    """Every ``.py`` file of showgen/, sitl/, tests/ and benchmarks/."""
-    return sorted(p for top in ("showgen", *OTHER_FOLDERS) for p in (ROOT / top).rglob("*.py"))
+def python_files(root: Path = ROOT) -> list[Path]:
+    """Every ``.py`` file of showgen/, sitl/, tests/ and benchmarks/ under ``root``."""
+    return sorted(p for top in ("showgen", *OTHER_FOLDERS) for p in (root / top).rglob("*.py"))
 
 
-def package_edges(imports: list[ig.Import]) -> Counter[tuple[str, str]]:
+def package_edges(imports: list[ig.Import], root: Path = ROOT) -> Counter[tuple[str, str]]:
     """(package, package) -> how many module pairs import across, ours only."""
-    ours = set(ig.module_files())
+    ours = set(ig.module_files(root))
     pairs = {
         (i.source, i.target)
         for i in imports
@@ -68,9 +72,15 @@ def package_edges(imports: list[ig.Import]) -> Counter[tuple[str, str]]:
 def main() -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--largest", type=int, default=12, help="how many of the largest files")
+    ap.add_argument(
+        "--root", type=Path, default=ROOT, help="the tree to read (default: this checkout)"
+    )
     args = ap.parse_args()
+    root = args.root.resolve()
+    if not (root / "showgen").is_dir():
+        ap.error(f"--root {args.root}: no showgen/ folder there")
 
-    table = sizes()
+    table = sizes(root)
     showgen = [v for k, v in table.items() if k.startswith("showgen")]
     table = {
         **{k: v for k, v in table.items() if k.startswith("showgen")},
@@ -83,20 +93,21 @@ def main() -> int:
         print(f"{name:<{width}}  {files:>5}  {lines:>6}")
 
     print(f"\nlargest files (limit {ig.MAX_LINES} lines for showgen/ and sitl/):")
-    ranked = sorted(((ig.line_count(p), p) for p in python_files()), reverse=True)
+    ranked = sorted(((ig.line_count(p), p) for p in python_files(root)), reverse=True)
     for lines, path in ranked[: args.largest]:
-        rel = path.relative_to(ROOT)
+        rel = path.relative_to(root)
         over = rel.parts[0] in ig.PACKAGES and lines > ig.MAX_LINES
         print(f"  {lines:>5}  {rel}{'  OVER' if over else ''}")
 
-    imports = ig.all_imports()
-    edges = package_edges(imports)
+    imports = ig.all_imports(root)
+    edges = package_edges(imports, root)
     print(f"\npackage imports ({len(edges)} edges: importer -> imported, module pairs):")
     for (a, b), n in sorted(edges.items()):
         print(f"  {a} -> {b}  {n}")
 
-    module_cycles = ig.cycles(ig.graph(imports, ig.module_files()))
-    package_graph: dict[str, set[str]] = {package_of(m): set() for m in ig.module_files()}
+    modules = ig.module_files(root)
+    module_cycles = ig.cycles(ig.graph(imports, modules))
+    package_graph: dict[str, set[str]] = {package_of(m): set() for m in modules}
     for a, b in edges:
         package_graph[a].add(b)
     package_cycles = ig.cycles(package_graph)
