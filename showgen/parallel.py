@@ -4,7 +4,8 @@
 ``workers()`` forked processes that inherit ``payload`` (a whole choreography, say) instead of
 receiving it pickled; only ``args`` and the results cross the process boundary. It runs in
 this process instead when there is one core, one piece, or other threads alive (a fork copies
-their locks in whatever state they are), or when ``SHOWGEN_WORKERS=1``.
+their locks in whatever state they are), or when ``SHOWGEN_WORKERS=1``. ``run_jobs`` shares
+one pool among the pieces of several such jobs (two stages' work side by side).
 """
 
 from __future__ import annotations
@@ -15,11 +16,12 @@ import os
 import signal
 import threading
 from collections.abc import Callable, Sequence
+from dataclasses import dataclass
 from typing import Any
 
 import numpy as np
 
-_PAYLOAD: Any = None
+_PAYLOADS: list[Any] = []
 
 
 def workers() -> int:
@@ -36,9 +38,20 @@ def workers() -> int:
         return max(1, os.cpu_count() or 1)
 
 
-def _run(task: tuple[Callable[[Any, Any], Any], Any]) -> Any:
-    fn, arg = task
-    return fn(_PAYLOAD, arg)
+@dataclass(frozen=True)
+class Job:
+    """``fn(payload, a)`` for each of ``args``; ``finish`` makes the job's result of the list
+    of their results (in order)."""
+
+    fn: Callable[[Any, Any], Any]
+    payload: Any
+    args: Sequence[Any]
+    finish: Callable[[list[Any]], Any] = list
+
+
+def _run(task: tuple[int, Callable[[Any, Any], Any], Any]) -> Any:
+    job, fn, arg = task
+    return fn(_PAYLOADS[job], arg)
 
 
 def fork_map(
@@ -52,16 +65,30 @@ def fork_map(
     ``then``: applied here to each result as it arrives, in order, while the workers go on
     with the next pieces (the list holds its returns instead).
     """
-    global _PAYLOAD
-    n = min(workers(), len(args))
+    return _fork([Job(fn, payload, args)], then)[0]
+
+
+def run_jobs(jobs: Sequence[Job]) -> list[Any]:
+    """Each job's result, the pieces of all of them computed by one pool of forked workers
+    in the order given (the longest piece first keeps the cores busy to the end)."""
+    return [job.finish(parts) for job, parts in zip(jobs, _fork(jobs, None), strict=True)]
+
+
+def _fork(jobs: Sequence[Job], then: Callable[[Any], Any] | None) -> list[list[Any]]:
+    global _PAYLOADS
+    tasks = [(k, job.fn, a) for k, job in enumerate(jobs) for a in job.args]
+    n = min(workers(), len(tasks))
     after = then if then is not None else _same
+    out: list[list[Any]] = [[] for _ in jobs]
     if (
         n <= 1
         or threading.active_count() > 1
         or "fork" not in multiprocessing.get_all_start_methods()
     ):
-        return [after(fn(payload, a)) for a in args]
-    _PAYLOAD = payload
+        for k, fn, arg in tasks:
+            out[k].append(after(fn(jobs[k].payload, arg)))
+        return out
+    _PAYLOADS = [job.payload for job in jobs]
     try:
         # the workers are born with SIGINT, SIGTERM and SIGHUP blocked (no handler of ours
         # runs in them before _worker_init), then ignore Ctrl-C and die quietly on SIGTERM:
@@ -72,9 +99,11 @@ def fork_map(
         finally:
             _restore_signals(old)
         with pool:
-            return [after(r) for r in pool.imap(_run, [(fn, a) for a in args], chunksize=1)]
+            for (k, _, _), r in zip(tasks, pool.imap(_run, tasks, chunksize=1), strict=True):
+                out[k].append(after(r))
+        return out
     finally:
-        _PAYLOAD = None
+        _PAYLOADS = []
 
 
 _SIGNALS = (signal.SIGINT, signal.SIGTERM, signal.SIGHUP)

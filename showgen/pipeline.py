@@ -70,6 +70,8 @@ BASE_BYTES = 150_000_000  # measured: the small show validates in 187 MB peak
 #: The share of the machine's RAM a show may plan in, unless SHOWGEN_MEMORY_BUDGET says.
 DEFAULT_BUDGET_FRACTION = 0.5
 BUDGET_ENV = "SHOWGEN_MEMORY_BUDGET"
+#: The stage in which the parameter spread's corners and the wind replay share the workers.
+SPREAD_STAGE = "parameter spread and wind sensitivity"
 
 
 class WorkBoundError(ShowgenError):
@@ -299,7 +301,8 @@ def build_show(
         The validated show.yaml (``config.load_show``).
     progress : Progress or None
         Hears each stage ("formations", "choreography", "validation", "missions",
-        "parameter spread", "wind sensitivity") start and end; None: nobody listens.
+        ``SPREAD_STAGE``: the parameter spread and the wind sensitivity side by side in the
+        workers, or "parameter spread" without the wind) start and end; None: nobody listens.
     force : bool
         Build a show that outlasts the batteries (its line goes into ``notes``) and, with
         ``refuse_unsafe``, one that fails validation.
@@ -308,7 +311,8 @@ def build_show(
         parameter spread break a limit (unless ``force``); the later stages then do not run.
     wind : bool
         Run the wind sensitivity (``wind.wind_sensitivity``); ``BuiltShow.wind`` is None
-        without it.
+        without it. It runs even when a corner of the spread refuses the show (it shares
+        the spread's workers).
     wind_runs : int or None
         Wind replays (None: show.yaml's ``wind.runs``).
 
@@ -331,7 +335,8 @@ def build_show(
         With ``refuse_unsafe``, a broken limit without ``force``.
     """
     from . import choreograph, formation, mission, validate
-    from .wind import wind_sensitivity
+    from .parallel import run_jobs
+    from .wind import wind_job
 
     notes: list[str] = []
     timings: dict[str, float] = {}
@@ -360,8 +365,13 @@ def build_show(
         missions = tuple(mission.build_missions(show, choreo))
         flown, flights = mission.fly_nominal(show, missions, choreo)
         flown_check = validate.validate(flown, show.limits)
-    with timed_stage("parameter spread", progress, timings):
-        spread = tuple(mission.spread_check(show, choreo, missions, flights))
+    # the wind replay needs only the plan: it runs in the workers beside the spread's
+    # corners, the longest piece first (one stage, both cores busy to its end)
+    jobs = [mission.spread_job(show, choreo, missions, flights)]
+    if wind:
+        jobs.insert(0, wind_job(show, choreo, runs=wind_runs))
+    with timed_stage(SPREAD_STAGE if wind else "parameter spread", progress, timings):
+        *wind_results, spread = run_jobs(jobs)
     failures = tuple(validate.spread_failures(show, spread))
     if refuse and not flown_check.ok:
         raise UnsafeShowError(
@@ -376,10 +386,7 @@ def build_show(
         )
     if show.mission.dialect == "px4":
         notes.append(PX4_NOTE)
-    wind_result = None
-    if wind:
-        with timed_stage("wind sensitivity", progress, timings):
-            wind_result = wind_sensitivity(show, choreo, runs=wind_runs)
+    wind_result = wind_results[0] if wind_results else None
     return BuiltShow(
         displays=displays,
         choreography=choreo,

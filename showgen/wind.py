@@ -35,6 +35,7 @@ from scipy.spatial import cKDTree
 from .config import Show
 from .errors import ShowgenError
 from .model import Choreography, Trajectories
+from .parallel import Job
 
 SENSITIVITY_VERSION = 1
 DAMPING = 1.0  # critically damped position loop
@@ -248,6 +249,17 @@ def replay_wind(show: Show, traj: Trajectories, runs: int | None = None) -> Wind
             "check_spacing_s": float(np.median(np.diff(t))),
         },
     )
+
+
+def wind_job(show: Show, choreo: Choreography, runs: int | None = None) -> Job:
+    """``wind_sensitivity`` as one piece of work for the workers (``parallel.run_jobs``), to
+    run beside another stage's."""
+    return Job(_wind_piece, (show, choreo, runs), [None], lambda results: results[0])
+
+
+def _wind_piece(payload: tuple[Show, Choreography, int | None], _: None) -> dict:
+    show, choreo, runs = payload
+    return wind_sensitivity(show, choreo, runs)
 
 
 def wind_sensitivity(show: Show, choreo: Choreography, runs: int | None = None) -> dict:

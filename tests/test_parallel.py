@@ -43,6 +43,23 @@ def test_fork_map_runs_in_workers_and_keeps_order(monkeypatch):
     assert parallel.split(2, 5) == [(0, 1), (1, 2)]
 
 
+def test_jobs_share_one_pool_each_with_its_payload(monkeypatch):
+    """Two stages' pieces in one pool: each piece sees its own job's payload, each job's
+    results come back in its order and through its ``finish``; in workers, not here."""
+    monkeypatch.setenv("SHOWGEN_WORKERS", "2")
+    jobs = [
+        parallel.Job(_square, 10, [1, 2], finish=sum),
+        parallel.Job(_square, 1, [3, 4, 5]),
+        parallel.Job(_pid, None, [0, 1, 2]),
+    ]
+    total, squares, pids = parallel.run_jobs(jobs)
+    assert total == 10 + 40 and squares == [9, 16, 25]
+    if threading.active_count() == 1:
+        assert os.getpid() not in pids
+    monkeypatch.setenv("SHOWGEN_WORKERS", "1")
+    assert parallel.run_jobs(jobs)[:2] == [50, [9, 16, 25]]
+
+
 def _digest(missions) -> str:
     h = hashlib.sha256()
     for m in missions:

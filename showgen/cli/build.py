@@ -9,9 +9,9 @@ from ..pipeline import build_show, publish_show
 from .common import EXIT_OK, kept, load_checked_show
 from .console import Console
 
-#: Stages a build times: formations, choreography, validation, missions, parameter spread,
-#: wind sensitivity, export, report.
-STAGES = 8
+#: Stages a build times: formations, choreography, validation, missions, parameter spread
+#: and wind sensitivity (side by side), export, report.
+STAGES = 7
 
 
 def add_parser(sub: Any) -> argparse.ArgumentParser:

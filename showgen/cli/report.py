@@ -11,7 +11,8 @@ from ..pipeline import build_show, summary_of, timed_stage
 from .common import EXIT_OK
 from .console import Console
 
-#: Stages the report command counts (as it always has; the wind and report stages go past).
+#: Stages the report command times: formations, choreography, validation, missions, the
+#: parameter spread with the wind sensitivity, report.
 STAGES = 6
 
 

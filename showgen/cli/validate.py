@@ -28,7 +28,7 @@ def run(args: argparse.Namespace) -> int:
     show = load_checked_show(args)
     if args.runs is not None and not 1 <= args.runs <= 1000:
         raise ShowgenError(f"--runs {args.runs}: give 1..1000 wind replays")
-    console = Console(total=5 + (1 if args.wind else 0), quiet=args.quiet)
+    console = Console(total=5, quiet=args.quiet)  # the wind shares the spread's stage
     built = build_show(show, console, wind=args.wind, wind_runs=args.runs)
     print(validate.summary_text(built.flown_check, show.limits))
     for line in built.spread_failures:

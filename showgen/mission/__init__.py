@@ -9,7 +9,13 @@ writer are ``showgen.files``.
 from __future__ import annotations
 
 from .builder import build_missions, mission_stats
-from .flown import CornerResult, fly_nominal, reconstruct_trajectories, spread_check
+from .flown import (
+    CornerResult,
+    fly_nominal,
+    reconstruct_trajectories,
+    spread_check,
+    spread_job,
+)
 
 __all__ = [
     "CornerResult",
@@ -18,4 +24,5 @@ __all__ = [
     "mission_stats",
     "reconstruct_trajectories",
     "spread_check",
+    "spread_job",
 ]

@@ -23,7 +23,7 @@ from ..config import Show
 from ..errors import ShowgenError
 from ..flight import MISSION_START_S, commands_of, epoch_ms, positions
 from ..model import Choreography, DroneMission, Trajectories
-from ..parallel import fork_map, shared_array, split, workers
+from ..parallel import Job, fork_map, run_jobs, shared_array, split, workers
 
 #: An absolute NAV_DELAY that waits longer than this was reached after its time of day.
 MISSED_WAIT_S = 12 * 3600.0
@@ -164,19 +164,27 @@ def spread_check(
     """Fly the missions at the nominal autopilot and every corner of the spread (the
     corners in the machine's worker processes, ``showgen.parallel``); ``nominal``: the
     nominal flights if already flown (``fly_nominal``)."""
-    if show.mission.dialect == "px4":
-        return ()
-    corners = moves.corners(show)
+    return run_jobs([spread_job(show, choreo, missions, nominal)])[0]
+
+
+def spread_job(
+    show: Show,
+    choreo: Choreography,
+    missions: Sequence[DroneMission],
+    nominal: Sequence[auto.Flight] | None = None,
+) -> Job:
+    """``spread_check`` as a job for the workers (one piece a corner), to share them with
+    another stage's work (``parallel.run_jobs``)."""
+    corners = list(moves.corners(show)) if show.mission.dialect != "px4" else []
     if len(missions) > SPREAD_FLIGHT_MAX_DRONES:
         # a large fleet: the corners from the plan's moves rebuilt with each corner's jerk,
         # snap and liftoff (the same legs, speeds and delays the nominal flight of the
         # missions has just been checked to fly: check_legs), vectorised over the fleet
-        return tuple(fork_map(_plan_corner_result, (show, choreo), list(corners)))
-    commands = commands_of([m.items for m in missions])
-    if not nominal:
+        return Job(_plan_corner_result, (show, choreo), corners, tuple)
+    commands = commands_of([m.items for m in missions]) if corners else []
+    if corners and not nominal:
         nominal = fly_fleet(show, choreo, commands, corners[0])
-    payload = (show, choreo, commands, nominal)
-    return tuple(fork_map(_corner_result, payload, list(corners)))
+    return Job(_corner_result, (show, choreo, commands, nominal), corners, tuple)
 
 
 #: Up to this many drones every corner of the spread flies the missions themselves
