@@ -726,9 +726,16 @@ def test_read_report_types_what_a_rehearsal_needs(tmp_path: Path) -> None:
     ("change", "words"),
     [
         (lambda d: d.update(version=99), "version 99, this showgen reads 1"),
-        (lambda d: d.pop("rehearsal"), "lacks 'rehearsal'"),
-        (lambda d: d["limits"].pop("max_speed_v_ms"), "lacks 'max_speed_v_ms'"),
-        (lambda d: d["site"].update(lat_deg="north"), "rebuild the mission set"),
+        (lambda d: d.pop("version"), "version None, this showgen reads 1"),
+        (lambda d: d.pop("rehearsal"), "report.json: rehearsal is missing"),
+        (lambda d: d["limits"].pop("max_speed_v_ms"), "limits.max_speed_v_ms is missing"),
+        (lambda d: d["site"].update(lat_deg="north"), "site.lat_deg is 'north', not a number"),
+        (lambda d: d.update(site=3), "site is 3, not a table"),
+        (lambda d: d["segments"][1].pop("t_end_s"), "segments[1].t_end_s is missing"),
+        (lambda d: d.update(segments=[]), "segments is [], not a list of segments"),
+        (lambda d: d["wind"].pop("settings"), "wind.settings is missing"),
+        (lambda d: d.update(start_utc="tonight"), "start_utc is 'tonight', not a UTC time"),
+        (lambda d: d.update(drone_count=2.5), "drone_count is 2.5, not a whole number"),
     ],
 )
 def test_read_report_checks_version_and_fields(tmp_path: Path, change: Any, words: str) -> None:

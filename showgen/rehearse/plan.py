@@ -38,7 +38,7 @@ def _plan_from_show(path: Path, opts: RehearsalOptions) -> Plan:
     from ..files import read_manifest
     from ..fsio import LAST_PUBLISH
     from ..pipeline import build_show, load_checked_show, publish_show
-    from ..report import one_line
+    from ..report import one_line, read_report
 
     tell = opts.listener
     show, said = load_checked_show(path, allow_past_start=opts.allow_past_start)
@@ -59,7 +59,9 @@ def _plan_from_show(path: Path, opts: RehearsalOptions) -> Plan:
             f"{show.output} (built for this rehearsal) was kept; the fake fleet was ended and "
             "its temp folder removed"
         )
-    reh = summary["rehearsal"]  # the tolerances as report.json keeps them
+    # the limits as the folder's report.json holds them, read as a rehearsal of the folder
+    # reads them
+    report = read_report(show.output / "report.json")
     traj = built.choreography.trajectories
     model = Trajectories(
         t=traj.t,
@@ -72,10 +74,10 @@ def _plan_from_show(path: Path, opts: RehearsalOptions) -> Plan:
         trajectories=traj,
         model=model,
         source="choreography",
-        max_deviation_m=float(reh["max_deviation_m"]),
-        arrival_tolerance_m=float(reh["arrival_tolerance_m"]),
-        min_separation_m=float(reh["min_separation_m"]),
-        wind_ms2=show.wind.max_force_ms2,
+        max_deviation_m=report.rehearsal.max_deviation_m,
+        arrival_tolerance_m=report.rehearsal.arrival_tolerance_m,
+        min_separation_m=report.rehearsal.min_separation_m,
+        wind_ms2=report.wind_max_force_ms2,
     )
 
 
