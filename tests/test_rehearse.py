@@ -16,8 +16,8 @@ import pytest
 
 from showgen.errors import ShowgenError
 from showgen.rehearse import RehearsalOptions, rehearse
-from showgen.rehearse.fleet_process import FleetOptions, FleetProcess
 from showgen.rehearse.run import EXIT_FAILED
+from showgen.rehearse.sitl_process import SitlOptions, SitlProcess
 
 # every test here flies the small show on the fake fleet: the full suite runs them
 pytestmark = pytest.mark.slow
@@ -149,7 +149,7 @@ def _alive(pid: int) -> bool:
 
 def test_the_fleet_process_ends_with_its_owner(flown, tmp_path):
     missions, _, _ = flown
-    fp = FleetProcess(missions / "manifest.json", tmp_path, FleetOptions(speed=1.0, lead_s=60))
+    fp = SitlProcess(missions / "manifest.json", tmp_path, SitlOptions(speed=1.0, lead_s=60))
     pid = None
     with pytest.raises(RuntimeError, match="mid-rehearsal"):
         with fp:
@@ -199,16 +199,16 @@ def test_ctrl_c_ends_the_fleet(flown, tmp_path):
             proc.wait(10)
 
 
-def test_clock_plan_keeps_telemetry_in_budget():
-    from showgen.rehearse.run import MAX_INTERVAL_S, clock_plan, positions_budget
+def test_choose_clock_keeps_telemetry_in_budget():
+    from showgen.rehearse.run import MAX_INTERVAL_S, choose_clock, positions_budget
 
     for n in (20, 100, 900, 5000):
-        speed, interval = clock_plan(n)
+        speed, interval = choose_clock(n)
         assert 1.0 <= speed <= 20.0 and 0.5 <= interval <= 1.0
         # positions a wall second the fleet is asked for: within the measured budget
         assert n * speed / interval <= max(positions_budget(n), n / interval) + 1e-6
-    assert clock_plan(20) == (20.0, 0.5)  # a small fleet flies at the fastest clock
+    assert choose_clock(20) == (20.0, 0.5)  # a small fleet flies at the fastest clock
     # an asked-for speed thins the positions out instead of flooding the socket
-    speed, interval = clock_plan(900, speed=10.0)
+    speed, interval = choose_clock(900, speed=10.0)
     assert speed == 10.0 and interval == MAX_INTERVAL_S
-    assert clock_plan(20, speed=10.0) == (10.0, 0.5)
+    assert choose_clock(20, speed=10.0) == (10.0, 0.5)

@@ -13,8 +13,8 @@ from showgen.rehearsal_compare import (
     flown_on_grid,
     resample,
 )
+from showgen.rehearse import RehearsedShow, judge
 from showgen.rehearse.ground import Telemetry, show_times
-from showgen.rehearse.run import Plan, judge
 
 
 def _plan() -> Trajectories:
@@ -159,8 +159,16 @@ def _result(**kw):
 
 
 def test_judge_names_every_broken_limit():
-    plan = Plan(None, _plan(), "choreography", 2.0, 1.0, 1.5, 0.0)  # type: ignore[arg-type]
-    assert judge(_result(), plan, {}) == ("pass", [])
+    rehearsed = RehearsedShow(
+        None,  # type: ignore[arg-type]
+        _plan(),
+        "choreography",
+        max_deviation_m=2.0,
+        arrival_tolerance_m=1.0,
+        min_separation_m=1.5,
+        wind_ms2=0.0,
+    )
+    assert judge(_result(), rehearsed, {}) == ("pass", [])
     verdict, why = judge(
         _result(
             drones=[{"drone": 7, "max_dev_m": 2.5, "max_dev_at_s": 12.0}],
@@ -170,7 +178,7 @@ def test_judge_names_every_broken_limit():
             arrivals=[{"segment": "a->b", "drones_not_arrived_tracked": [4]}],
             unfinished=[5],
         ),
-        plan,
+        rehearsed,
         {"not_started": [{"drone": 6, "reason": "x"}]},
     )
     assert verdict == "fail"

@@ -9,7 +9,7 @@ from pathlib import Path
 import pytest
 
 from showgen import cli
-from showgen.rehearse import RehearsalOptions, load_plan, rehearse
+from showgen.rehearse import RehearsalOptions, load_rehearsed_show, rehearse
 from showgen.rehearse.run import MAX_START_WAIT_S, flight_wall_budget_s
 
 SMALL = Path(__file__).parent / "shows" / "small.yaml"
@@ -47,11 +47,11 @@ def test_a_built_folder_is_judged_by_its_own_tolerances(tmp_path: Path, capsys) 
     )
     assert cli.main(["build", str(show), "--quiet", "--no-report", "--force"]) == 0
     capsys.readouterr()
-    plan = load_plan(tmp_path / "missions" / "small-show")
-    assert plan.max_deviation_m == 3.5
-    assert plan.arrival_tolerance_m == 1.75
-    assert plan.min_separation_m == 1.2
-    assert not any("defaults used" in n for n in plan.notes), plan.notes
+    rehearsed = load_rehearsed_show(tmp_path / "missions" / "small-show")
+    assert rehearsed.max_deviation_m == 3.5
+    assert rehearsed.arrival_tolerance_m == 1.75
+    assert rehearsed.min_separation_m == 1.2
+    assert not any("defaults used" in n for n in rehearsed.notes), rehearsed.notes
 
 
 def _about_the_flight(report: dict) -> None:

@@ -24,10 +24,10 @@ import pymap3d
 from ..errors import ShowgenError
 from ..model import Trajectories
 from ..rehearsal_compare import FlownTrack, compare, deviation, deviation_by_segment
-from .fleet_process import FleetOptions, FleetProcess
 from .ground import Ground, prepare, show_times, start_show
 from .options import RehearsalOptions
-from .plan import Plan, load_plan
+from .rehearsed_show import RehearsedShow, load_rehearsed_show
+from .sitl_process import SitlOptions, SitlProcess
 
 REHEARSAL_VERSION = 1
 EXIT_OK = 0
@@ -56,7 +56,7 @@ def default_speed(drones: int, interval_s: float = TELEMETRY_INTERVAL_S) -> floa
     return float(min(MAX_DEFAULT_SPEED, max(1.0, positions_budget(drones) * interval_s / drones)))
 
 
-def clock_plan(
+def choose_clock(
     drones: int, speed: float | None = None, interval_s: float | None = None
 ) -> tuple[float, float]:
     """(clock speed, simulated seconds between positions). Without a speed: 0.5 s positions
@@ -111,11 +111,11 @@ def _say(opts: RehearsalOptions, text: str) -> None:
 
 
 async def _fly(
-    plan: Plan,
-    fleet_proc: FleetProcess,
+    rehearsed: RehearsedShow,
+    sitl_proc: SitlProcess,
     manifest: Any,
     opts: RehearsalOptions,
-    options: FleetOptions,
+    options: SitlOptions,
     interval_s: float,
     timings: dict[str, float],
     log: dict[str, Any],
@@ -126,7 +126,7 @@ async def _fly(
     speed = options.speed
     start_epoch = manifest.start_utc.timestamp()
     t0 = time.monotonic()
-    up = prepare_upload(plan.folder, fleet_proc.fleet_yaml)
+    up = prepare_upload(rehearsed.folder, sitl_proc.fleet_yaml)
     results = await upload_jobs_async(list(up.jobs), up.fleet, heartbeat_timeout_s=30.0)
     timings["upload_s"] = time.monotonic() - t0
     verified = [r for r in results if r.verified]
@@ -198,7 +198,7 @@ async def _fly(
             jump_to = before
             log["start_window_s"] = {"wall": round(left_wall, 2), "show": round(before, 2)}
         # skip the wait: the fleet's clock jumps to shortly before liftoff (idle fleet)
-        fleet_proc.jump(jump_to)
+        sitl_proc.jump(jump_to)
         t1 = time.monotonic()
 
         def too_late() -> bool:
@@ -231,13 +231,13 @@ async def _fly(
         )
 
         # fly: until every started drone has landed and disarmed, or a bounded timeout
-        t_end = float(plan.trajectories.t[-1])
+        t_end = float(rehearsed.trajectories.t[-1])
         # landing may run late; and the disarm shows in a heartbeat, 1 Hz of wall time
         # (ArduCopter lands the last 10 m at LAND_SPEED, 0.5 m/s: 20 s)
         grace = max(60.0, 0.25 * t_end, 4.0 * speed)
         flying = [ground.vehicles[d] for d, ok, _ in started if ok]
         t2 = time.monotonic()
-        cpu_ground, cpu_fleet = time.process_time(), fleet_proc.cpu_s()
+        cpu_ground, cpu_fleet = time.process_time(), sitl_proc.cpu_s()
         datagrams = ground.datagrams_in()
         wall_budget = flight_wall_budget_s(
             ground.show_time_s(start_epoch, speed), t_end, grace, speed
@@ -258,11 +258,11 @@ async def _fly(
             if time.monotonic() - t2 > wall_budget:
                 log.setdefault("notes", []).append("stopped at the wall-clock bound")
                 break
-            if not fleet_proc.alive():
-                raise ShowgenError(f"the fake fleet died mid-show: {fleet_proc.log_tail()}")
+            if not sitl_proc.alive():
+                raise ShowgenError(f"the fake fleet died mid-show: {sitl_proc.log_tail()}")
         timings["flight_s"] = time.monotonic() - t2
         # where the time went in flight: both processes' CPU, one core = 1.0
-        fleet_now = fleet_proc.cpu_s()
+        fleet_now = sitl_proc.cpu_s()
         log["flight_load"] = {
             "ground_cpu_per_s": round((time.process_time() - cpu_ground) / timings["flight_s"], 3),
             "fleet_cpu_per_s": None
@@ -290,7 +290,9 @@ def flight_wall_budget_s(
     return (wait + t_end_s + grace_s) / speed + 30.0
 
 
-def _tracks(ground: Ground, manifest: Any, plan: Plan, t_min: float) -> list[FlownTrack]:
+def _tracks(
+    ground: Ground, manifest: Any, rehearsed: RehearsedShow, t_min: float
+) -> list[FlownTrack]:
     start_epoch = manifest.start_utc.timestamp()
     o = manifest.origin
     tracks = []
@@ -323,7 +325,7 @@ def rehearse(target: str | Path, opts: RehearsalOptions) -> tuple[dict[str, Any]
     target : str or Path
         A show.yaml (built first as ``showgen build --no-report`` does; the plan is its
         choreography) or a built missions/<show> folder (the plan is its missions flown by
-        the autopilot model, ``load_plan``).
+        the autopilot model, ``load_rehearsed_show``).
     opts : RehearsalOptions
         The clock ``speed`` (a multiple of real time, (0, 200]; None: as fast as the
         telemetry keeps up), the faults (``loss`` fraction in [0, 1), ``kill`` drones silenced
@@ -358,19 +360,19 @@ def rehearse(target: str | Path, opts: RehearsalOptions) -> tuple[dict[str, Any]
         from ..fsio import check_output_folder
 
         check_output_folder(Path(opts.out), "--out folder")  # before any work
-    plan = load_plan(target, opts)
+    rehearsed = load_rehearsed_show(target, opts)
     timings["plan_s"] = time.monotonic() - t_all
-    manifest = read_manifest(plan.folder)
+    manifest = read_manifest(rehearsed.folder)
     if manifest.dialect != "ardupilot":
         raise ShowgenError(
-            f"{plan.folder}: {manifest.dialect} missions; the fake fleet is ArduCopter, so "
+            f"{rehearsed.folder}: {manifest.dialect} missions; the fake fleet is ArduCopter, so "
             "rehearse an ardupilot build (mission.dialect: ardupilot)"
         )
     n = len(manifest.drones)
     if not 0 <= opts.kill < n:
         raise ShowgenError(f"--kill {opts.kill}: give 0..{n - 1} drones (the show has {n})")
-    speed, interval_s = clock_plan(n, opts.speed, opts.telemetry_interval_s)
-    traj = plan.trajectories
+    speed, interval_s = choose_clock(n, opts.speed, opts.telemetry_interval_s)
+    traj = rehearsed.trajectories
     duration = float(traj.t[-1])
     rng = np.random.default_rng(opts.seed)
     kill = tuple(sorted(int(i) + 1 for i in rng.choice(n, opts.kill, replace=False)))
@@ -380,11 +382,11 @@ def rehearse(target: str | Path, opts: RehearsalOptions) -> tuple[dict[str, Any]
     # this is the fleet's fallback, and the upload has lead_s of real time before it
     jump_to = -max(5.0, (3.0 + n / 50.0) * speed)
     nets = len({d.network for d in manifest.drones})
-    options = FleetOptions(
+    options = SitlOptions(
         speed=speed,
         loss=opts.loss,
         seed=opts.seed,
-        wind_ms2=plan.wind_ms2 if opts.wind else 0.0,
+        wind_ms2=rehearsed.wind_ms2 if opts.wind else 0.0,
         # real time until the jump: the upload has this long (wall seconds)
         lead_s=max(900.0, 2.0 * n) - jump_to,
         upload_speed=1.0,
@@ -393,38 +395,38 @@ def rehearse(target: str | Path, opts: RehearsalOptions) -> tuple[dict[str, Any]
         kill_at_s=kill_at,
         base_port=free_base_port(nets),
     )
-    log: dict[str, Any] = {"notes": list(plan.notes)}
+    log: dict[str, Any] = {"notes": list(rehearsed.notes)}
     with tempfile.TemporaryDirectory(prefix="showgen-rehearse-") as tmp:
-        fleet_proc = FleetProcess(plan.folder / "manifest.json", Path(tmp), options)
+        sitl_proc = SitlProcess(rehearsed.folder / "manifest.json", Path(tmp), options)
         try:
             t0 = time.monotonic()
-            fleet_proc.start()
+            sitl_proc.start()
             timings["fleet_start_s"] = time.monotonic() - t0
             _say(opts, f"fake fleet of {n} up on 127.0.0.1:{options.base_port}+k")
             ground = asyncio.run(
-                _fly(plan, fleet_proc, manifest, opts, options, interval_s, timings, log)
+                _fly(rehearsed, sitl_proc, manifest, opts, options, interval_s, timings, log)
             )
-            log["fleet_log"] = fleet_proc.log_text().strip().splitlines()[-20:]
+            log["fleet_log"] = sitl_proc.log_text().strip().splitlines()[-20:]
         finally:
-            fleet_proc.close()
+            sitl_proc.close()
     t3 = time.monotonic()
-    tracks = _tracks(ground, manifest, plan, t_min=float(traj.t[0]) - 2.0)
+    tracks = _tracks(ground, manifest, rehearsed, t_min=float(traj.t[0]) - 2.0)
     result = compare(
         traj,
         tracks,
-        arrival_tolerance_m=plan.arrival_tolerance_m,
+        arrival_tolerance_m=rehearsed.arrival_tolerance_m,
         grid_step_s=interval_s,
         gap_s=max(2.0, 6.0 * interval_s),
     )
-    if plan.model is not None:
-        vs_model = [deviation(plan.model, tr) for tr in tracks]
+    if rehearsed.model is not None:
+        vs_model = [deviation(rehearsed.model, tr) for tr in tracks]
         flat = [d for d in vs_model if len(d)]
         result["model_max_deviation_m"] = float(max(d.max() for d in flat)) if flat else None
         for entry, d in zip(result["drones"], vs_model, strict=True):
             entry["max_dev_model_m"] = float(d.max()) if len(d) else None
-        result["model_deviation_by_segment"] = deviation_by_segment(plan.model, tracks)
+        result["model_deviation_by_segment"] = deviation_by_segment(rehearsed.model, tracks)
     timings["compare_s"] = time.monotonic() - t3
-    verdict, breaches = judge(result, plan, log)
+    verdict, breaches = judge(result, rehearsed, log)
     expected = duration / interval_s
     got = [len(tr.t_s[(tr.t_s >= 0) & (tr.t_s <= duration)]) for tr in tracks]
     alive = [g for tr, g in zip(tracks, got, strict=True) if tr.drone_id not in kill]
@@ -434,11 +436,11 @@ def rehearse(target: str | Path, opts: RehearsalOptions) -> tuple[dict[str, Any]
         "created_utc": dt.datetime.now(dt.UTC).strftime("%Y-%m-%dT%H:%M:%SZ"),
         "verdict": verdict,
         "breaches": breaches,
-        "plan": {"source": plan.source, "duration_s": duration, "drones": n},
+        "plan": {"source": rehearsed.source, "duration_s": duration, "drones": n},
         "limits": {
-            "max_deviation_m": plan.max_deviation_m,
-            "arrival_tolerance_m": plan.arrival_tolerance_m,
-            "min_separation_m": plan.min_separation_m,
+            "max_deviation_m": rehearsed.max_deviation_m,
+            "arrival_tolerance_m": rehearsed.arrival_tolerance_m,
+            "min_separation_m": rehearsed.min_separation_m,
         },
         "faults": {
             "loss": opts.loss,
@@ -461,31 +463,33 @@ def rehearse(target: str | Path, opts: RehearsalOptions) -> tuple[dict[str, Any]
         **result,
         "timings_s": {k: round(v, 2) for k, v in timings.items()},
     }
-    out = Path(opts.out) if opts.out is not None else plan.folder
+    out = Path(opts.out) if opts.out is not None else rehearsed.folder
     report["timings_s"]["total_s"] = round(time.monotonic() - t_all, 2)
     _write(out, report, traj, tracks)
     report["written_to"] = str(out)
     return report, (EXIT_OK if verdict == "pass" else EXIT_FAILED)
 
 
-def judge(result: dict[str, Any], plan: Plan, log: dict[str, Any]) -> tuple[str, list[str]]:
+def judge(
+    result: dict[str, Any], rehearsed: RehearsedShow, log: dict[str, Any]
+) -> tuple[str, list[str]]:
     """'pass' or 'fail', and each broken limit in words."""
     breaches = []
     dev = result.get("max_deviation_m")
-    if dev is not None and dev > plan.max_deviation_m:
+    if dev is not None and dev > rehearsed.max_deviation_m:
         worst = max(
             (d for d in result["drones"] if d["max_dev_m"] is not None),
             key=lambda d: d["max_dev_m"],
         )
         breaches.append(
-            f"deviation {dev:.2f} m > {plan.max_deviation_m:g} m "
+            f"deviation {dev:.2f} m > {rehearsed.max_deviation_m:g} m "
             f"(drone {worst['drone']} at t = {worst['max_dev_at_s']:.1f} s)"
         )
     sep = result.get("min_separation_m")
-    if sep is not None and sep < plan.min_separation_m:
+    if sep is not None and sep < rehearsed.min_separation_m:
         at = result["min_separation_at"]
         breaches.append(
-            f"separation {sep:.2f} m < {plan.min_separation_m:g} m "
+            f"separation {sep:.2f} m < {rehearsed.min_separation_m:g} m "
             f"(drones {at['drones'][0]} and {at['drones'][1]} at t = {at['t_s']:.1f} s)"
         )
     lost = result.get("separation_unverified_s", 0.0)
@@ -501,7 +505,7 @@ def judge(result: dict[str, Any], plan: Plan, log: dict[str, Any]) -> tuple[str,
         if late:
             breaches.append(
                 f"{a['segment']}: {len(late)} drone(s) never within "
-                f"{plan.arrival_tolerance_m:g} m of their slot (e.g. {late[:5]})"
+                f"{rehearsed.arrival_tolerance_m:g} m of their slot (e.g. {late[:5]})"
             )
         silent = [d for d in a.get("drones_unverified", []) if d not in result["unfinished"]]
         if silent:

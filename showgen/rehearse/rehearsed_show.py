@@ -1,5 +1,6 @@
-"""What a rehearsal is compared with (``Plan``): a show.yaml built first, its choreography,
-or a built folder's missions flown by the autopilot model (``load_plan``)."""
+"""The built show a rehearsal flies (``RehearsedShow``): its mission folder, what the flight is
+compared with (a show.yaml built first: its choreography; a built folder: its missions flown
+by the autopilot model) and the tolerances it is judged by (``load_rehearsed_show``)."""
 
 from __future__ import annotations
 
@@ -16,8 +17,9 @@ from .options import RehearsalOptions
 
 
 @dataclass
-class Plan:
-    """What the flight is compared with, and the limits it is judged by."""
+class RehearsedShow:
+    """The built mission folder a rehearsal flies, what the flight is compared with, and the
+    limits it is judged by (report.json's ``rehearsal``)."""
 
     folder: Path
     trajectories: Trajectories
@@ -33,7 +35,7 @@ class Plan:
     model: Trajectories | None = None
 
 
-def _plan_from_show(path: Path, opts: RehearsalOptions) -> Plan:
+def _from_show(path: Path, opts: RehearsalOptions) -> RehearsedShow:
     """Build the show as ``showgen build --no-report`` does, once, and take its choreography."""
     from ..files import read_manifest
     from ..fsio import LAST_PUBLISH
@@ -69,7 +71,7 @@ def _plan_from_show(path: Path, opts: RehearsalOptions) -> Plan:
         colors=traj.colors,
         segments=traj.segments,
     )
-    return Plan(
+    return RehearsedShow(
         folder=show.output,
         trajectories=traj,
         model=model,
@@ -81,7 +83,7 @@ def _plan_from_show(path: Path, opts: RehearsalOptions) -> Plan:
     )
 
 
-def _plan_from_folder(folder: Path) -> Plan:
+def _from_folder(folder: Path) -> RehearsedShow:
     """The plan rebuilt from the mission files (the autopilot model flying each mission with
     the folder's params.parm), its time line, limits and tolerances from report.json."""
     from ..files import read_manifest, verify_files
@@ -113,7 +115,7 @@ def _plan_from_folder(folder: Path) -> Plan:
         colors=np.zeros((len(manifest.drones), len(t), 3), dtype=np.uint8),
         segments=segs,
     )
-    return Plan(
+    return RehearsedShow(
         folder=folder,
         trajectories=traj,
         source="missions (reconstructed with the autopilot model)",
@@ -153,14 +155,15 @@ def _folder_params(folder: Path, manifest: Any) -> Any:
     return from_sheet(read_param_sheet(folder / manifest.params.file))
 
 
-def load_plan(target: str | Path, opts: RehearsalOptions | None = None) -> Plan:
-    """What a rehearsal of ``target`` is compared with: a show.yaml built first (its
-    choreography), or a built folder's missions flown by the autopilot model."""
+def load_rehearsed_show(target: str | Path, opts: RehearsalOptions | None = None) -> RehearsedShow:
+    """The show a rehearsal of ``target`` flies: a show.yaml built first (compared with its
+    choreography), or a built folder (compared with its missions flown by the autopilot
+    model); the tolerances from the folder's report.json either way."""
     path = Path(target)
     if path.is_dir():
-        return _plan_from_folder(path)
+        return _from_folder(path)
     if path.suffix in (".yaml", ".yml") or path.is_file():
-        return _plan_from_show(path, opts or RehearsalOptions())
+        return _from_show(path, opts or RehearsalOptions())
     raise ShowgenError(
         f"{path}: no such show.yaml or mission folder; give a show.yaml or missions/<show>"
     )

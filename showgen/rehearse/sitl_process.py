@@ -1,4 +1,5 @@
-"""The fake fleet as a child process: ``python -m sitl`` on 127.0.0.1, ended with the rehearsal.
+"""``python -m sitl`` as a child process (``SitlProcess``): the fake fleet on 127.0.0.1, ended
+with the rehearsal.
 
 The child runs in its own process group and is ended by its pid (SIGTERM, then SIGKILL)
 in ``close()``, which the rehearsal calls in a ``finally``: Ctrl-C or an error never leaves
@@ -20,8 +21,8 @@ from ..errors import ShowgenError
 
 
 @dataclass(frozen=True)
-class FleetOptions:
-    """What the fake fleet is started with (see ``python -m sitl --help``)."""
+class SitlOptions:
+    """What ``python -m sitl`` is started with (see ``python -m sitl --help``)."""
 
     speed: float  # the clock's speed from the jump on (the show)
     loss: float = 0.0
@@ -51,10 +52,11 @@ def _release_signals() -> None:
     signal.pthread_sigmask(signal.SIG_UNBLOCK, _SIGNALS)
 
 
-class FleetProcess:
-    """``with FleetProcess(manifest, workdir, options) as fleet:`` -> fleet.fleet_yaml."""
+class SitlProcess:
+    """The ``python -m sitl`` child that runs the fake fleet: ``with SitlProcess(manifest,
+    workdir, options) as sitl:`` -> ``sitl.fleet_yaml``, the fleet.yaml it wrote."""
 
-    def __init__(self, manifest: Path, workdir: Path, options: FleetOptions) -> None:
+    def __init__(self, manifest: Path, workdir: Path, options: SitlOptions) -> None:
         self.manifest = manifest
         self.workdir = workdir
         self.options = options
@@ -98,10 +100,10 @@ class FleetProcess:
             argv += ["--kill", ",".join(str(d) for d in o.kill), "--kill-at-s", repr(o.kill_at_s)]
         return argv
 
-    def start(self, timeout_s: float = 120.0) -> FleetProcess:
+    def start(self, timeout_s: float = 120.0) -> SitlProcess:
         """Start the fleet; return once every vehicle is bound and fleet.yaml is written."""
         if self.proc is not None:
-            raise ShowgenError("this fake fleet is already running; one start per FleetProcess")
+            raise ShowgenError("this fake fleet is already running; one start per SitlProcess")
         self.workdir.mkdir(parents=True, exist_ok=True)
         with contextlib.suppress(FileNotFoundError):
             self.fleet_yaml.unlink()
@@ -185,7 +187,7 @@ class FleetProcess:
                 proc.wait(grace_s)
         self.proc = None
 
-    def __enter__(self) -> FleetProcess:
+    def __enter__(self) -> SitlProcess:
         return self.start()
 
     def __exit__(self, *exc: object) -> None:
