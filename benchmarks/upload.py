@@ -191,7 +191,7 @@ def run_size(
                     raise SystemExit("sitl fleet did not write its fleet.yaml within 120 s")
                 time.sleep(0.1)
             fleet_up_s = time.perf_counter() - t_spawn
-            plan = prepare_upload(folder, fleet_path)
+            prepared = prepare_upload(folder, fleet_path)
             timings = UploadTimings()
             sitl_cpu0 = proc_cpu(proc.pid)
             cpu0 = os.times()
@@ -200,7 +200,7 @@ def run_size(
                 prof.enable()
             results = asyncio.run(
                 upload_jobs_async(
-                    list(plan.jobs), plan.fleet, concurrency=concurrency, timings=timings
+                    list(prepared.jobs), prepared.fleet, concurrency=concurrency, timings=timings
                 )
             )
             if prof:

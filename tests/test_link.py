@@ -19,7 +19,7 @@ from showgen.link import (
     compare_items,
     parse_connection,
     prepare_upload,
-    read_fleet,
+    read_fleet_file,
     read_signing_key,
 )
 from showgen.link.prepare import parse_only
@@ -33,7 +33,7 @@ def test_fleet_reads_networks(tmp_path: Path) -> None:
         tmp_path / "fleet.yaml",
         [(0, "udpin:127.0.0.1:14550", [1, 2, 3]), (1, "udpout:[::1]:14560", [1, 2])],
     )
-    fleet = read_fleet(path)
+    fleet = read_fleet_file(path)
     assert [n.network for n in fleet.networks] == [0, 1]
     assert fleet.network(0).connection == Connection("udpin", "127.0.0.1", 14550)
     assert fleet.network(1).connection == Connection("udpout", "::1", 14560)
@@ -75,13 +75,13 @@ def test_fleet_errors_name_the_cause(tmp_path: Path, text: str, needle: str) -> 
     path = tmp_path / "fleet.yaml"
     path.write_text(text)
     with pytest.raises(ConfigError, match=needle) as err:
-        read_fleet(path)
+        read_fleet_file(path)
     assert str(path) in str(err.value)
 
 
 def test_fleet_missing_file(tmp_path: Path) -> None:
     with pytest.raises(ConfigError, match="not found"):
-        read_fleet(tmp_path / "nope.yaml")
+        read_fleet_file(tmp_path / "nope.yaml")
 
 
 def test_parse_connection_rejects_serial() -> None:

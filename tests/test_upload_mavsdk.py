@@ -15,8 +15,8 @@ from mavsdk.plugins.mission_raw_server.mission_raw_server import MissionRawServe
 from upload_kit import ITEM_FIELDS, free_udp_ports, make_items, write_fleet, write_mission_set
 
 from showgen.cli import main
-from showgen.link import DroneJob, FleetConfig, FleetNetwork, upload_jobs
-from showgen.link.fleet import Connection
+from showgen.link import DroneJob, FleetFile, FleetNetwork, upload_jobs
+from showgen.link.fleet_file import Connection
 from showgen.model import MissionItem
 
 
@@ -65,9 +65,7 @@ def test_mission_arrives_intact_at_mavsdk_vehicles(
     mavsdk_fleet: tuple[int, list[MavsdkVehicle]],
 ) -> None:
     port, vehicles = mavsdk_fleet
-    fleet = FleetConfig(
-        "mem", (FleetNetwork(0, Connection("udpin", "127.0.0.1", port), (1, 2, 3)),)
-    )
+    fleet = FleetFile("mem", (FleetNetwork(0, Connection("udpin", "127.0.0.1", port), (1, 2, 3)),))
     missions = {s: make_items(s, 60) for s in (1, 2, 3)}
     jobs = [DroneJob(s, 0, s, missions[s]) for s in (1, 2, 3)]
     results = upload_jobs(jobs, fleet, heartbeat_timeout_s=10.0)
@@ -151,9 +149,7 @@ def test_udpout_to_a_listening_mavsdk_vehicle() -> None:
         server = MissionRawServer(vehicle.server_component())
         received: list[object] = []
         server.subscribe_incoming_mission(lambda _r, plan, _ud: received.append(plan))
-        fleet = FleetConfig(
-            "mem", (FleetNetwork(0, Connection("udpout", "127.0.0.1", port), (1,)),)
-        )
+        fleet = FleetFile("mem", (FleetNetwork(0, Connection("udpout", "127.0.0.1", port), (1,)),))
         items = make_items(1, 30)
         (result,) = upload_jobs([DroneJob(1, 0, 1, items)], fleet, heartbeat_timeout_s=10.0)
         assert result.verified, result.reason

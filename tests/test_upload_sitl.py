@@ -68,9 +68,9 @@ def sitl_show(
 def run(
     folder: Path, fleet_yaml: Path, only: str | None = None, fence: bool = False, **kw: Any
 ) -> list[DroneResult]:
-    plan = prepare_upload(folder, fleet_yaml, only, fence=fence)
+    prepared = prepare_upload(folder, fleet_yaml, only, fence=fence)
     kw.setdefault("heartbeat_timeout_s", 5.0)
-    return upload_jobs(list(plan.jobs), plan.fleet, **kw)
+    return upload_jobs(list(prepared.jobs), prepared.fleet, **kw)
 
 
 def by_id(results: list[DroneResult]) -> dict[int, DroneResult]:
@@ -83,8 +83,8 @@ def test_every_drone_verified_with_fence_on_two_networks(tmp_path: Path) -> None
         results = run(folder, fleet_yaml, fence=True, concurrency=4)
         assert all(r.verified for r in results), [r.reason for r in results if not r.verified]
         assert {r.network for r in results} == {0, 1}
-        plan = prepare_upload(folder, fleet_yaml, fence=True)
-        for job in plan.jobs:
+        prepared = prepare_upload(folder, fleet_yaml, fence=True)
+        for job in prepared.jobs:
             v = fleet.vehicle(job.sysid, job.network)
             assert holds(v, job.items) and holds(v, job.fence, 1)
         assert all(r.retries == 0 for r in results)  # a clean link needs no retry

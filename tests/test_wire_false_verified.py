@@ -133,7 +133,7 @@ def test_armed_before_mission_count_is_never_written(tmp_path: Path) -> None:
     with sitl_show(tmp_path, drones=2) as (folder, fleet_yaml, fleet):
         v = fleet.vehicle(2)
         # armed after the first heartbeat the uploader saw: the fresh heartbeat catches it
-        plan = prepare_upload(folder, fleet_yaml)
+        prepared = prepare_upload(folder, fleet_yaml)
 
         def arm_soon() -> None:
             time.sleep(0.05)
@@ -141,7 +141,7 @@ def test_armed_before_mission_count_is_never_written(tmp_path: Path) -> None:
             v.arm()
 
         threading.Thread(target=arm_soon, daemon=True).start()
-        results = by_id(upload_jobs(list(plan.jobs), plan.fleet, heartbeat_timeout_s=5.0))
+        results = by_id(upload_jobs(list(prepared.jobs), prepared.fleet, heartbeat_timeout_s=5.0))
         assert results[1].verified
         assert results[2].failure == "armed" and "armed" in results[2].reason
         assert v.mission() == ()
@@ -192,12 +192,12 @@ def test_sysid_from_two_sources_fails_naming_both(tmp_path: Path) -> None:
 
 def test_parameter_sheet_set_and_verified_then_unknown_name_fails(tmp_path: Path) -> None:
     with sitl_show(tmp_path, drones=2) as (folder, fleet_yaml, fleet):
-        plan = prepare_upload(folder, fleet_yaml)
+        prepared = prepare_upload(folder, fleet_yaml)
         values = (("LAND_SPEED", 75.0), ("WPNAV_ACCEL", 300.0), ("WPNAV_SPEED", 800.0))
         jobs = [
-            type(j)(**{**j.__dict__, "params": values, "params_mode": "set"}) for j in plan.jobs
+            type(j)(**{**j.__dict__, "params": values, "params_mode": "set"}) for j in prepared.jobs
         ]
-        results = upload_jobs(jobs, plan.fleet, heartbeat_timeout_s=5.0)
+        results = upload_jobs(jobs, prepared.fleet, heartbeat_timeout_s=5.0)
         assert all(r.verified for r in results), [r.reason for r in results]
         v = fleet.vehicle(1)
         assert v.param_table["WPNAV_SPEED"] == 800.0
@@ -207,10 +207,10 @@ def test_parameter_sheet_set_and_verified_then_unknown_name_fails(tmp_path: Path
         assert copter_params(v.param_table).wpnav_speed_ms == 8.0
         bad = [
             type(j)(**{**j.__dict__, "params": (("NO_SUCH_PARAM", 1.0),), "params_mode": "set"})
-            for j in plan.jobs[:1]
+            for j in prepared.jobs[:1]
         ]
         quick = RetryPolicy(timeout_s=0.3, retries=1)
-        (r,) = upload_jobs(bad, plan.fleet, heartbeat_timeout_s=5.0, policy=quick)
+        (r,) = upload_jobs(bad, prepared.fleet, heartbeat_timeout_s=5.0, policy=quick)
         assert r.failure == "param" and "NO_SUCH_PARAM" in r.reason
 
 

@@ -136,7 +136,7 @@ def _upload(args: argparse.Namespace) -> int:
                 file=sys.stderr,
             )
     allow_unsigned = bool(getattr(args, "allow_unsigned", False))
-    plan = prepare_upload(args.missions, args.fleet, args.only, args.fence, params_mode)
+    prepared = prepare_upload(args.missions, args.fleet, args.only, args.fence, params_mode)
     key = read_signing_key(args.signing_key) if args.signing_key else None
     if allow_unsigned and key is None:
         raise ShowgenError("--allow-unsigned needs --signing-key (it loosens signing)")
@@ -147,10 +147,10 @@ def _upload(args: argparse.Namespace) -> int:
             file=sys.stderr,
         )
     if args.dry_run:
-        print(dry_run_text(plan, key is not None))
+        print(dry_run_text(prepared, key is not None))
         return EXIT_OK
     started = dt.datetime.now(dt.UTC).strftime("%Y-%m-%dT%H:%M:%SZ")
-    progress = UploadProgress(len(plan.jobs))
+    progress = UploadProgress(len(prepared.jobs))
     timings = UploadTimings()
     finished: dict[int, DroneResult] = {}
 
@@ -161,8 +161,8 @@ def _upload(args: argparse.Namespace) -> int:
     try:
         results = asyncio.run(
             upload_jobs_async(
-                list(plan.jobs),
-                plan.fleet,
+                list(prepared.jobs),
+                prepared.fleet,
                 signing_key=key,
                 force_armed=args.force_armed,
                 concurrency=args.concurrency,
@@ -176,9 +176,9 @@ def _upload(args: argparse.Namespace) -> int:
         # one line, and no second one from showgen.cli: the exit code says interrupted
         progress.close()
         done = sorted(d for d, r in finished.items() if r.verified)
-        rest = [j.drone_id for j in plan.jobs if j.drone_id not in done]
+        rest = [j.drone_id for j in prepared.jobs if j.drone_id not in done]
         print(
-            f"showgen upload: interrupted after {len(done)} of {len(plan.jobs)} drones were "
+            f"showgen upload: interrupted after {len(done)} of {len(prepared.jobs)} drones were "
             "verified; the others may hold a partial mission (ArduPilot replaces items as they "
             f"arrive). Run again (--only {id_ranges(rest) or 'none'}) to upload and verify them.",
             file=sys.stderr,
@@ -193,13 +193,13 @@ def _upload(args: argparse.Namespace) -> int:
             Path(args.json_out),
             report_dict(
                 results,
-                show=plan.show,
-                missions=str(plan.folder),
-                fleet=plan.fleet.path,
+                show=prepared.show,
+                missions=str(prepared.folder),
+                fleet=prepared.fleet.path,
                 started_utc=started,
                 wall_s=timings.wall_s,
                 signed=key is not None,
-                fence=plan.fence_items is not None,
+                fence=prepared.fence_items is not None,
             ),
         )
     failed: list[DroneResult] = [r for r in results if not r.verified]

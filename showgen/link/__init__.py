@@ -5,7 +5,7 @@ Never imports sitl: the two sides of the protocol are written apart.
 
 from __future__ import annotations
 
-from .fleet import Connection, FleetConfig, FleetNetwork, parse_connection, read_fleet
+from .fleet_file import Connection, FleetFile, FleetNetwork, parse_connection, read_fleet_file
 from .prepare import prepare_upload
 from .transfer import RetryPolicy, TransferFailed
 from .upload import (
@@ -22,14 +22,14 @@ __all__ = [
     "Connection",
     "DroneJob",
     "DroneResult",
-    "FleetConfig",
+    "FleetFile",
     "FleetNetwork",
     "RetryPolicy",
     "TransferFailed",
     "UploadTimings",
     "compare_items",
     "parse_connection",
-    "read_fleet",
+    "read_fleet_file",
     "read_signing_key",
     "upload_jobs",
     "prepare_upload",

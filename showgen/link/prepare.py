@@ -13,18 +13,18 @@ from pathlib import Path
 from typing import Any
 
 from ..errors import ShowgenError
-from .fleet import FleetConfig, read_fleet
+from .fleet_file import FleetFile, read_fleet_file
 from .upload import DroneJob
 
 
 @dataclass(frozen=True)
-class UploadPlan:
-    """Everything checked and ready to send."""
+class PreparedUpload:
+    """An upload checked and ready to send (``prepare_upload``): one job a drone, fleet.yaml."""
 
     folder: Path
     show: str
     jobs: tuple[DroneJob, ...]
-    fleet: FleetConfig
+    fleet: FleetFile
     fence_items: int | None
 
 
@@ -90,7 +90,7 @@ def prepare_upload(
     only: str | None = None,
     fence: bool = False,
     params_mode: str = "skip",
-) -> UploadPlan:
+) -> PreparedUpload:
     """Check the mission set and the fleet; ShowgenError names the first problem.
 
     ``params_mode`` "set" / "check" needs the manifest's parameter sheet (params.parm)."""
@@ -106,7 +106,7 @@ def prepare_upload(
             "--fleet FILE is needed: fleet.yaml says how to reach each network "
             "(`python -m sitl --manifest ... --fleet-out FILE` writes one for the fake fleet)"
         )
-    fleet = read_fleet(fleet_path)
+    fleet = read_fleet_file(fleet_path)
     selected = parse_only(only)
     entries = manifest.drones if selected is None else tuple(manifest.drone(i) for i in selected)
     unreachable = []
@@ -181,7 +181,7 @@ def prepare_upload(
             + more
             + ". Nothing was sent; rebuild or re-copy the whole mission folder"
         )
-    return UploadPlan(
+    return PreparedUpload(
         folder, manifest.show, tuple(jobs), fleet, None if fence_items is None else len(fence_items)
     )
 
@@ -208,26 +208,32 @@ def read_plan_identity(folder: Path, entry: Any) -> Any:
     return read_plan(folder / entry.files["plan"]).identity
 
 
-def dry_run_text(plan: UploadPlan, signed: bool) -> str:
+def dry_run_text(prepared: PreparedUpload, signed: bool) -> str:
+    """What ``showgen upload --dry-run`` says: what was checked, what each network would be
+    sent (drones, sysids, mission and fence items, signing), and one line a drone."""
     lines = [
-        f"dry run: {len(plan.jobs)} drones of {plan.show!r} checked (manifest, SHA-256 of every "
-        f"file, mission files, {plan.fleet.path}); nothing sent.",
+        f"dry run: {len(prepared.jobs)} drones of {prepared.show!r} checked (manifest, SHA-256 "
+        f"of every file, mission files, {prepared.fleet.path}); nothing sent.",
         "would send:",
     ]
-    for net in plan.fleet.networks:
-        jobs = [j for j in plan.jobs if j.network == net.network]
+    for net in prepared.fleet.networks:
+        jobs = [j for j in prepared.jobs if j.network == net.network]
         if not jobs:
             continue
         items = sum(len(j.items) for j in jobs)
         lines.append(
             f"  network {net.network} via {net.connection}: {len(jobs)} drones "
             f"(sysids {jobs[0].sysid}..{jobs[-1].sysid}), {items} mission items"
-            + (f", {plan.fence_items} fence items each" if plan.fence_items is not None else "")
+            + (
+                f", {prepared.fence_items} fence items each"
+                if prepared.fence_items is not None
+                else ""
+            )
             + (", signed" if signed else "")
         )
     lines.append("")
     lines.append("drone  network  sysid  items")
-    for j in plan.jobs:
+    for j in prepared.jobs:
         lines.append(f"{j.drone_id:>5}  {j.network:>7}  {j.sysid:>5}  {len(j.items):>5}")
     return "\n".join(lines)
 

@@ -21,7 +21,7 @@ from typing import Any
 from ..errors import ShowgenError
 from ..model import MissionItem
 from . import mission_transfer
-from .fleet import Connection
+from .fleet_file import Connection
 from .param_transfer import param_steps
 from .transfer import Inbox, RetryPolicy, TransferFailed, TransferStats
 from .wire import (

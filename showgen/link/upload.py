@@ -12,7 +12,7 @@ from dataclasses import dataclass, field
 
 from ..errors import ShowgenError
 from ..model import MissionItem
-from .fleet import FleetConfig
+from .fleet_file import FleetFile
 from .protocol import NetworkLink, Vehicle
 from .transfer import RetryPolicy, TransferFailed
 from .wire import (
@@ -374,7 +374,7 @@ async def _parameters(
 
 async def upload_jobs_async(
     jobs: list[DroneJob],
-    fleet: FleetConfig,
+    fleet: FleetFile,
     *,
     signing_key: bytes | None = None,
     force_armed: bool = False,
@@ -397,8 +397,8 @@ async def upload_jobs_async(
         One a drone: its network (0-based) and sysid (1..250), the mission items (on
         ArduPilot seq 0 is the home), the fence items or None, the parameter sheet and
         ``params_mode``.
-    fleet : FleetConfig
-        How to reach each network (``read_fleet``); every job's network must be in it.
+    fleet : FleetFile
+        How to reach each network (``read_fleet_file``); every job's network must be in it.
     signing_key : bytes or None
         The 32-byte MAVLink 2 signing key: every packet sent is signed and every packet
         heard must be; None: unsigned.
@@ -480,6 +480,6 @@ async def upload_jobs_async(
     return list(results)
 
 
-def upload_jobs(jobs: list[DroneJob], fleet: FleetConfig, **kwargs: object) -> list[DroneResult]:
+def upload_jobs(jobs: list[DroneJob], fleet: FleetFile, **kwargs: object) -> list[DroneResult]:
     """``upload_jobs_async`` in its own event loop."""
     return asyncio.run(upload_jobs_async(jobs, fleet, **kwargs))  # type: ignore[arg-type]

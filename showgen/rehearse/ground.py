@@ -16,7 +16,7 @@ from typing import Any
 
 import numpy as np
 
-from ..link.fleet import FleetConfig
+from ..link.fleet_file import FleetFile
 from ..link.protocol import NetworkLink
 from ..link.protocol import Vehicle as LinkVehicle
 from ..link.transfer import RetryPolicy
@@ -182,7 +182,7 @@ class FlightVehicle(LinkVehicle):
 class Ground:
     """One socket per network of the fleet, every drone a FlightVehicle (needs a loop)."""
 
-    def __init__(self, fleet: FleetConfig, drones: dict[tuple[int, int], int]) -> None:
+    def __init__(self, fleet: FleetFile, drones: dict[tuple[int, int], int]) -> None:
         """``drones``: (network, sysid) -> drone id, the drones of the show."""
         self.fleet = fleet
         self.drones = drones

@@ -1,4 +1,6 @@
-"""fleet.yaml: how the ground station reaches each network, and which system ids it holds.
+"""fleet.yaml read and checked (``read_fleet_file`` -> ``FleetFile``): how the ground station
+reaches each network of the fleet, and which system ids it holds. (show.yaml's ``fleet:``
+section, how many drones fly and on which firmware, is ``config.Fleet``.)
 
 ```yaml
 version: 1
@@ -39,17 +41,22 @@ class Connection:
 
 @dataclass(frozen=True)
 class FleetNetwork:
+    """One network of fleet.yaml: its index, how it is reached, the system ids on it."""
+
     network: int
     connection: Connection
     sysids: tuple[int, ...]
 
 
 @dataclass(frozen=True)
-class FleetConfig:
+class FleetFile:
+    """fleet.yaml as read: where it was read from and its networks."""
+
     path: str
     networks: tuple[FleetNetwork, ...]
 
     def network(self, index: int) -> FleetNetwork | None:
+        """The network numbered ``index``, None when fleet.yaml lists none."""
         for n in self.networks:
             if n.network == index:
                 return n
@@ -93,7 +100,7 @@ def _construct_mapping(loader: _LineLoader, node: yaml.MappingNode) -> dict[str,
 _LineLoader.add_constructor(yaml.resolver.BaseResolver.DEFAULT_MAPPING_TAG, _construct_mapping)
 
 
-def read_fleet(path: str | Path) -> FleetConfig:
+def read_fleet_file(path: str | Path) -> FleetFile:
     """Read and check fleet.yaml; every error names the file, the line and the key."""
     path = Path(path)
     try:
@@ -165,4 +172,4 @@ def read_fleet(path: str | Path) -> FleetConfig:
         if len(set(sysids)) != len(sysids):
             raise ConfigError(f"{where}.sysids: a system id is listed twice")
         networks.append(FleetNetwork(index, conn, tuple(sysids)))
-    return FleetConfig(str(path), tuple(networks))
+    return FleetFile(str(path), tuple(networks))
