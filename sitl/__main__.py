@@ -39,6 +39,9 @@ from .fleet import (
 
 
 def _parser() -> argparse.ArgumentParser:
+    """``python -m sitl``'s options: the vehicles (a launch grid or a manifest), the ports and
+    the fleet.yaml to write, the clock (speed, lead, jump), the faults (loss, latency, kills,
+    wind), signing, telemetry streams, and the processes to run them in."""
     p = argparse.ArgumentParser(prog="python -m sitl", description=__doc__.splitlines()[0])
     src = p.add_mutually_exclusive_group(required=True)
     src.add_argument("--count", type=int, help="this many vehicles on a launch grid")
@@ -130,7 +133,7 @@ def _kill_list(text: str, fleet: Fleet, ids: list[int]) -> list[tuple[int, objec
     return out
 
 
-def _plan(args: argparse.Namespace) -> tuple[list[VehicleSpec], SimClock, dict[str, object]]:
+def _setup(args: argparse.Namespace) -> tuple[list[VehicleSpec], SimClock, dict[str, object]]:
     """The vehicles the arguments describe, their clock, and the Fleet settings."""
     if not 0.0 <= args.loss <= 1.0:
         raise SitlError(f"--loss is a fraction in [0, 1] (got {args.loss}); e.g. --loss 0.05")
@@ -179,12 +182,12 @@ def _plan(args: argparse.Namespace) -> tuple[list[VehicleSpec], SimClock, dict[s
 
 def _build(
     args: argparse.Namespace,
-    plan: tuple[list[VehicleSpec], SimClock, dict[str, object]] | None = None,
+    setup: tuple[list[VehicleSpec], SimClock, dict[str, object]] | None = None,
     part: tuple[int, int] = (0, 1),
 ) -> Fleet:
     """The fleet the arguments describe; ``part`` (k, P): only the k-th of P shares of its
     vehicles, each keeping the loss seed of its place in the whole fleet."""
-    specs, clock, common = plan if plan is not None else _plan(args)
+    specs, clock, common = setup if setup is not None else _setup(args)
     index = {(s.network, s.sysid): i for i, s in enumerate(specs)}
     loss, latency_s, seed = args.loss, args.latency_ms / 1000.0, args.seed
 
@@ -241,7 +244,7 @@ def _serve(
         stop.wait(tick if left is None else min(tick, left))
 
 
-def _worker(args: argparse.Namespace, plan: tuple, k: int, ready_fd: int) -> int:
+def _worker(args: argparse.Namespace, setup: tuple, k: int, ready_fd: int) -> int:
     """A forked worker: its share of the vehicles, until SIGTERM (from the parent)."""
     _die_with_parent()
     stop = threading.Event()
@@ -251,7 +254,7 @@ def _worker(args: argparse.Namespace, plan: tuple, k: int, ready_fd: int) -> int
     if args.jump_on_sigusr1 is not None:
         signal.signal(signal.SIGUSR1, lambda _s, _f: jump.set())
     try:
-        fleet = _build(args, plan, (k, args.processes))
+        fleet = _build(args, setup, (k, args.processes))
         fleet.start()
         gc.freeze()
     except SitlError as exc:
@@ -272,12 +275,12 @@ def _main_processes(args: argparse.Namespace, stop: threading.Event) -> int:
     """--processes P: fork P workers, write the fleet.yaml once all are up, wait for a stop."""
     t0 = time.monotonic()
     try:
-        plan = _plan(args)
-        _check_kill_ids(args, plan[0])  # the whole fleet's, once, before any fork
+        setup = _setup(args)
+        _check_kill_ids(args, setup[0])  # the whole fleet's, once, before any fork
     except SitlError as exc:
         print(f"sitl: {exc}", file=sys.stderr)
         return 2
-    parts = min(args.processes, len(plan[0]))
+    parts = min(args.processes, len(setup[0]))
     args.processes = parts
     read_fd, write_fd = os.pipe()
     pids: list[int] = []
@@ -287,7 +290,7 @@ def _main_processes(args: argparse.Namespace, stop: threading.Event) -> int:
             os.close(read_fd)
             code = 1
             try:
-                code = _worker(args, plan, k, write_fd)
+                code = _worker(args, setup, k, write_fd)
             finally:
                 os._exit(code)
         pids.append(pid)
@@ -316,11 +319,11 @@ def _main_processes(args: argparse.Namespace, stop: threading.Event) -> int:
                 print(f"sitl: {parts - got.count(b'R')} worker(s) failed to start", file=sys.stderr)
                 code = 2
         else:
-            networks = sorted({s.network for s in plan[0]})
+            networks = sorted({s.network for s in setup[0]})
             if args.fleet_out is not None:
-                write_fleet_yaml(args.fleet_out, plan[0], "127.0.0.1", args.base_port)
+                write_fleet_yaml(args.fleet_out, setup[0], "127.0.0.1", args.base_port)
             print(
-                f"sitl: {len(plan[0])} vehicles on {len(networks)} network(s) in {parts} "
+                f"sitl: {len(setup[0])} vehicles on {len(networks)} network(s) in {parts} "
                 f"processes up in {time.monotonic() - t0:.2f} s; network k sends to "
                 f"127.0.0.1:{args.base_port}+k"
                 + (f"; wrote {args.fleet_out}" if args.fleet_out else ""),
@@ -384,9 +387,9 @@ def main(argv: list[str] | None = None) -> int:
     if args.jump_on_sigusr1 is not None:
         signal.signal(signal.SIGUSR1, lambda _s, _f: jump.set())
     try:
-        plan = _plan(args)
-        _check_kill_ids(args, plan[0])
-        fleet = _build(args, plan)
+        setup = _setup(args)
+        _check_kill_ids(args, setup[0])
+        fleet = _build(args, setup)
         t0 = time.monotonic()
         fleet.start()
         # the vehicles live as long as the process: keep the cyclic GC from walking them
