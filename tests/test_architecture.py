@@ -44,6 +44,28 @@ def test_only_the_cli_prints() -> None:
     assert not found, "print outside showgen/cli:\n" + "\n".join(found)
 
 
+def test_no_test_module_imports_another() -> None:
+    """Builders the tests share live in conftest.py or a helper module not named ``test_*``
+    (upload_kit, choreo_helpers, sitl_support): a test module is never imported by another."""
+    found = []
+    for path in sorted((ig.ROOT / "tests").glob("*.py")):
+        tree = ast.parse(path.read_text(encoding="utf-8"))
+        for node in ast.walk(tree):
+            names = (
+                [a.name for a in node.names]
+                if isinstance(node, ast.Import)
+                else [node.module or ""]
+                if isinstance(node, ast.ImportFrom)
+                else []
+            )
+            found += [
+                f"{path.name}:{node.lineno} imports {name}"
+                for name in names
+                if name.split(".")[-1].startswith("test_")
+            ]
+    assert not found, "test modules imported by others:\n" + "\n".join(found)
+
+
 def test_no_file_over_the_limit() -> None:
     long = ig.long_files()
     assert not long, f"over {ig.MAX_LINES} lines:\n" + "\n".join(f"{p}: {n}" for p, n in long)

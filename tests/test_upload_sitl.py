@@ -8,19 +8,17 @@ from __future__ import annotations
 
 import json
 import math
-from collections.abc import Iterator
-from contextlib import contextmanager
 from pathlib import Path
 from typing import Any
 
 import numpy as np
 import pytest
-from upload_kit import ITEM_FIELDS, free_port_block, make_items, write_mission_set
+from upload_kit import ITEM_FIELDS, by_id, run, sitl_show
 
 from showgen.cli import main
-from showgen.link import DroneResult, RetryPolicy, prepare_upload, upload_jobs
+from showgen.link import RetryPolicy, prepare_upload
 from showgen.model import MissionItem
-from sitl import FaultKind, Fleet
+from sitl import FaultKind
 
 
 def holds(vehicle: Any, items: tuple[MissionItem, ...], mission_type: int = 0) -> bool:
@@ -47,34 +45,6 @@ def holds(vehicle: Any, items: tuple[MissionItem, ...], mission_type: int = 0) -
             elif a != b:
                 return False
     return True
-
-
-@contextmanager
-def sitl_show(
-    tmp_path: Path, drones: int, items: int = 12, per_network: int = 250, **fleet_kw: Any
-) -> Iterator[tuple[Path, Path, Fleet]]:
-    """A hand-made mission set of ``drones`` drones, and a sitl fleet of its vehicles."""
-    missions = {d: make_items(d, items) for d in range(1, drones + 1)}
-    folder = write_mission_set(tmp_path / "missions", missions, drones_per_network=per_network)
-    nets = (drones - 1) // per_network + 1
-    fleet = Fleet.from_manifest(
-        folder / "manifest.json", base_port=free_port_block(nets), **fleet_kw
-    )
-    with fleet:
-        fleet_yaml = fleet.write_fleet_yaml(tmp_path / "fleet.yaml")
-        yield folder, fleet_yaml, fleet
-
-
-def run(
-    folder: Path, fleet_yaml: Path, only: str | None = None, fence: bool = False, **kw: Any
-) -> list[DroneResult]:
-    prepared = prepare_upload(folder, fleet_yaml, only, fence=fence)
-    kw.setdefault("heartbeat_timeout_s", 5.0)
-    return upload_jobs(list(prepared.jobs), prepared.fleet, **kw)
-
-
-def by_id(results: list[DroneResult]) -> dict[int, DroneResult]:
-    return {r.drone_id: r for r in results}
 
 
 @pytest.mark.slow

@@ -12,8 +12,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
-from test_upload_sitl import by_id, run, sitl_show
-from upload_kit import make_items
+from upload_kit import by_id, make_items, run, sitl_show
 
 from showgen.errors import ShowgenError
 from showgen.files import read_manifest

@@ -1,4 +1,5 @@
-"""Helpers for the upload tests: hand-made missions, a hand-written mission set, free ports.
+"""Helpers for the upload tests: hand-made missions, a hand-written mission set, free ports,
+and a sitl fleet of a mission set's vehicles to upload to (``sitl_show``, ``run``, ``by_id``).
 
 Mission sets are written with showgen.files' own writers (waypoints, plan, manifest), so the
 uploader reads exactly what `showgen build` would write.
@@ -9,7 +10,10 @@ from __future__ import annotations
 import datetime as dt
 import hashlib
 import socket
+from collections.abc import Iterator
+from contextlib import contextmanager
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 
@@ -28,7 +32,9 @@ from showgen.files.manifest import (
 from showgen.files.qgcplan import FencePolygon, fence_items, format_plan, plan_to_dict
 from showgen.files.wpl import MissionIdentity, format_waypoints
 from showgen.fsio import atomic_write_json, atomic_write_text
+from showgen.link import DroneResult, prepare_upload, upload_jobs
 from showgen.model import MissionItem
+from sitl import Fleet
 
 # the fields of a mission item that a vehicle keeps as uploaded (``current`` is its state)
 ITEM_FIELDS = tuple(f for f in canonical.ITEM_FIELDS if f != "mission_type")
@@ -202,3 +208,37 @@ def free_port_block(k: int) -> int:
                 s.close()
         return base
     raise RuntimeError(f"no block of {k} free UDP ports found")
+
+
+# ---------------------------------------------------------------- a sitl fleet to upload to
+
+
+@contextmanager
+def sitl_show(
+    tmp_path: Path, drones: int, items: int = 12, per_network: int = 250, **fleet_kw: Any
+) -> Iterator[tuple[Path, Path, Fleet]]:
+    """A hand-made mission set of ``drones`` drones, and a sitl fleet of its vehicles."""
+    missions = {d: make_items(d, items) for d in range(1, drones + 1)}
+    folder = write_mission_set(tmp_path / "missions", missions, drones_per_network=per_network)
+    nets = (drones - 1) // per_network + 1
+    fleet = Fleet.from_manifest(
+        folder / "manifest.json", base_port=free_port_block(nets), **fleet_kw
+    )
+    with fleet:
+        fleet_yaml = fleet.write_fleet_yaml(tmp_path / "fleet.yaml")
+        yield folder, fleet_yaml, fleet
+
+
+def run(
+    folder: Path, fleet_yaml: Path, only: str | None = None, fence: bool = False, **kw: Any
+) -> list[DroneResult]:
+    """``showgen upload``'s checks and upload of ``folder`` to the drones of ``fleet_yaml``
+    (a heartbeat timeout of 5 s unless ``kw`` gives one)."""
+    prepared = prepare_upload(folder, fleet_yaml, only, fence=fence)
+    kw.setdefault("heartbeat_timeout_s", 5.0)
+    return upload_jobs(list(prepared.jobs), prepared.fleet, **kw)
+
+
+def by_id(results: list[DroneResult]) -> dict[int, DroneResult]:
+    """The upload's results by drone id."""
+    return {r.drone_id: r for r in results}
