@@ -220,10 +220,10 @@ def compare(
 
     grid, flown = flown_on_grid(plan, tracks, grid_step_s, gap_s)
     # flown minimum separation over the whole show, airborne drones only
-    dist, pa, pb = nearest_series(flown)
+    dist, nearest_a, nearest_b = nearest_series(flown)
     if np.isfinite(dist).any():
         k = int(np.nanargmin(dist))
-        best = (float(dist[k]), int(pa[k]), int(pb[k]), float(grid[k]))
+        best = (float(dist[k]), int(nearest_a[k]), int(nearest_b[k]), float(grid[k]))
     else:
         best = (float("inf"), -1, -1, 0.0)
     best = closest_approach(grid, flown, best)  # between the grid times too
@@ -250,23 +250,23 @@ def compare(
             hold_end = nxt.t_end_s
         goal = plan.positions[:, seg.k_end]
         window = (grid >= seg.t_start_s) & (grid <= hold_end)
-        gk = np.flatnonzero(window)
+        in_window = np.flatnonzero(window)
         arrived_at = np.full(n, np.nan)
         final_err = np.full(n, np.nan)
         # a miss is only a miss if the drone reported a position after the planned arrival
         # (in the hold): silence there leaves its arrival unverified, not failed
-        after = grid[gk] >= seg.t_end_s - 1e-9
+        after = grid[in_window] >= seg.t_end_s - 1e-9
         if not after.any():
             after[-1:] = True
         seen = np.zeros(n, dtype=bool)
         for i in range(n):
-            err = np.linalg.norm(flown[i, gk] - goal[i], axis=1)
+            err = np.linalg.norm(flown[i, in_window] - goal[i], axis=1)
             if not np.isfinite(err).any():
                 continue
             seen[i] = bool(np.isfinite(err[after]).any())
             within = np.flatnonzero(err <= arrival_tolerance_m)
             if len(within):
-                arrived_at[i] = grid[gk[within[0]]]
+                arrived_at[i] = grid[in_window[within[0]]]
             tail = err[-max(1, len(err) // 10) :]
             if np.isfinite(tail).any():
                 final_err[i] = float(np.nanmin(tail))

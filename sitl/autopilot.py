@@ -38,7 +38,7 @@ import numpy as np
 from showgen.autopilot import auto, location
 from showgen.autopilot.params import NOMINAL_LIFTOFF_S
 
-from . import flight as fl
+from . import flight
 from .mavlink import mavlink
 from .mission_server import Item
 from .wind import Wind
@@ -108,7 +108,7 @@ class Snapshot:
     mission_running: bool
 
 
-Motion = fl.Hold | fl.ModelFlight
+Motion = flight.Hold | flight.ModelFlight
 
 
 class Autopilot:
@@ -133,7 +133,7 @@ class Autopilot:
         self.armed = False
         self.custom_mode = MODE["STABILIZE"]
         self.landed = True
-        self.motion: Motion = fl.Hold(np.zeros(3))
+        self.motion: Motion = flight.Hold(np.zeros(3))
         self._next = 0  # index of the motion's next event
         self._why = ""  # what the motion flies: "mission" | "rtl-item" | "rtl" | "land" | ...
         self._rtl_seq: int | None = None  # a mission's NAV_RETURN_TO_LAUNCH flown now/next
@@ -226,7 +226,7 @@ class Autopilot:
         self._account_battery(t)
         self.t_s = max(self.t_s, t)
 
-    def _event(self, ev: fl.Event) -> None:
+    def _event(self, ev: flight.Event) -> None:
         if ev.kind == "current":
             self._set_current(ev.seq)
         elif ev.kind == "text":
@@ -339,7 +339,7 @@ class Autopilot:
             return "Takeoff: not in GUIDED"
         if not self.landed:
             return "Takeoff: already flying"
-        self._fly(t, fl.takeoff_commands(alt_m), "takeoff", announce=False)
+        self._fly(t, flight.takeoff_commands(alt_m), "takeoff", announce=False)
         return None
 
     def land(self, t: float) -> str | None:
@@ -381,7 +381,7 @@ class Autopilot:
 
     # ---- the flight ----------------------------------------------------------------------
     def _hold(self, position: np.ndarray) -> None:
-        self.motion = fl.Hold(position)
+        self.motion = flight.Hold(position)
         self._next = 0
         self._why = ""
         self._rtl_seq = None
@@ -389,11 +389,11 @@ class Autopilot:
     def _epoch_ms(self) -> int:
         return int(round(self._utc_of(0.0) * 1000.0))
 
-    def _fly(self, t: float, layout: fl.Layout, why: str, announce: bool) -> None:
+    def _fly(self, t: float, layout: flight.Layout, why: str, announce: bool) -> None:
         """Start the model on ``layout`` from where the vehicle is, now (a mission's RTL
         item, ``_rtl_seq``, is kept)."""
         here = self._raw_state(t)[0]
-        self.motion = fl.fly(
+        self.motion = flight.fly(
             layout,
             here,
             not self.landed,
@@ -409,8 +409,8 @@ class Autopilot:
 
     def _start_mission(self, t: float, seq: int, first: auto.Command | None = None) -> str | None:
         """AUTO from stored item ``seq``; the reason when ArduCopter refuses it."""
-        layout = fl.mission_layout(self._mission(), seq, self.home)
-        if self.landed and layout.rtl_seq is None and not fl.starts_with_takeoff(layout):
+        layout = flight.mission_layout(self._mission(), seq, self.home)
+        if self.landed and layout.rtl_seq is None and not flight.starts_with_takeoff(layout):
             return "Auto: Missing Takeoff Cmd"
         for cmd in layout.commands:
             if cmd.is_nav and cmd.command not in _FLOWN:
@@ -422,7 +422,7 @@ class Autopilot:
         if layout.cut:
             self._text("Mission: DO_JUMP loop cut", mavlink.MAV_SEVERITY_WARNING)
         if first is not None:
-            layout = fl.prepend(layout, first)
+            layout = flight.prepend(layout, first)
         self.mission_running = True
         self._rtl_seq = layout.rtl_seq
         self._fly(t, layout, "mission", announce=True)
@@ -434,18 +434,18 @@ class Autopilot:
             if self.armed:
                 self._disarm(t)
             return
-        self._fly(t, fl.land_commands(), "land", announce=False)
+        self._fly(t, flight.land_commands(), "land", announce=False)
 
     def _start_rtl(self, t: float, why: str = "rtl") -> None:
         if self.landed:
             self._start_land(t)
             return
-        self._fly(t, fl.rtl_commands(self._raw_state(t)[0], self.param_table), why, False)
+        self._fly(t, flight.rtl_commands(self._raw_state(t)[0], self.param_table), why, False)
 
     def _flight_ended(self, t: float) -> None:
         """The model's flight is over at ``t``: what the firmware does next."""
         why, end, rtl_seq = self._why, self.motion, self._rtl_seq
-        assert isinstance(end, fl.ModelFlight)
+        assert isinstance(end, flight.ModelFlight)
         position = end.final_position()
         if why == "mission" and rtl_seq is not None and self.mission_running:
             # the mission's NAV_RETURN_TO_LAUNCH starts; on the ground it is over at once

@@ -170,37 +170,37 @@ def _add(acc: list[float], u, k: float) -> None:
 class _Leg:
     """An :class:`SCurve` with Python-float geometry for the stepper's inner loop."""
 
-    __slots__ = ("c", "u", "track", "half_sq")
+    __slots__ = ("curve", "unit", "track", "half_sq")
 
-    def __init__(self, c: SCurve):
-        self.c = c
-        self.u = tuple(float(x) for x in c.unit)
-        self.track = tuple(float(x) for x in c.track)
+    def __init__(self, curve: SCurve):
+        self.curve = curve
+        self.unit = tuple(float(x) for x in curve.unit)
+        self.track = tuple(float(x) for x in curve.track)
         self.half_sq = 0.25 * sum(x * x for x in self.track)
 
     def copy(self) -> _Leg:
-        return _Leg(self.c.copy())
+        return _Leg(self.curve.copy())
 
     def move(
         self, dt: float, pos: list[float], vel: list[float], acc: list[float], to: bool
     ) -> None:
         """``move_from_pos_vel_accel`` (``to`` False) / ``move_to_pos_vel_accel`` (True)."""
-        c = self.c
-        c.advance_time(dt)
-        _, a, v, p = c.javp_at(c.time)
-        c.position_sq = p * p
-        _add(pos, self.u, p)
-        _add(vel, self.u, v)
-        _add(acc, self.u, a)
+        curve = self.curve
+        curve.advance_time(dt)
+        _, a, v, p = curve.javp_at(curve.time)
+        curve.position_sq = p * p
+        _add(pos, self.unit, p)
+        _add(vel, self.unit, v)
+        _add(acc, self.unit, a)
         if to:
             _add(pos, self.track, -1.0)
 
     def at(self, t: float, pos: list[float], vel: list[float], acc: list[float]) -> None:
         """``move_from_time_pos_vel_accel``."""
-        _, a, v, p = self.c.javp_at(t)
-        _add(pos, self.u, p)
-        _add(vel, self.u, v)
-        _add(acc, self.u, a)
+        _, a, v, p = self.curve.javp_at(t)
+        _add(pos, self.unit, p)
+        _add(vel, self.unit, v)
+        _add(acc, self.unit, a)
 
 
 def _advance(
@@ -234,38 +234,44 @@ def _advance(
     """
     prev.move(dt, pos, vel, acc, True)
     this.move(dt, pos, vel, acc, False)
-    c, n = this.c, nxt.c
-    s_finished = c.finished()
-    remaining = c.time_remaining()
-    n_idle = abs(n.time) < FLT_EPS
+    this_curve, next_curve = this.curve, nxt.curve
+    s_finished = this_curve.finished()
+    remaining = this_curve.time_remaining()
+    next_idle = abs(next_curve.time) < FLT_EPS
     if version == "4.5":
-        window = c.time >= c.time_turn_out() - n.time_turn_in() and c.position_sq >= this.half_sq
+        window = (
+            this_curve.time >= this_curve.time_turn_out() - next_curve.time_turn_in()
+            and this_curve.position_sq >= this.half_sq
+        )
     else:
-        window = c.time >= c.time_turn_out() and remaining <= n.time_accel_end()
-    if fast and n_idle and window:
-        tp = [-this.track[0], -this.track[1], -this.track[2]]
-        tv = [0.0, 0.0, 0.0]
-        ta = [0.0, 0.0, 0.0]
-        this.at(c.time + 0.5 * remaining, tp, tv, ta)
-        nxt.at(0.5 * remaining, tp, tv, ta)
-        speed_min = min(c.vel_max, n.vel_max)
-        near = math.sqrt(tp[0] ** 2 + tp[1] ** 2 + tp[2] ** 2) < radius
-        acc_ok = math.hypot(ta[0], ta[1]) < accel_c
+        window = (
+            this_curve.time >= this_curve.time_turn_out()
+            and remaining <= next_curve.time_accel_end()
+        )
+    if fast and next_idle and window:
+        mid_pos = [-this.track[0], -this.track[1], -this.track[2]]
+        mid_vel = [0.0, 0.0, 0.0]
+        mid_acc = [0.0, 0.0, 0.0]
+        this.at(this_curve.time + 0.5 * remaining, mid_pos, mid_vel, mid_acc)
+        nxt.at(0.5 * remaining, mid_pos, mid_vel, mid_acc)
+        speed_min = min(this_curve.vel_max, next_curve.vel_max)
+        near = math.sqrt(mid_pos[0] ** 2 + mid_pos[1] ** 2 + mid_pos[2] ** 2) < radius
+        acc_ok = math.hypot(mid_acc[0], mid_acc[1]) < accel_c
         if version == "4.5":
             ok = (
-                remaining < 0.5 * n.time_end()
+                remaining < 0.5 * next_curve.time_end()
                 and near
-                and math.hypot(tv[0], tv[1]) < speed_min
+                and math.hypot(mid_vel[0], mid_vel[1]) < speed_min
                 and acc_ok
             )
         else:
-            speed3 = math.sqrt(tv[0] ** 2 + tv[1] ** 2 + tv[2] ** 2)
-            ok = near and speed3 < speed_min and acc_ok and abs(ta[2]) < accel_z
+            speed3 = math.sqrt(mid_vel[0] ** 2 + mid_vel[1] ** 2 + mid_vel[2] ** 2)
+            ok = near and speed3 < speed_min and acc_ok and abs(mid_acc[2]) < accel_z
         if ok:
             nxt.move(dt, pos, vel, acc, False)
-    elif not n_idle:
+    elif not next_idle:
         nxt.move(dt, pos, vel, acc, False)
-        if n.time >= c.time_remaining():
+        if next_curve.time >= this_curve.time_remaining():
             s_finished = True
     return s_finished
 
@@ -356,9 +362,11 @@ def fly_legs(
     accel_c = corner_accel_mss(p)
 
     def build(i: int) -> _Leg:
-        sx, su, sd = speeds[i]
+        speed_xy, speed_up, speed_down = speeds[i]
         return _Leg(
-            SCurve.calculate_track(pts[i], pts[i + 1], sx, su, sd, accel_xy, accel_z, snap, jerk)
+            SCurve.calculate_track(
+                pts[i], pts[i + 1], speed_xy, speed_up, speed_down, accel_xy, accel_z, snap, jerk
+            )
         )
 
     empty = _Leg(SCurve())
@@ -373,7 +381,7 @@ def fly_legs(
     leg_start[0] = 0.0
     clock_start[0] = 0.0
     changes = sorted(speed_changes)
-    ci = 0
+    next_change = 0
     total = sum(float(np.linalg.norm(pts[i + 1] - pts[i])) for i in range(n_legs))
     horizon = t_max_s if t_max_s is not None else 60.0 + 10.0 * n_legs + 4.0 * total / 0.1
     t_out = [0.0]
@@ -392,27 +400,27 @@ def fly_legs(
             was_fast = fast_f[leg]
             leg += 1
             prev = this
-            this = nxt if (was_fast and not nxt.c.finished()) else build(leg)
-            if math.isnan(clock_start[leg]) or abs(this.c.time) < FLT_EPS:
+            this = nxt if (was_fast and not nxt.curve.finished()) else build(leg)
+            if math.isnan(clock_start[leg]) or abs(this.curve.time) < FLT_EPS:
                 clock_start[leg] = t - dt
             nxt = build(leg + 1) if fast_f[leg] else empty.copy()
             origin = pts[leg].tolist()
             leg_start[leg] = t - dt
             reached = False
-        while ci < len(changes) and changes[ci][0] <= t - dt + 1e-12:
-            _, sx, su, sd = changes[ci]
-            this.c.set_speed_max(sx, su, sd)
-            nxt.c.set_speed_max(sx, su, sd)
-            this, nxt = _Leg(this.c), _Leg(nxt.c)  # an invalid re-plan leaves an empty path
-            ci += 1
+        while next_change < len(changes) and changes[next_change][0] <= t - dt + 1e-12:
+            _, speed_xy, speed_up, speed_down = changes[next_change]
+            this.curve.set_speed_max(speed_xy, speed_up, speed_down)
+            nxt.curve.set_speed_max(speed_xy, speed_up, speed_down)
+            this, nxt = _Leg(this.curve), _Leg(nxt.curve)  # an invalid re-plan leaves an empty path
+            next_change += 1
         pos = list(origin)
         vel = [0.0, 0.0, 0.0]
         acc = [0.0, 0.0, 0.0]
-        n_was_idle = abs(nxt.c.time) < FLT_EPS
+        n_was_idle = abs(nxt.curve.time) < FLT_EPS
         done = _advance(
             this, prev, nxt, radius, accel_c, accel_z, fast_f[leg], dt, pos, vel, acc, version
         )
-        if n_was_idle and abs(nxt.c.time) >= FLT_EPS and leg + 1 < n_legs:
+        if n_was_idle and abs(nxt.curve.time) >= FLT_EPS and leg + 1 < n_legs:
             clock_start[leg + 1] = t - dt
         if done and not reached:
             reached = True

@@ -55,8 +55,8 @@ def memo_blocks(s: Mapping[str, Any], figures: Sequence[FigureRef]) -> list[Bloc
     lim = s["limits"]
     air = s["airspace"]
     bat = s["battery"]
-    fl = s["flown"]
-    mf = s["margins"]["flown"]
+    flown = s["flown"]
+    margin_flown = s["margins"]["flown"]
     names = ", ".join(f"'{d['name']}'" for d in s["displays"])
 
     b.append(Block("h1", f"Show memo: {s['show']}"))
@@ -115,7 +115,7 @@ def memo_blocks(s: Mapping[str, Any], figures: Sequence[FigureRef]) -> list[Bloc
                 ("Displays", names),
                 (
                     "Closest approach",
-                    f"{num(fl['min_separation_m'], 2)} m as flown "
+                    f"{num(flown['min_separation_m'], 2)} m as flown "
                     f"(limit {num(lim['min_separation_m'], 2)} m)",
                 ),
                 (
@@ -320,15 +320,15 @@ def memo_blocks(s: Mapping[str, Any], figures: Sequence[FigureRef]) -> list[Bloc
                 (
                     label,
                     num(pl[key], d),
-                    num(fl[key], d),
+                    num(flown[key], d),
                     num(lim[key], d),
-                    f"{num(mf[mkey], d)} ({num(mf[pkey], 1)} %)",
+                    f"{num(margin_flown[mkey], d)} ({num(margin_flown[pkey], 1)} %)",
                 )
                 for label, key, mkey, pkey, d in rows
             ),
         )
     )
-    at = fl["min_separation_at"]
+    at = flown["min_separation_at"]
     b.append(
         Block(
             "p",
@@ -341,7 +341,7 @@ def memo_blocks(s: Mapping[str, Any], figures: Sequence[FigureRef]) -> list[Bloc
     )
     broken = False
     cap = s["violations_listed_max"]
-    for where, part in (("as planned", s), ("as the missions fly it", fl)):
+    for where, part in (("as planned", s), ("as the missions fly it", flown)):
         if not part["violations"]:
             continue
         broken = True

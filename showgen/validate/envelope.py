@@ -89,9 +89,9 @@ def check_envelope(traj: Trajectories, limits: Limits, *, at_rest: bool) -> Enve
     the minimum altitude. ``at_rest``: the drones stand still before the first and after the
     last keyframe, which the acceleration at the ends then counts.
     """
-    p = traj.positions
+    positions = traj.positions
     t = np.asarray(traj.t, dtype=np.float64)
-    n, k_count = p.shape[0], p.shape[1]
+    n, k_count = positions.shape[0], positions.shape[1]
     violations: list[Violation] = []
     ground = Ground(traj)
 
@@ -119,49 +119,49 @@ def check_envelope(traj: Trajectories, limits: Limits, *, at_rest: bool) -> Enve
     per_drone: dict[str, list[tuple[np.ndarray, np.ndarray, np.ndarray]]] = {
         k: [] for k in ("speed_h", "speed_v", "accel", "ceiling", "altitude", "geofence")
     }
-    gf = limits.geofence
-    poly = np.asarray(gf.polygon_en_m, dtype=np.float64)
+    fence = limits.geofence
+    poly = np.asarray(fence.polygon_en_m, dtype=np.float64)
     poly_path = PolygonPath(poly)
     convex = _polygon_is_convex(poly)
-    ceiling = min(limits.max_altitude_m, gf.max_altitude_m)
+    ceiling = min(limits.max_altitude_m, fence.max_altitude_m)
     chunk = _chunk_rows(k_count)
-    for i0 in range(0, n, chunk):
-        rows = slice(i0, min(i0 + chunk, n))
+    for first in range(0, n, chunk):
+        rows = slice(first, min(first + chunk, n))
         ids = np.arange(rows.start, rows.stop)
-        q = np.asarray(p[rows], dtype=np.float64)
-        z = q[..., 2]
+        part = np.asarray(positions[rows], dtype=np.float64)
+        z = part[..., 2]
         if k_count >= 2:
-            v = np.diff(q, axis=1) / dt[None, :, None]
-            vh = np.hypot(v[..., 0], v[..., 1])
-            vv = np.abs(v[..., 2])
+            v = np.diff(part, axis=1) / dt[None, :, None]
+            speed_h = np.hypot(v[..., 0], v[..., 1])
+            speed_v = np.abs(v[..., 2])
             for kind, arr, lim in (
-                ("speed_h", vh, limits.max_speed_h_ms),
-                ("speed_v", vv, limits.max_speed_v_ms),
+                ("speed_h", speed_h, limits.max_speed_h_ms),
+                ("speed_v", speed_v, limits.max_speed_v_ms),
             ):
                 _track(worst, per_drone, kind, arr, lim, ids, t[:-1])
             if at_rest:
-                zero = np.zeros((q.shape[0], 1, 3))
-                vx = np.concatenate([zero, v, zero], axis=1)
-                dts = np.concatenate([[dt[0]], dt, [dt[-1]]])
-                tk = t
+                zero = np.zeros((part.shape[0], 1, 3))
+                v_ends = np.concatenate([zero, v, zero], axis=1)
+                dt_ends = np.concatenate([[dt[0]], dt, [dt[-1]]])
+                t_accel = t
             else:
-                vx, dts, tk = v, dt, t[1:-1]
+                v_ends, dt_ends, t_accel = v, dt, t[1:-1]
             del v
-            if vx.shape[1] >= 2:
-                acc = np.diff(vx, axis=1) / (0.5 * (dts[:-1] + dts[1:]))[None, :, None]
-                am = np.sqrt(np.einsum("ijk,ijk->ij", acc, acc))
-                _track(worst, per_drone, "accel", am, limits.max_accel_ms2, ids, tk)
-            del vx
+            if v_ends.shape[1] >= 2:
+                acc = np.diff(v_ends, axis=1) / (0.5 * (dt_ends[:-1] + dt_ends[1:]))[None, :, None]
+                accel_norm = np.sqrt(np.einsum("ijk,ijk->ij", acc, acc))
+                _track(worst, per_drone, "accel", accel_norm, limits.max_accel_ms2, ids, t_accel)
+            del v_ends
         _track(worst, per_drone, "ceiling", z, ceiling, ids, t)
         # minimum altitude, except drones in their own slot column during takeoff/landing
-        low = z < gf.min_altitude_m - 1e-9
+        low = z < fence.min_altitude_m - 1e-9
         if low.any():
             low &= ~ground.key_mask(0, k_count, rows)
             r, c = np.nonzero(low)
             if len(r):
                 per_drone["altitude"].append((ids[r], z[r, c], t[c]))
         # geofence: keyframes inside the polygon (boundary within 1 mm counts as inside)
-        xy = q[..., :2].reshape(-1, 2)
+        xy = part[..., :2].reshape(-1, 2)
         inside = poly_path.contains_points(xy)
         if not inside.all():
             out_idx = np.nonzero(~inside)[0]
@@ -172,14 +172,14 @@ def check_envelope(traj: Trajectories, limits: Limits, *, at_rest: bool) -> Enve
                 r, c = np.divmod(out_idx, k_count)
                 per_drone["geofence"].append((ids[r], dist, t[c]))
         if not convex and k_count >= 2:
-            a = q[:, :-1, :2].reshape(-1, 2)
-            b = q[:, 1:, :2].reshape(-1, 2)
-            cross = _segments_cross_edges(a, b, poly)
+            seg_from = part[:, :-1, :2].reshape(-1, 2)
+            seg_to = part[:, 1:, :2].reshape(-1, 2)
+            cross = _segments_cross_edges(seg_from, seg_to, poly)
             if cross.any():
                 idx = np.nonzero(cross)[0]
                 r, c = np.divmod(idx, k_count - 1)
                 per_drone["geofence"].append((ids[r], np.zeros(len(idx)), t[c]))
-        del q
+        del part
 
     max_h, max_v, max_a = worst["speed_h"][0], worst["speed_v"][0], worst["accel"][0]
     max_z = worst["ceiling"][0] if n else 0.0
@@ -209,9 +209,9 @@ def check_envelope(traj: Trajectories, limits: Limits, *, at_rest: bool) -> Enve
                 (drone + 1,),
                 when,
                 value,
-                gf.min_altitude_m,
+                fence.min_altitude_m,
                 f"drone {drone + 1} is at {value:.2f} m at t = {when:.2f} s, below the "
-                f"minimum altitude {gf.min_altitude_m:g} m",
+                f"minimum altitude {fence.min_altitude_m:g} m",
             )
         )
     for drone, value, when in _worst_rows(per_drone["geofence"], larger_is_worse=True):

@@ -154,28 +154,33 @@ def check_separation(
     From ``parallel_min_values`` drone-keyframes the scan is shared between the cores."""
     n = traj.positions.shape[0]
     radius = search_radius(traj, limit_m)
-    best, (bi, bj, bt, bd) = scan_separation(traj, radius, limit_m, parallel_min_values)
+    best, (breach_i, breach_j, breach_t, breach_d) = scan_separation(
+        traj, radius, limit_m, parallel_min_values
+    )
     tries = 0
     while best is None and n >= 2 and tries < 4:  # nobody within the radius: widen it
         radius *= 4.0
         tries += 1
-        best, (bi, bj, bt, bd) = scan_separation(traj, radius, limit_m, parallel_min_values)
+        best, (breach_i, breach_j, breach_t, breach_d) = scan_separation(
+            traj, radius, limit_m, parallel_min_values
+        )
     if best is not None:
         min_sep, at = best[0], (best[1], best[2], best[3])
     else:
         min_sep, at = math.inf, (0, 0, 0.0)
     violations = []
-    for r in np.argsort(bd, kind="stable"):
-        a_id, b_id = int(bi[r]) + 1, int(bj[r]) + 1
+    # one violation per pair that breaks the limit (its worst breach), closest first
+    for r in np.argsort(breach_d, kind="stable"):
+        a_id, b_id = int(breach_i[r]) + 1, int(breach_j[r]) + 1
         violations.append(
             Violation(
                 "separation",
                 (a_id, b_id),
-                float(bt[r]),
-                float(bd[r]),
+                float(breach_t[r]),
+                float(breach_d[r]),
                 limit_m,
-                f"drones {a_id} and {b_id} come {bd[r]:.2f} m apart at "
-                f"t = {bt[r]:.2f} s (limit {limit_m:g} m)",
+                f"drones {a_id} and {b_id} come {breach_d[r]:.2f} m apart at "
+                f"t = {breach_t[r]:.2f} s (limit {limit_m:g} m)",
             )
         )
     return min_sep, at, violations
