@@ -404,6 +404,12 @@ class MissionServer:
         self.host.send(count, addr)
 
     def _on_request(self, msg: Any, addr: Any) -> None:
+        """MISSION_REQUEST(_INT) during a download: the stored item ``msg.seq`` as ArduPilot's
+        ``MissionItemProtocol::handle_mission_request_int`` sends it (seq 0 of a mission is
+        home; past the end, MISSION_COUNT with the real size then MAV_MISSION_ERROR; the
+        legacy MISSION_REQUEST answered as MISSION_ITEM, once warned), unless a scripted
+        fault (no answer, an error ack, the wrong sequence) says otherwise; DENIED while an
+        upload of that type is under way."""
         mt = getattr(msg, "mission_type", MISSION)
         if mt not in MISSION_TYPES:
             self._ack(msg, addr, mavlink.MAV_MISSION_UNSUPPORTED, mt)

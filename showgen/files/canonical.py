@@ -316,6 +316,9 @@ class Stored:
 
 
 def _ap_check(item: MissionItem) -> None:
+    """``NotStorable`` for what ArduPilot's mission refuses: an infinite or NaN parameter (NaN
+    param4 allowed where yaw may be NaN), a latitude, longitude or altitude out of range, a
+    location in a frame it does not store."""
     cmd = int(item.command)
     for i, name in enumerate(("param1", "param2", "param3", "param4"), start=1):
         v = _f32(getattr(item, name))
@@ -356,6 +359,12 @@ def ardupilot_altitude(z: float) -> float:
 
 
 def _ardupilot(item: MissionItem, home: MissionItem | None) -> Stored:
+    """``item`` as ArduPilot stores and returns it (AP_Mission's mavlink_int_to_mission_cmd
+    then mission_cmd_to_mavlink_int): seq 0 is the vehicle's home (``home``, else the item's
+    own location); each command's parameters through its conversions (dropped ones zero),
+    a location in one of three frames with whole-centimetre altitude, current 0,
+    autocontinue 1; fences as ``_ardupilot_fence``. ``NotStorable`` with ArduPilot's
+    MAV_MISSION result for what it refuses."""
     cmd = int(item.command)
     mt = int(item.mission_type)
     if mt == FENCE:

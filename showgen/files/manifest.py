@@ -323,6 +323,12 @@ def _file_name(v: Any, where: str) -> str:
 
 
 def _parse(data: Any) -> Manifest:
+    """manifest.json's parsed JSON as a ``Manifest``, every field checked: the version, the
+    start time (UTC), the dialect, the networks and each drone's network and sysid against
+    ``drones_per_network``, ids 1..N, plain file names with a SHA-256 each, the fence and
+    parameter sheet entries, and the digest over the drone entries. ``_Bad`` naming the
+    field otherwise; ``_DigestMismatch`` (carrying the manifest) when only the digest fails.
+    """
     if not isinstance(data, dict):
         raise _Bad("the top level must be a JSON object")
     version = data.get("version")

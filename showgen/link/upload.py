@@ -207,6 +207,12 @@ async def _run_drone(
     force_armed: bool,
     policy: RetryPolicy,
 ) -> DroneResult:
+    """One drone's upload: wait for its HEARTBEAT (until ``heartbeat_deadline``, loop time),
+    refuse a sysid heard from two sources or an armed vehicle (unless ``force_armed``), then,
+    holding a place of ``gate``: the parameter sheet (set or checked), the mission and the
+    fence, each written and read back and compared in the autopilot's storage terms, the
+    armed state checked afresh before each write and read-back. Returns the drone's
+    ``DroneResult`` ("verified", or the failure and its reason in words, with the retries)."""
     loop = asyncio.get_running_loop()
     res = DroneResult(job.drone_id, job.network, job.sysid, len(job.items))
     if job.fence is not None:

@@ -120,6 +120,17 @@ async def _fly(
     timings: dict[str, float],
     log: dict[str, Any],
 ) -> Ground:
+    """The rehearsal's flight, on the fake fleet ``sitl_proc`` runs: upload every mission
+    (verified by read-back), open the ground's sockets, ask each drone for its position
+    stream, jump the fleet's clock to shortly before liftoff, arm and start each drone in
+    AUTO, then wait until every started drone has landed and disarmed (or the rest went
+    silent, or the landing grace or the wall-clock budget ran out).
+
+    Writes the seconds of each step into ``timings`` (upload_s, prepare_s, start_s,
+    flight_s) and what happened into ``log`` (upload, start_window_s, not_started, notes,
+    flight_load, ...). Returns the closed ``Ground`` holding every drone's telemetry;
+    raises ShowgenError when the start window is used up or the fleet dies mid-show.
+    """
     from ..link import prepare_upload, upload_jobs_async
 
     loop = asyncio.get_running_loop()
