@@ -219,6 +219,8 @@ class PublishLock:
         self.fd: int | None = None
 
     def acquire(self) -> PublishLock:
+        """Take the lock (flock on the lock file, our pid written in it) or fail at once
+        naming the pid that holds it; retried when the holder removed the file meanwhile."""
         for _ in range(20):
             try:
                 fd = os.open(self.path, os.O_RDWR | os.O_CREAT | os.O_CLOEXEC, 0o644)

@@ -372,6 +372,8 @@ def _check_kill_ids(args: argparse.Namespace, specs: list[VehicleSpec]) -> None:
 
 
 def main(argv: list[str] | None = None) -> int:
+    """``python -m sitl``: run the fake fleet until SIGINT or SIGTERM (in several processes
+    with ``--processes``); 0 when stopped, 2 on a bad option or a fleet that cannot start."""
     args = _parser().parse_args(argv)
     args.announce = True
     stop = threading.Event()

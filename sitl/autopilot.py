@@ -156,6 +156,9 @@ class Autopilot:
         return self.motion.state(t)
 
     def snapshot(self, t: float) -> Snapshot:
+        """The vehicle at ``t``: position (the wind's offset faded in over the first 2 m, none
+        when landed) and velocity, WGS84 as ArduPilot's Location::offset gives it, heading,
+        mode, battery, mission."""
         self.advance(t)
         pos, vel = self._raw_state(t)
         if self.wind is not None and not self.landed:
@@ -294,6 +297,8 @@ class Autopilot:
         self._text("Disarming motors")
 
     def set_mode(self, t: float, mode: int) -> str | None:
+        """Switch to ``mode`` at ``t`` (AUTO starts or resumes the mission when armed; LAND,
+        RTL; any other holds position); the refusal's text, or None."""
         self.advance(t)
         if mode not in MODE_NAME:
             return f"Mode change to {mode} failed: unknown mode"

@@ -102,6 +102,9 @@ def read_manifest(path: str | Path) -> dict[str, Any]:
 def manifest_specs(
     manifest: dict[str, Any], path: str | Path = "manifest.json"
 ) -> list[VehicleSpec]:
+    """One vehicle a drone of ``manifest`` (read from ``path``), at its launch slot; a
+    SitlError naming the entry when a field is missing, a sysid is out of range or two
+    drones share a (network, sysid)."""
     specs: list[VehicleSpec] = []
     seen: set[tuple[int, int]] = set()
     for i, drone in enumerate(manifest["drones"]):

@@ -25,6 +25,7 @@ MAX_DRONE_ID = 100_000
 
 
 def add_parser(sub: Any) -> argparse.ArgumentParser:
+    """``showgen upload``'s arguments, on the CLI's subcommand parsers ``sub``."""
     u = sub.add_parser("upload", help="upload missions/<show> to a fleet, verified by read-back")
     u.add_argument("missions", help="the built missions folder, missions/<show>")
     u.add_argument("--fleet", help="fleet.yaml: how to reach each network")
@@ -84,6 +85,8 @@ class _WatchStderr:
 
 
 def run(args: argparse.Namespace) -> int:
+    """``showgen upload``: check the options, then ``_upload``; the exit code (128 + the
+    signal's number when a signal interrupted the upload)."""
     from ..fsio import check_output_file
 
     check_only(args.only)

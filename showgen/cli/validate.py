@@ -22,6 +22,9 @@ def add_parser(sub: Any) -> argparse.ArgumentParser:
 
 
 def run(args: argparse.Namespace) -> int:
+    """``showgen validate``: build the show in memory (nothing written) and print the flown
+    checks, the parameter spread's failures or its least separation, and the wind's figures;
+    EXIT_OK when the show holds, EXIT_ERROR otherwise."""
     from .. import validate, wind
 
     args.check_output = False  # validate writes nothing

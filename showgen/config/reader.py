@@ -78,6 +78,9 @@ class Node:
         integer: bool = False,
         required: bool = False,
     ) -> float:
+        """The number at ``key`` (``default`` when absent, unless ``required``), finite,
+        within the bounds given (``gt``, ``ge``, ``le``, ``lt``) and whole with ``integer``
+        (then an int); a ConfigError naming the key, its line and the bounds otherwise."""
         node = self.child(key)
         v = node.value
         if v is None:

@@ -159,6 +159,8 @@ class Vehicle:
     # ---- routing -------------------------------------------------------------------------
 
     def on_message(self, msg: Any, mtype: str) -> None:
+        """A decoded message of this vehicle: its autopilot's HEARTBEAT (the component to
+        talk to, armed or not), or a mission-protocol message for us into the inbox."""
         self.count_sequence(msg.get_srcComponent(), msg.get_seq())
         if mtype == "HEARTBEAT":
             # The autopilot's heartbeat names the component to talk to; a GCS or a companion
@@ -316,6 +318,8 @@ class NetworkLink:
         self._floor_s = min(2.0, max(self._floor_s, 2.0 * wait_s))
 
     async def open(self) -> None:
+        """Open the network's UDP socket (bound for ``udpin``, sending to the address for
+        ``udpout``), read it on the loop and start sending our heartbeats."""
         loop = asyncio.get_running_loop()
         conn = self.connection
         try:
@@ -371,6 +375,10 @@ class NetworkLink:
             self.datagram_received(data, addr)
 
     def datagram_received(self, data: bytes, addr: tuple[Any, ...]) -> None:
+        """Every MAVLink frame of one datagram, by its header: the heartbeat and the mission
+        protocol's messages decoded and handed to their vehicle (its address pinned at its
+        first valid heartbeat; another source of the sysid noted, never answered; unsigned
+        or badly signed packets counted and refused when signing), the rest only counted."""
         self.datagrams_in += 1
         # Decoding costs ~60 us a packet in pure Python; a fleet streams telemetry at several
         # packets a second per vehicle. Read the header, decode only what the mission protocol

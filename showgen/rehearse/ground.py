@@ -71,6 +71,8 @@ class FlightVehicle(LinkVehicle):
         self._loop = asyncio.get_running_loop()
 
     def on_message(self, msg: Any, mtype: str) -> None:
+        """Besides the upload's messages: the drone's telemetry into ``tel`` (positions, the
+        clock's sync, armed, mission progress, texts) and command acks to their waiter."""
         super().on_message(msg, mtype)
         tel = self.tel
         tel.last_heard_wall_s = self._loop.time()

@@ -67,6 +67,7 @@ class SitlProcess:
         self.started_s: float | None = None
 
     def argv(self) -> list[str]:
+        """The ``python -m sitl`` command line for these options."""
         o = self.options
         argv = [
             sys.executable,

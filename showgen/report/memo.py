@@ -451,6 +451,7 @@ def _md_cell(text: str) -> str:
 
 
 def to_markdown(blocks: Sequence[Block]) -> str:
+    """memo.md: the blocks as Markdown (headings, paragraphs, lists, tables, figures)."""
     out: list[str] = []
     for blk in blocks:
         if blk.kind == "h1":
