@@ -359,12 +359,10 @@ def ardupilot_altitude(z: float) -> float:
 
 
 def _ardupilot(item: MissionItem, home: MissionItem | None) -> Stored:
-    """``item`` as ArduPilot stores and returns it (AP_Mission's mavlink_int_to_mission_cmd
-    then mission_cmd_to_mavlink_int): seq 0 is the vehicle's home (``home``, else the item's
-    own location); each command's parameters through its conversions (dropped ones zero),
-    a location in one of three frames with whole-centimetre altitude, current 0,
-    autocontinue 1; fences as ``_ardupilot_fence``. ``NotStorable`` with ArduPilot's
-    MAV_MISSION result for what it refuses."""
+    """``item`` as ArduPilot stores and returns it (mavlink_int_to_mission_cmd, then
+    mission_cmd_to_mavlink_int): seq 0 is home (``home``, else the item's own); parameters
+    through their command's conversions, a location in one of three frames, whole cm;
+    ``NotStorable`` (with ArduPilot's MAV_MISSION result) for what it refuses."""
     cmd = int(item.command)
     mt = int(item.mission_type)
     if mt == FENCE:
