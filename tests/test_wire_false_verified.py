@@ -72,6 +72,24 @@ def test_sitl_storage_agrees_with_showgen_canonical_rules() -> None:
             assert a == b or (np.isnan(a) and np.isnan(b)), (f, it, ours, theirs)
 
 
+def test_payload_place_keeps_its_location_and_engine_control_does_not() -> None:
+    """AP_Mission::stored_in_location lists NAV_PAYLOAD_PLACE (94), not DO_ENGINE_CONTROL
+    (223). mavlink_int_to_mission_cmd / mission_cmd_to_mavlink_int: payload place keeps
+    p1 = param1 * 100 as a uint16 (1.237 m -> 123 cm -> 1.23 m, /100.0f); engine control
+    keeps start_control and cold_start as param > 0, height_delay_cm (2.349 -> 234 cm ->
+    2.34 m, *0.01f) and param4's ALLOW_START_WHILE_DISARMED bit (3 -> 1), no location."""
+    place = MissionItem(4, 3, 94, 0, 1, 1.237, 5.0, 6.0, 7.0, 307503000, 1039306000, 12.5)
+    got = canonical_item(place, "ardupilot").item
+    assert (got.x, got.y, got.z) == (307503000, 1039306000, pytest.approx(12.5))
+    assert got.param1 == float(np.float32(123) / np.float32(100.0))
+    assert (got.param2, got.param3, got.param4) == (0.0, 0.0, 0.0)
+    engine = MissionItem(5, 2, 223, 0, 1, 0.5, -1.0, 2.349, 3.0, 307503000, 1039306000, 12.5)
+    got = canonical_item(engine, "ardupilot").item
+    assert (got.x, got.y, got.z) == (0, 0, 0.0)
+    assert (got.param1, got.param2, got.param4) == (1.0, 0.0, 1.0)
+    assert got.param3 == float(np.float32(234) * np.float32(0.01))
+
+
 def test_dropped_fields_names_what_ardupilot_drops() -> None:
     wp = MissionItem(3, 6, 16, 0, 1, 2.5, 0.5, 0.0, 0.0, 307503000, 1039306000, 10.369)
     out = dropped_fields([wp], "ardupilot")

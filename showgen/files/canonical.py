@@ -60,6 +60,7 @@ import numpy as np
 from ..errors import ShowgenError
 from ..model import MissionItem
 from .mavcmd import (
+    ENGINE_CONTROL_OPTIONS_ALLOW_START_WHILE_DISARMED,
     MAV_CMD_DO_JUMP,
     MAV_CMD_NAV_FENCE_CIRCLE_EXCLUSION,
     MAV_CMD_NAV_FENCE_CIRCLE_INCLUSION,
@@ -197,6 +198,21 @@ def _sign_ccw(v: float) -> float:
     return -1.0 if (not math.isnan(f) and f < 0) else 1.0
 
 
+def _centi_u16(v: float) -> float:
+    """``packet.param * 100`` into a uint16_t field, read back as ``field / 100.0f``."""
+    return _f32(_u16(_f32(_f32(v) * _f32(100.0))) / _f32(100.0))
+
+
+def _centi_u16_times(v: float) -> float:
+    """``packet.param * 100`` into a uint16_t field, read back as ``field * 0.01f``."""
+    return _f32(_u16(_f32(_f32(v) * _f32(100.0))) * _f32(0.01))
+
+
+def _positive(v: float) -> float:
+    """A bool stored as ``param > 0``, read back 1 or 0."""
+    return 1.0 if _f32(v) > 0 else 0.0
+
+
 def _commands(names: str) -> frozenset[int]:
     """The numbers of the MAV_CMDs named (space-separated, without ``MAV_CMD_``)."""
     return frozenset(mav_cmd(n) for n in names.split())
@@ -258,13 +274,22 @@ _AP_PARAMS: dict[int, tuple[_Conv, _Conv, _Conv, _Conv]] = {
     mav_cmd("JUMP_TAG"): (_u16, _zero, _zero, _zero),
     mav_cmd("DO_JUMP_TAG"): (_u16, _i16, _zero, _zero),
     mav_cmd("DO_WINCH"): (_u8, _u8, _fl, _fl),
+    # start_control, cold_start (param > 0), height_delay_cm (uint16, m -> cm -> m), and
+    # param4's ENGINE_CONTROL_OPTIONS_ALLOW_START_WHILE_DISARMED bit (1)
+    mav_cmd("DO_ENGINE_CONTROL"): (
+        _positive,
+        _positive,
+        _centi_u16_times,
+        lambda v: float(_trunc_i32(v) & ENGINE_CONTROL_OPTIONS_ALLOW_START_WHILE_DISARMED),
+    ),
+    mav_cmd("NAV_PAYLOAD_PLACE"): (_centi_u16, _zero, _zero, _zero),  # max descent, cm
 }
 # AP_Mission::stored_in_location
 _AP_LOCATION = _commands(
     "NAV_WAYPOINT NAV_LOITER_UNLIM NAV_LOITER_TURNS NAV_LOITER_TIME NAV_LAND NAV_TAKEOFF "
     "NAV_CONTINUE_AND_CHANGE_ALT NAV_LOITER_TO_ALT NAV_SPLINE_WAYPOINT NAV_GUIDED_ENABLE "
     "DO_SET_HOME DO_LAND_START DO_GO_AROUND DO_SET_ROI NAV_VTOL_TAKEOFF NAV_VTOL_LAND "
-    "DO_ENGINE_CONTROL"
+    "NAV_PAYLOAD_PLACE"
 )
 # AP_Mission::sanity_check_params: the commands whose param4 may be NaN
 _AP_NAN_P4 = _commands("NAV_WAYPOINT NAV_LAND NAV_TAKEOFF NAV_VTOL_TAKEOFF")
