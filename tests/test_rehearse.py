@@ -147,7 +147,7 @@ def _alive(pid: int) -> bool:
         return False
 
 
-def test_the_fleet_process_ends_with_its_owner(flown, tmp_path):
+def test_the_sitl_process_ends_with_its_owner(flown, tmp_path):
     missions, _, _ = flown
     fp = SitlProcess(missions / "manifest.json", tmp_path, SitlOptions(speed=1.0, lead_s=60))
     pid = None
