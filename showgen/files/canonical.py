@@ -35,190 +35,73 @@ frame at 0, autocontinue 1), with ``MissionItemProtocol_Waypoints::get_item``:
 - fence items (``MissionItemProtocol_Fence::get_item_as_mission_item``): x, y exact, param1
   the vertex count (uint8) or the circle radius (float), frame 0, z 0, autocontinue 0.
 
-PX4, following ``MavlinkMissionManager::parse_mavlink_mission_item`` and
-``format_mavlink_mission_item`` (src/modules/mavlink/mavlink_mission.cpp), read with
-MISSION_REQUEST_INT (int mode):
-
-- global frames (0, 3, 5, 6) come back as 5 (absolute) or 6 (relative); x, y exact
-  (``round(lat * 1e7)`` of ``x * 1e-7``), z float exact; MAV_FRAME_MISSION items keep
-  param1..4, x, y, z exactly (DO_JUMP: param1, param2 as integers); autocontinue is kept.
-- NAV_WAYPOINT keeps param1 (hold, float seconds), param2 (acceptance radius) and param4
-  (yaw, wrapped to 0..360 degrees); param3 is dropped. NAV_TAKEOFF keeps param4 (yaw) only;
-  NAV_LAND param2 (precision land) and param4 (yaw); LOITER_TIME param1..4; LOITER_UNLIM
-  param3, param4.
-- DO_SET_SERVO is not accepted by PX4's mission (MAV_MISSION_UNSUPPORTED).
+PX4: ``canonical_px4``.
 """
 
 from __future__ import annotations
 
 import math
-from collections.abc import Callable, Sequence
-from dataclasses import dataclass, replace
-
-import numpy as np
+from collections.abc import Sequence
+from dataclasses import dataclass
 
 from ..errors import ShowgenError
 from ..model import MissionItem
+from .canonical_px4 import _px4
 from .mavcmd import (
     ENGINE_CONTROL_OPTIONS_ALLOW_START_WHILE_DISARMED,
-    MAV_CMD_DO_JUMP,
-    MAV_CMD_NAV_FENCE_CIRCLE_EXCLUSION,
-    MAV_CMD_NAV_FENCE_CIRCLE_INCLUSION,
-    MAV_CMD_NAV_FENCE_POLYGON_VERTEX_EXCLUSION,
-    MAV_CMD_NAV_FENCE_POLYGON_VERTEX_INCLUSION,
     MAV_CMD_NAV_FENCE_RETURN_POINT,
     MAV_CMD_NAV_LOITER_TO_ALT,
     MAV_CMD_NAV_LOITER_TURNS,
     MAV_CMD_NAV_WAYPOINT,
     MAV_FRAME_GLOBAL,
-    MAV_FRAME_GLOBAL_INT,
     MAV_FRAME_GLOBAL_RELATIVE_ALT,
-    MAV_FRAME_GLOBAL_RELATIVE_ALT_INT,
     MAV_FRAME_GLOBAL_TERRAIN_ALT,
-    MAV_FRAME_GLOBAL_TERRAIN_ALT_INT,
-    MAV_FRAME_MISSION,
-    MAV_MISSION_TYPE_FENCE,
-    MAV_MISSION_TYPE_MISSION,
     mav_cmd,
 )
-
-DIALECTS = ("ardupilot", "px4")
-MISSION = MAV_MISSION_TYPE_MISSION
-FENCE = MAV_MISSION_TYPE_FENCE
-_VERTEX = (MAV_CMD_NAV_FENCE_POLYGON_VERTEX_INCLUSION, MAV_CMD_NAV_FENCE_POLYGON_VERTEX_EXCLUSION)
-_CIRCLE = (MAV_CMD_NAV_FENCE_CIRCLE_INCLUSION, MAV_CMD_NAV_FENCE_CIRCLE_EXCLUSION)
-
-_F = np.float32
-#: Every field of a mission item that is mission content (``current`` is the vehicle's state:
-#: on download it reports the item being executed).
-ITEM_FIELDS: tuple[str, ...] = (
-    "seq",
-    "frame",
-    "command",
-    "autocontinue",
-    "param1",
-    "param2",
-    "param3",
-    "param4",
-    "x",
-    "y",
-    "z",
-    "mission_type",
+from .stored import (
+    _ABSOLUTE,
+    _ALL_FIELDS,
+    _CIRCLE,
+    _F,
+    _FLOATS,
+    _RELATIVE,
+    _TERRAIN,
+    _VERTEX,
+    DIALECTS,
+    FENCE,
+    ITEM_FIELDS,
+    MISSION,
+    NotStorable,
+    Stored,
+    _centi_u16,
+    _centi_u16_times,
+    _commands,
+    _Conv,
+    _f32,
+    _fl,
+    _i8,
+    _i16,
+    _positive,
+    _sign_ccw,
+    _trunc_i32,
+    _u8,
+    _u16,
+    _zero,
+    command_name,
 )
-_ALL_FIELDS = ITEM_FIELDS
-_FLOATS = frozenset({"param1", "param2", "param3", "param4", "z"})
-COMMAND_NAMES = {
-    mav_cmd(name): name
-    for name in (
-        "NAV_WAYPOINT",
-        "NAV_LOITER_UNLIM",
-        "NAV_LOITER_TURNS",
-        "NAV_LOITER_TIME",
-        "NAV_RETURN_TO_LAUNCH",
-        "NAV_LAND",
-        "NAV_TAKEOFF",
-        "NAV_DELAY",
-        "CONDITION_DELAY",
-        "CONDITION_DISTANCE",
-        "CONDITION_YAW",
-        "DO_JUMP",
-        "DO_CHANGE_SPEED",
-        "DO_SET_HOME",
-        "DO_SET_RELAY",
-        "DO_SET_SERVO",
-        "DO_LAND_START",
-        "DO_SET_ROI",
-        "DO_SEND_SCRIPT_MESSAGE",
-        "NAV_FENCE_RETURN_POINT",
-        "NAV_FENCE_POLYGON_VERTEX_INCLUSION",
-        "NAV_FENCE_POLYGON_VERTEX_EXCLUSION",
-        "NAV_FENCE_CIRCLE_INCLUSION",
-        "NAV_FENCE_CIRCLE_EXCLUSION",
-        "NAV_RALLY_POINT",
-    )
-}
+
+__all__ = [
+    "ITEM_FIELDS",
+    "NotStorable",
+    "Stored",
+    "canonical_item",
+    "command_name",
+    "compare_stored",
+    "dropped_fields",
+    "ardupilot_altitude",
+]
 
 
-class NotStorable(ShowgenError):
-    """The autopilot would refuse this item on upload; ``result`` is the MAV_MISSION_RESULT."""
-
-    def __init__(self, message: str, result: str) -> None:
-        super().__init__(message)
-        self.result = result
-
-
-def command_name(command: int) -> str:
-    return COMMAND_NAMES.get(int(command), f"command {int(command)}")
-
-
-# ---- C conversions as ArduPilot's SITL build does them (x86: truncate to int32, keep the
-# low bits); NaN converts to 0 (undefined in C; a NaN never reaches these fields on upload,
-# sanity_check_params refuses it)
-
-
-def _f32(v: float) -> float:
-    return float(_F(v))
-
-
-def _trunc_i32(v: float) -> int:
-    f = _f32(v)
-    if math.isnan(f) or math.isinf(f):
-        return 0
-    t = int(f)  # toward zero
-    return ((t + 2**31) % 2**32) - 2**31
-
-
-def _u16(v: float) -> float:
-    return float(_trunc_i32(v) & 0xFFFF)
-
-
-def _i16(v: float) -> float:
-    return float(((_trunc_i32(v) + 2**15) % 2**16) - 2**15)
-
-
-def _u8(v: float) -> float:
-    return float(_trunc_i32(v) & 0xFF)
-
-
-def _i8(v: float) -> float:
-    return float(((_trunc_i32(v) + 2**7) % 2**8) - 2**7)
-
-
-def _fl(v: float) -> float:
-    return _f32(v)
-
-
-def _zero(_v: float) -> float:
-    return 0.0
-
-
-def _sign_ccw(v: float) -> float:
-    """NAV_LAND param4: only ``loiter_ccw = is_negative(param4)`` is kept (not when NaN)."""
-    f = _f32(v)
-    return -1.0 if (not math.isnan(f) and f < 0) else 1.0
-
-
-def _centi_u16(v: float) -> float:
-    """``packet.param * 100`` into a uint16_t field, read back as ``field / 100.0f``."""
-    return _f32(_u16(_f32(_f32(v) * _f32(100.0))) / _f32(100.0))
-
-
-def _centi_u16_times(v: float) -> float:
-    """``packet.param * 100`` into a uint16_t field, read back as ``field * 0.01f``."""
-    return _f32(_u16(_f32(_f32(v) * _f32(100.0))) * _f32(0.01))
-
-
-def _positive(v: float) -> float:
-    """A bool stored as ``param > 0``, read back 1 or 0."""
-    return 1.0 if _f32(v) > 0 else 0.0
-
-
-def _commands(names: str) -> frozenset[int]:
-    """The numbers of the MAV_CMDs named (space-separated, without ``MAV_CMD_``)."""
-    return frozenset(mav_cmd(n) for n in names.split())
-
-
-_Conv = Callable[[float], float]
 # ArduPilot Copter: per command, what param1..param4 come back as (mavlink_int_to_mission_cmd
 # then mission_cmd_to_mavlink_int); None: the command is not stored.
 _AP_PARAMS: dict[int, tuple[_Conv, _Conv, _Conv, _Conv]] = {
@@ -294,50 +177,6 @@ _AP_LOCATION = _commands(
 # AP_Mission::sanity_check_params: the commands whose param4 may be NaN
 _AP_NAN_P4 = _commands("NAV_WAYPOINT NAV_LAND NAV_TAKEOFF NAV_VTOL_TAKEOFF")
 _LOCATION_ALT_MAX_M = 83000.0
-_RELATIVE = {MAV_FRAME_GLOBAL_RELATIVE_ALT, MAV_FRAME_GLOBAL_RELATIVE_ALT_INT}
-_TERRAIN = {MAV_FRAME_GLOBAL_TERRAIN_ALT, MAV_FRAME_GLOBAL_TERRAIN_ALT_INT}
-_ABSOLUTE = {MAV_FRAME_GLOBAL, MAV_FRAME_MISSION, MAV_FRAME_GLOBAL_INT}
-
-# PX4: the global frames it accepts, the MAV_FRAME_MISSION commands it accepts, and per
-# global command the params it keeps
-_PX4_GLOBAL = _RELATIVE | {MAV_FRAME_GLOBAL, MAV_FRAME_GLOBAL_INT}
-_PX4_MISSION_FRAME = _commands(
-    "DO_JUMP DO_SET_ROI DO_WINCH DO_GRIPPER DO_CHANGE_SPEED DO_SET_HOME DO_LAND_START "
-    "DO_TRIGGER_CONTROL DO_DIGICAM_CONTROL DO_MOUNT_CONFIGURE DO_MOUNT_CONTROL "
-    "DO_GIMBAL_MANAGER_PITCHYAW IMAGE_START_CAPTURE IMAGE_STOP_CAPTURE VIDEO_START_CAPTURE "
-    "VIDEO_STOP_CAPTURE DO_CONTROL_VIDEO DO_SET_CAM_TRIGG_DIST OBLIQUE_SURVEY "
-    "DO_SET_CAM_TRIGG_INTERVAL SET_CAMERA_MODE SET_CAMERA_SOURCE DO_VTOL_TRANSITION NAV_DELAY "
-    "NAV_RETURN_TO_LAUNCH DO_SET_ROI_LOCATION DO_SET_ROI_NONE CONDITION_DELAY "
-    "CONDITION_DISTANCE DO_SET_ACTUATOR"
-)
-_PX4_KEEP: dict[int, tuple[bool, bool, bool, bool]] = {
-    mav_cmd("NAV_WAYPOINT"): (True, True, False, True),
-    mav_cmd("NAV_LOITER_UNLIM"): (False, False, True, True),
-    mav_cmd("NAV_LOITER_TIME"): (True, True, True, True),
-    mav_cmd("NAV_LAND"): (False, True, False, True),
-    mav_cmd("NAV_TAKEOFF"): (False, False, False, True),
-    mav_cmd("NAV_LOITER_TO_ALT"): (True, True, False, True),
-    mav_cmd("NAV_VTOL_TAKEOFF"): (False, False, False, True),
-    mav_cmd("NAV_VTOL_LAND"): (False, False, False, True),
-    mav_cmd("NAV_FENCE_RETURN_POINT"): (False, False, False, False),
-    mav_cmd("NAV_FENCE_POLYGON_VERTEX_INCLUSION"): (True, False, False, False),
-    mav_cmd("NAV_FENCE_POLYGON_VERTEX_EXCLUSION"): (True, False, False, False),
-    mav_cmd("NAV_FENCE_CIRCLE_INCLUSION"): (True, False, False, False),
-    mav_cmd("NAV_FENCE_CIRCLE_EXCLUSION"): (True, False, False, False),
-    mav_cmd("NAV_RALLY_POINT"): (False, False, False, False),
-}
-_PX4_YAW_P4 = _commands(
-    "NAV_WAYPOINT NAV_LOITER_UNLIM NAV_LAND NAV_TAKEOFF NAV_VTOL_TAKEOFF NAV_VTOL_LAND"
-)
-
-
-@dataclass(frozen=True)
-class Stored:
-    """An item as the autopilot returns it, and which of its fields it keeps."""
-
-    item: MissionItem
-    kept: tuple[str, ...]  # fields that carry what was uploaded (compared on read-back)
-    yaw_fields: tuple[str, ...] = ()  # compared modulo 360 degrees (PX4 wraps yaw)
 
 
 def _ap_check(item: MissionItem) -> None:
@@ -495,66 +334,6 @@ def _ardupilot_fence(item: MissionItem) -> Stored:
         int(item.x), int(item.y), 0.0, FENCE,
     )  # fmt: skip
     return Stored(out, kept)
-
-
-def _px4(item: MissionItem) -> Stored:
-    cmd = int(item.command)
-    frame = int(item.frame)
-    base = ["seq", "command", "mission_type", "frame", "autocontinue"]
-    if frame == MAV_FRAME_MISSION:
-        if cmd not in _PX4_MISSION_FRAME:
-            raise NotStorable(
-                f"item {item.seq}: PX4 does not accept {command_name(cmd)} in a mission",
-                "MAV_MISSION_UNSUPPORTED",
-            )
-        p = [_f32(item.param1), _f32(item.param2), _f32(item.param3), _f32(item.param4)]
-        if cmd == MAV_CMD_DO_JUMP:
-            p[0], p[1] = float(_trunc_i32(p[0]) & 0xFFFF), float(_trunc_i32(p[1]) & 0xFFFF)
-        out = replace(
-            item,
-            frame=MAV_FRAME_MISSION,
-            current=0,
-            param1=p[0],
-            param2=p[1],
-            param3=p[2],
-            param4=p[3],
-        )
-        return Stored(out, tuple(base + ["param1", "param2", "param3", "param4", "x", "y", "z"]))
-    if frame not in _PX4_GLOBAL:
-        raise NotStorable(
-            f"item {item.seq}: PX4 does not accept frame {frame}", "MAV_MISSION_UNSUPPORTED_FRAME"
-        )
-    keep = _PX4_KEEP.get(cmd)
-    if keep is None:
-        raise NotStorable(
-            f"item {item.seq}: PX4 does not accept {command_name(cmd)} with a position",
-            "MAV_MISSION_UNSUPPORTED",
-        )
-    params = []
-    kept = base + ["x", "y", "z"]
-    yaw: tuple[str, ...] = ()
-    for i, (name, k) in enumerate(zip(("param1", "param2", "param3", "param4"), keep, strict=True)):
-        v = _f32(getattr(item, name)) if k else 0.0
-        if k and name == "param4" and cmd in _PX4_YAW_P4:
-            v = v % 360.0 if math.isfinite(v) else v
-            yaw = ("param4",)
-        if k and cmd in _VERTEX and i == 0:
-            v = float(int(_f32(v) + 0.5) & 0xFFFF)
-        params.append(v)
-        if k:
-            kept.append(name)
-    out_frame = MAV_FRAME_GLOBAL_RELATIVE_ALT_INT if frame in _RELATIVE else MAV_FRAME_GLOBAL_INT
-    out = replace(
-        item,
-        frame=out_frame,
-        current=0,
-        param1=params[0],
-        param2=params[1],
-        param3=params[2],
-        param4=params[3],
-        z=_f32(item.z),
-    )
-    return Stored(out, tuple(kept), yaw)
 
 
 def canonical_item(item: MissionItem, dialect: str, home: MissionItem | None = None) -> Stored:

@@ -305,6 +305,13 @@ def _drone(
     timing: list[tuple[np.ndarray | None, np.ndarray | None]],
     b: _Items,
 ) -> None:
+    """Drone ``i``'s items into ``b``, move by move: home (ArduPilot); the takeoff (its
+    absolute NAV_DELAY, the climb speed, NAV_TAKEOFF; PX4 holds at the takeoff point); each
+    transition (its first leg's DO_CHANGE_SPEEDs, its absolute NAV_DELAY, then per flown
+    leg its speeds, a relative NAV_DELAY where the leg waits in its slot, the waypoint;
+    the lights before it); the landing (its absolute NAV_DELAY, then RTL or NAV_LAND where
+    the drone is). ``spans`` and ``timing`` are each move's keyframe columns and its
+    legs' moving mask and starts; ``b.path_t``/``b.path_p`` get the planned arrivals."""
     rel = MAV_FRAME_GLOBAL_RELATIVE_ALT_INT
     if not b.px4:
         b.add(
