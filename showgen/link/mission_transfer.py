@@ -1,7 +1,10 @@
 """The mission transaction on the ground side: upload (MISSION_COUNT, the items the vehicle
 requests, its MISSION_ACK) and download (MISSION_REQUEST_LIST, MISSION_REQUEST_INT per item,
 our MISSION_ACK), each a transfer step driven by the vehicle's ``Inbox``, with the
-devguide's timeouts and retries stretched as the link measures (``transfer.RetryPolicy``).
+devguide's timeouts and retries as the vehicle's measured round trips adapt them
+(``transfer.RetryPolicy``, ``protocol.Vehicle.wait_s``): every exchange sent once gives a
+sample (MISSION_COUNT -> the first request, an item -> the next request or the final ACK,
+MISSION_REQUEST_LIST -> MISSION_COUNT, a request -> its item).
 
 ArduPilot's ways are expected: MAV_MISSION_INVALID_SEQUENCE for an item it did not request
 is recoverable; MAV_MISSION_ERROR for an item outside an upload means the final ACK was
@@ -15,7 +18,7 @@ from collections.abc import Generator
 from typing import Any
 
 from ..model import MissionItem
-from .transfer import RetryPolicy, TransferFailed, TransferPeer
+from .transfer import RetryPolicy, TransferFailed, TransferPeer, sends_left
 from .wire import MISSION_TYPE_NAMES, mavlink, message_to_item, mission_result_name
 
 # Upload NACKs after which starting again from MISSION_COUNT can succeed (only if the attempt
@@ -63,9 +66,11 @@ def _upload_steps(
     """One upload attempt as a transfer step: MISSION_COUNT, then each item the vehicle
     requests, until its MISSION_ACK.
 
-    Re-sends the last message after the devguide's item timeout (250 ms) while fast re-sends
-    are left, else after the default timeout, both stretched to the link's measured round
-    trip; gives up when nothing moves for ``peer.stall_s(policy)``. A missing final ACK
+    Re-sends the last message after the item wait (the devguide's 250 ms, shorter once the
+    vehicle's round trip is known) while fast re-sends are left, else after the default
+    wait (1500 ms, adapted alike; after the vehicle NACKed our copy of the item always the
+    devguide's: its own timer asks for the next); gives up on MISSION_COUNT or an item when
+    nothing moves for ``peer.stall_s(policy)``. A missing final ACK
     after the last item (or an error NACK to its re-send) ends the attempt with
     ``stats.acked`` False: the read-back decides.
 
@@ -92,7 +97,10 @@ def _upload_steps(
     highest = -1  # highest seq requested in this attempt
     last_sent: int | None = None
     tries = 0  # re-sends since the last progress
-    sent_at: float | None = None  # when the item now awaiting its successor went out once
+    # when the message now awaiting its answer went out, if only once (Karn): the item
+    # awaiting its successor, or MISSION_COUNT (not a restart's: the last attempt's
+    # requests may still be on their way)
+    sent_at: float | None = loop.time() if best < 0 else None
     nacked = False  # the vehicle NACKed our re-send: it has the item, wait for its request
     strikes = 0  # MAV_MISSION_ERROR / CANCELLED NACKs since the last request
     first_nack = ""
@@ -140,22 +148,21 @@ def _upload_steps(
         # lost item through without waiting for the vehicle's own re-request (ArduPilot:
         # 1 s). Once the fast re-sends are used up, or the vehicle NACKed one (it has the
         # item and will ask for the next), wait the default timeout between re-sends.
-        # Both stretch to the measured round trip when the link or the vehicles are slow.
-        fast = last_sent is not None and not nacked and tries < peer.retries(policy)
-        wait = peer.link.timeout(
-            policy.item_wait_s(tries, peer.link_loss()) if fast else policy.timeout_s
-        )
+        # Both shorten to the vehicle's round trip once it is known (``peer.wait_s``). After
+        # a NACK the vehicle's own re-request moves the upload on (ArduPilot's timer: 1 s),
+        # not our re-send, which only draws another NACK: the devguide's wait, unadapted.
+        if nacked:
+            wait = peer.link.timeout(policy.timeout_s)
+        else:
+            wait = peer.wait_s(
+                policy, tries, last_sent is not None and tries < peer.retries(policy)
+            )
         msg = yield min(wait, stall_at - now)
         if msg is None:
             if loop.time() >= stall_at:
                 continue  # the stall check above reports it
-            if last_sent is None and tries >= peer.retries(policy):
-                raise fail(
-                    "timeout",
-                    "MISSION_COUNT",
-                    f"{kind} upload: no answer to MISSION_COUNT "
-                    f"(sent {tries + 1} times, {wait:.2g} s apart)",
-                )
+            # MISSION_COUNT unanswered: re-sent until the stall check above gives up, as long
+            # as the devguide's retries would take (a shorter wait sends it more often)
             if highest == count - 1 and tries >= peer.retries(policy):
                 peer.stats.acked = False
                 peer.stats.notes.append(f"no MISSION_ACK after the last {kind} item")
@@ -171,9 +178,10 @@ def _upload_steps(
                 continue  # stale, from another transfer; the stall check bounds a loop of them
             nacked = False
             strikes = 0
-            if seq > highest:
+            new = seq > highest
+            if new:
                 if sent_at is not None and loop.time() - sent_at < _UPLOAD_SAMPLE_MAX_S:
-                    peer.link.rtt_sample(loop.time() - sent_at)
+                    peer.rtt_sample(loop.time() - sent_at)
                 highest = seq
                 tries = 0
                 stall_at = loop.time() + peer.stall_s(policy)
@@ -183,13 +191,15 @@ def _upload_steps(
                 tries = 0
             peer.send_item(items, seq)
             last_sent = seq
-            sent_at = loop.time()
+            sent_at = loop.time() if new else None  # Karn: an item sent before gives none
         elif mtype == "MISSION_ACK":
             if msg.mission_type != mission_type:
                 continue
             result = msg.type
             if result == mavlink.MAV_MISSION_ACCEPTED:
                 if highest == count - 1 or count == 0:
+                    if sent_at is not None and loop.time() - sent_at < _UPLOAD_SAMPLE_MAX_S:
+                        peer.rtt_sample(loop.time() - sent_at)  # the last item -> this ACK
                     return
                 if last_sent is None:
                     continue  # an ACK from an earlier transfer
@@ -204,9 +214,9 @@ def _upload_steps(
                 # ArduPilot's answer to an item it did not request (our re-send crossed
                 # its next request): recoverable, the vehicle requests again.
                 peer.stats.invalid_sequence += 1
-                if tries > 0 and peer.link_loss() < 0.02:
+                if tries > 0 and peer.clean_link():
                     # it had the item and nothing is being lost: we re-sent too soon
-                    peer.link.spurious_resend(wait)
+                    peer.spurious_resend(wait)
                 nacked = True
                 continue
             name = mission_result_name(result)
@@ -294,21 +304,23 @@ def _refusal(peer: TransferPeer, msg: Any, strikes: list[int]) -> str | None:
 def _count_steps(
     peer: TransferPeer, mission_type: int, policy: RetryPolicy
 ) -> Generator[float, Any, int]:
-    """MISSION_REQUEST_LIST until the vehicle's MISSION_COUNT: the item count it holds."""
+    """MISSION_REQUEST_LIST until the vehicle's MISSION_COUNT: the item count it holds (a
+    step's wait between sends, ``peer.wait_s``; given up as ``sends_left`` says)."""
     ts, tc = peer.target()
     kind = MISSION_TYPE_NAMES.get(mission_type, str(mission_type))
     request = mavlink.MAVLink_mission_request_list_message(ts, tc, mission_type)
     loop = asyncio.get_running_loop()
     attempt = 0
     strikes = [0]
-    while attempt <= peer.retries(policy):
+    first_at = loop.time()
+    while sends_left(peer, policy, attempt, first_at, False):
         if attempt:
             peer.stats.retries += 1
             peer.stats.count_retry("MISSION_REQUEST_LIST")
         attempt += 1
         peer.send(request)
         sent_at = loop.time()
-        until = sent_at + peer.link.timeout(policy.timeout_s)
+        until = sent_at + peer.wait_s(policy, attempt - 1, False)
         while (left := until - loop.time()) > 0:
             msg = yield left
             if msg is None:
@@ -318,7 +330,7 @@ def _count_steps(
                 continue
             if mtype == "MISSION_COUNT":
                 if attempt == 1:
-                    peer.link.rtt_sample(loop.time() - sent_at)
+                    peer.rtt_sample(loop.time() - sent_at)
                 return int(msg.count)
             if mtype == "MISSION_ACK":
                 name = _refusal(peer, msg, strikes)
@@ -346,10 +358,12 @@ def _item_steps(
     mission_type: int,
     policy: RetryPolicy,
 ) -> Generator[float, Any, None]:
-    """MISSION_REQUEST_INT for every item not yet in ``received`` (seq -> item), in order."""
+    """MISSION_REQUEST_INT for every item not yet in ``received`` (seq -> item), in order (the
+    item wait between sends, ``peer.wait_s``; given up as ``sends_left`` says)."""
     loop = asyncio.get_running_loop()
     ts, tc = peer.target()
     kind = MISSION_TYPE_NAMES.get(mission_type, str(mission_type))
+    timed_out_wait = 0.0  # the wait after which a request was last re-sent
     for seq in range(count):
         if seq in received:
             continue
@@ -358,7 +372,8 @@ def _item_steps(
         got = False
         attempt = 0
         strikes = [0]
-        while not got and attempt <= peer.retries(policy):
+        first_at = loop.time()
+        while not got and sends_left(peer, policy, attempt, first_at, True):
             peer.check_live()
             if attempt:
                 peer.stats.retries += 1
@@ -366,10 +381,12 @@ def _item_steps(
             attempt += 1
             peer.send_frame(peer.link.codec.frame(_MSG_ID_REQUEST_INT, _REQUEST_INT_CRC, request))
             sent_at = loop.time()
-            until = sent_at + peer.link.timeout(policy.item_wait_s(attempt - 1, peer.link_loss()))
+            wait = peer.wait_s(policy, attempt - 1, True)
+            until = sent_at + wait
             while (left := until - loop.time()) > 0:
                 msg = yield left
                 if msg is None:
+                    timed_out_wait = wait
                     break
                 mtype = msg.get_type()
                 if getattr(msg, "mission_type", 0) != mission_type:
@@ -377,13 +394,13 @@ def _item_steps(
                 if mtype in ("MISSION_ITEM_INT", "MISSION_ITEM"):
                     if msg.seq == seq:
                         if attempt == 1:
-                            peer.link.rtt_sample(loop.time() - sent_at)
+                            peer.rtt_sample(loop.time() - sent_at)
                         received[seq] = message_to_item(msg)
                         got = True
                         break
-                    if msg.seq in received:
+                    if msg.seq in received and timed_out_wait > 0.0:
                         # a late answer to a request we already re-sent and got: too soon
-                        peer.link.spurious_resend(policy.item_wait_s(attempt - 2))
+                        peer.spurious_resend(timed_out_wait)
                     continue  # out of sequence: dropped, as the spec says
                 if mtype == "MISSION_ACK":
                     name = _refusal(peer, msg, strikes)

@@ -7,7 +7,7 @@ import asyncio
 from collections.abc import Generator
 from typing import Any
 
-from .transfer import RetryPolicy, TransferFailed, TransferPeer
+from .transfer import RetryPolicy, TransferFailed, TransferPeer, sends_left
 from .wire import mavlink
 
 
@@ -22,7 +22,11 @@ def param_steps(
     peer: TransferPeer, name: str, value: float | None, policy: RetryPolicy
 ) -> Generator[float, Any, float]:
     """PARAM_SET ``name`` to ``value`` (None: PARAM_REQUEST_READ it) until its PARAM_VALUE,
-    as a transfer step (``Inbox.run``).
+    as a transfer step (``Inbox.run``): a step's wait between sends (``peer.wait_s``: the
+    devguide's default 1500 ms until the vehicle's round trip is known), given up as
+    ``sends_left`` says. A PARAM_VALUE of another name (a late answer to the step before)
+    is passed over; the first of this name ends the step, a late duplicate then goes to
+    the next step, which passes it over.
 
     Parameters
     ----------
@@ -47,13 +51,17 @@ def param_steps(
             ts, tc, pid, float(value), mavlink.MAV_PARAM_TYPE_REAL32
         )
     step = f"parameter {name}"
-    for attempt in range(peer.retries(policy) + 1):
+    attempt = 0
+    first_at = loop.time()
+    while sends_left(peer, policy, attempt, first_at, False):
         peer.check_live()
         if attempt:
             peer.stats.retries += 1
             peer.stats.count_retry("PARAM_SET" if value is not None else "PARAM_REQUEST_READ")
         peer.send(msg)
-        until = loop.time() + peer.link.timeout(policy.timeout_s)
+        sent_at = loop.time()
+        until = sent_at + peer.wait_s(policy, attempt, False)
+        attempt += 1
         while (left := until - loop.time()) > 0:
             got = yield left
             if got is None:
@@ -61,11 +69,13 @@ def param_steps(
             if got.get_type() != "PARAM_VALUE":
                 continue
             if _param_id(got.param_id) == name:
+                if attempt == 1:
+                    peer.rtt_sample(loop.time() - sent_at)  # sent once (Karn)
                 return float(got.param_value)
     verb = "set" if value is not None else "read"
     raise TransferFailed(
         "param",
         step,
-        f"parameter {name}: no PARAM_VALUE after {verb} (sent {attempt + 1} times; "
+        f"parameter {name}: no PARAM_VALUE after {verb} (sent {attempt} times; "
         "the vehicle may not have this parameter)",
     )

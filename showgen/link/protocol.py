@@ -7,9 +7,11 @@ known of one (network, sysid) â€” its heartbeat, address, packet loss, signing â
 transfers with it: the mission transaction (``mission_transfer``: upload, download) and
 parameters (``param_transfer``), each a coroutine with the devguide's timeouts and retries,
 https://mavlink.io/en/services/mission.html ("Timeouts and Retries": 1500 ms default,
-250 ms for mission items, 5 retries), which are the floor; they stretch with the measured
-round trip (RFC 6298) and back off on a fleet too slow to answer, and the retries grow with
-the loss measured from the vehicle's packet sequence numbers (``transfer.RetryPolicy``).
+250 ms for mission items, 5 retries). Each vehicle's round trips (RFC 6298, Karn's rule)
+shorten those waits once it has shown it answers sooner, never below a floor; a vehicle or
+network slower than the devguide's waits stretches them, a fleet too slow to answer backs
+them off, and the retries grow with the loss measured from the vehicle's packet sequence
+numbers (``transfer.RetryPolicy``, ``Vehicle.wait_s``).
 """
 
 from __future__ import annotations
@@ -23,7 +25,7 @@ from ..model import MissionItem
 from . import mission_transfer
 from .fleet_file import Connection
 from .param_transfer import param_steps
-from .transfer import Inbox, RetryPolicy, TransferFailed, TransferStats
+from .transfer import Inbox, RetryPolicy, RttEstimator, TransferFailed, TransferStats
 from .wire import (
     GCS_COMPID,
     GCS_SYSID,
@@ -61,6 +63,9 @@ _DECODED_IDS = frozenset(
 _READ_BATCH = 256  # datagrams read per selector wake-up at most (others' turn comes after)
 _DATAGRAM_MAX = 2048  # a MAVLink 2 packet is at most 280 bytes; a datagram may hold several
 _SOCKET_BUFFER_BYTES = 4 * 1024 * 1024  # bursts from hundreds of vehicles must not overflow
+# packets heard before a link's loss estimate may call it clean (20 % loss: 1 in 5,000
+# chance of at most one of 50 missing)
+_CLEAN_LINK_PACKETS = 50
 
 
 def _addr(a: tuple[Any, ...]) -> str:
@@ -81,6 +86,7 @@ class Vehicle:
         self.inbox: Inbox | None = None
         self.stats = TransferStats()
         self.last_item_sent_at = -1e9  # loop time of our last MISSION_ITEM_INT to it
+        self.rtt = RttEstimator()  # its round trips (every exchange of it sent once)
         self._last_seq: dict[int, int] = {}  # per source component
         self.rx_packets = 0
         self.rx_lost = 0  # packets missing from the vehicle's sequence numbers
@@ -100,6 +106,12 @@ class Vehicle:
         total = self.rx_packets + self.rx_lost
         return self.rx_lost / total if self.rx_packets >= 12 else 0.0
 
+    def clean_link(self) -> bool:
+        """The link is known to lose (almost) nothing: 50 of its packets heard, fewer than
+        2 % missing. (With fewer, a link losing 20 % could pass for clean: 12 packets all
+        arrive 7 % of the time.)"""
+        return self.rx_packets >= _CLEAN_LINK_PACKETS and self.link_loss() < 0.02
+
     def retries(self, policy: RetryPolicy) -> int:
         if self.rx_lost == 0:
             return policy.retries  # a clean link: the devguide's count (no log to take)
@@ -108,6 +120,38 @@ class Vehicle:
     def stall_s(self, policy: RetryPolicy) -> float:
         retries = self.retries(policy)
         return max(policy.stall_s(self.link_loss()), (retries + 1) * self.link.rto())
+
+    # ---- round trips -----------------------------------------------------------------------
+
+    def wait_s(self, policy: RetryPolicy, tries: int, item: bool) -> float:
+        """How long to wait for the answer to a request re-sent ``tries`` times: the item
+        wait (``item``) or a step's, as ``policy`` gives them for this vehicle's RTO.
+
+        Until the vehicle has shown a round trip shorter than the devguide's value, that
+        value as before: stretched to the network's RTO and its needless-re-send floor
+        (``NetworkLink.timeout``). After, the policy's shorter wait (never under its floor),
+        held up only by that needless-re-send floor."""
+        rto = self.rtt.rto()
+        loss = self.link_loss()
+        if item:
+            wait = policy.item_wait_s(tries, loss, rto)
+            spec = policy.item_timeout_s
+        else:
+            wait = policy.step_wait_s(tries, loss, rto)
+            spec = policy.timeout_s
+        if rto is None or rto >= spec:
+            return self.link.timeout(wait)
+        return max(wait, self.link.resend_floor_s)
+
+    def rtt_sample(self, rtt_s: float) -> None:
+        """One request -> answer time of an exchange sent once (Karn's rule): this vehicle's
+        estimate and its network's."""
+        self.rtt.sample(rtt_s)
+        self.link.rtt_sample(rtt_s)
+
+    def spurious_resend(self, wait_s: float) -> None:
+        """A re-send after ``wait_s`` turned out needless (the first answer came late)."""
+        self.link.spurious_resend(wait_s)
 
     def count_sequence(self, comp: int, seq: int) -> None:
         """Note one packet of component ``comp`` with sequence number ``seq``."""
@@ -278,8 +322,7 @@ class NetworkLink:
         self.skipped = 0  # packets not decoded: telemetry nobody here reads
         # what is decoded; a ground station that reads telemetry (showgen rehearse) adds ids
         self.decoded_ids: frozenset[int] = _DECODED_IDS
-        self._srtt: float | None = None
-        self._rttvar = 0.0
+        self._rtt = RttEstimator()  # every vehicle's round trips on this network
         self._floor_s = 0.0  # raised by needless re-sends, decays with fast round trips
         self.spurious = 0
         self._heartbeat_task: asyncio.Task[None] | None = None
@@ -289,21 +332,24 @@ class NetworkLink:
     # ---- round trips -----------------------------------------------------------------------
 
     def rtt_sample(self, rtt_s: float) -> None:
-        """One request -> answer time (never of a re-sent request: Karn's rule; in uploads
-        only answers faster than the vehicle's own re-request, which would pose as one)."""
-        if self._srtt is None:
-            self._srtt, self._rttvar = rtt_s, rtt_s / 2
-        else:
-            self._rttvar = 0.75 * self._rttvar + 0.25 * abs(self._srtt - rtt_s)
-            self._srtt = 0.875 * self._srtt + 0.125 * rtt_s
+        """One request -> answer time of any vehicle here (never of a re-sent request:
+        Karn's rule; in uploads only answers faster than the vehicle's own re-request, which
+        would pose as one): the network's estimate, the one vehicles without samples of
+        their own wait by, and the needless-re-send floor's decay."""
+        self._rtt.sample(rtt_s)
         if self._floor_s > 0.0 and rtt_s < self._floor_s / 4:
             self._floor_s *= 0.98
 
     def rto(self) -> float:
-        """Retransmission timeout from the measured round trips (RFC 6298), at most 10 s."""
-        if self._srtt is None:
-            return 0.0
-        return min(10.0, self._srtt + 4 * self._rttvar)
+        """Retransmission timeout from the measured round trips (RFC 6298), at most 10 s;
+        0 before any."""
+        rto = self._rtt.rto()
+        return 0.0 if rto is None else rto
+
+    @property
+    def resend_floor_s(self) -> float:
+        """The shortest wait since a re-send turned out needless (0: none did)."""
+        return self._floor_s
 
     def timeout(self, spec_s: float) -> float:
         """The spec's timeout, stretched when round trips on this network take longer (or a

@@ -20,12 +20,70 @@ from ..model import MissionItem
 from .wire import Codec
 
 _TIMER_SLACK_S = 0.001  # a wait's timer may fire this early (the loop's clock resolution)
+_CLOCK_GRANULARITY_S = 0.001  # RFC 6298's G: the event loop's timers are this coarse
 _T = TypeVar("_T")
+
+
+class RttEstimator:
+    """One vehicle's round trip, as RFC 6298 estimates a TCP peer's (section 2).
+
+    The first sample R sets SRTT = R and RTTVAR = R/2; each later one RTTVAR = 3/4 RTTVAR +
+    1/4 |SRTT - R|, then SRTT = 7/8 SRTT + 1/8 R; RTO = SRTT + max(G, 4 RTTVAR), G the loop
+    clock's granularity, at most ``RTO_MAX_S``. RFC 6298's 1 s lower bound is not taken:
+    ``RetryPolicy.floor_s`` bounds the waits instead (see there). Only samples from exchanges
+    sent once are given (Karn's rule: a re-sent request's answer may be the first one's)."""
+
+    __slots__ = ("srtt", "rttvar", "samples")
+
+    RTO_MAX_S = 10.0
+
+    def __init__(self) -> None:
+        self.srtt: float | None = None  # smoothed round trip (s); None before any sample
+        self.rttvar = 0.0
+        self.samples = 0
+
+    def sample(self, rtt_s: float) -> None:
+        """One round trip, request sent once -> its answer (s)."""
+        srtt = self.srtt
+        if srtt is None:
+            self.srtt, self.rttvar = rtt_s, rtt_s / 2
+        else:
+            self.rttvar = 0.75 * self.rttvar + 0.25 * abs(srtt - rtt_s)
+            self.srtt = 0.875 * srtt + 0.125 * rtt_s
+        self.samples += 1
+
+    def rto(self) -> float | None:
+        """The retransmission timeout (s), None before the first sample."""
+        if self.srtt is None:
+            return None
+        return min(self.RTO_MAX_S, self.srtt + max(_CLOCK_GRANULARITY_S, 4 * self.rttvar))
 
 
 @dataclass(frozen=True)
 class RetryPolicy:
     """Timeouts and retries of the mission protocol (defaults: the MAVLink devguide's).
+
+    The devguide (https://mavlink.io/en/services/mission.html, "Timeouts and Retries"): "A
+    timeout should be set for all messages that require a response. If the expected response
+    is not received before the timeout then the message must be resent." It gives the
+    *recommended* values: 1500 ms by default, 250 ms for mission items, at most 5 retries.
+    They are the client's (our) choice, not a rule the vehicle relies on: the vehicle keeps
+    its own timers (ArduPilot re-requests an item after 1 s and cancels after 8 s without
+    one), a re-send only ever reaches it sooner than the devguide's wait would, and a
+    duplicate is recoverable by the protocol itself (an item out of sequence is dropped and
+    the expected one requested again; ArduPilot answers MAV_MISSION_INVALID_SEQUENCE and goes
+    on). The parameter protocol gives no value; PARAM_SET waits the default timeout here.
+
+    So each wait is the devguide's until the vehicle has shown its round trip, then the
+    round trip's retransmission timeout (RFC 6298, ``RttEstimator``) where that is shorter:
+    ``min(devguide, max(floor_s, RTO))``. ``floor_s`` (40 ms) sits above a loaded machine's
+    scheduling delays: on this project's 2-core machine with four CPU-bound processes beside
+    the fleet, 0.08 % of loopback answers took longer than 40 ms (0.15 % longer than 30 ms,
+    none longer than 93 ms), and a re-send that was needless costs one duplicate the vehicle
+    ignores. Past half the retries the wait doubles (``item_wait_s``, ``step_wait_s``), from
+    the adapted base, never longer than the devguide's wait would be then. A shorter wait
+    never makes a step give up sooner: it re-sends until both its retries and the time the
+    devguide's waits would take for them (``give_up_s``) are used.
 
     ``retries`` is the devguide's 5 on a clean link. On a lossy one (the loss measured from
     the gaps in the vehicle's MAVLink packet sequence numbers) a step gets as many retries as
@@ -42,6 +100,7 @@ class RetryPolicy:
     restarts: int = 8
     step_failure: float = 1e-6
     max_retries: int = 30
+    floor_s: float = 0.04
 
     def retries_at(self, loss: float) -> int:
         """Retries of one step when a fraction ``loss`` of datagrams is lost each way."""
@@ -52,17 +111,57 @@ class RetryPolicy:
         tries = math.ceil(math.log(self.step_failure) / math.log(p_try))
         return max(self.retries, min(self.max_retries, tries - 1))
 
-    def item_wait_s(self, tries: int, loss: float = 0.0) -> float:
-        """Wait for an answer about one item after ``tries`` re-sends: the devguide's 250 ms;
-        past half the retries a lossy link needs, doubled each time (at most 2 s), so a fleet
-        that is slow to answer (loaded, a stalled process) is not flooded with duplicates."""
+    def adapted_s(self, spec_s: float, rto: float | None) -> float:
+        """The base of a wait whose devguide value is ``spec_s``: that value before any round
+        trip was measured (``rto`` None), else ``min(spec_s, max(floor_s, rto))``."""
+        if rto is None:
+            return spec_s
+        return min(spec_s, max(self.floor_s, rto))
+
+    def item_wait_s(self, tries: int, loss: float = 0.0, rto: float | None = None) -> float:
+        """Wait for an answer about one item after ``tries`` re-sends: the devguide's 250 ms
+        (shorter once ``rto`` shows the vehicle answers sooner: ``adapted_s``); past half the
+        retries a lossy link needs, doubled each time (at most 2 s), so a fleet that is slow
+        to answer (loaded, a stalled process) is not flooded with duplicates."""
         steady = max(1, self.retries_at(loss) // 2)
         factor = 2 ** max(0, tries - steady)
-        return min(self.item_timeout_s * factor, max(2.0, self.item_timeout_s))
+        base = self.adapted_s(self.item_timeout_s, rto)
+        return min(base * factor, max(2.0, self.item_timeout_s))
+
+    def step_wait_s(self, tries: int, loss: float = 0.0, rto: float | None = None) -> float:
+        """Wait for the answer to a step's request (MISSION_COUNT, MISSION_REQUEST_LIST,
+        PARAM_SET) after ``tries`` re-sends: the devguide's 1500 ms; once ``rto`` shows a
+        faster vehicle, ``adapted_s``, doubled past half the retries up to the 1500 ms."""
+        base = self.adapted_s(self.timeout_s, rto)
+        if base >= self.timeout_s:
+            return self.timeout_s
+        steady = max(1, self.retries_at(loss) // 2)
+        return min(base * 2 ** max(0, tries - steady), self.timeout_s)
+
+    def give_up_s(self, retries: int, loss: float = 0.0, item: bool = False) -> float:
+        """How long one request is re-sent before its step fails: what ``retries`` re-sends
+        take at the devguide's waits (``item``: the item wait and its doubling)."""
+        if item:
+            return sum(self.item_wait_s(t, loss) for t in range(retries + 1))
+        return self.timeout_s * (retries + 1)
 
     def stall_s(self, loss: float = 0.0) -> float:
         """How long a transfer may go without progress before it is abandoned."""
         return self.timeout_s * (self.retries_at(loss) + 1)
+
+
+def sends_left(
+    peer: TransferPeer, policy: RetryPolicy, sends: int, first_at: float, item: bool
+) -> bool:
+    """Whether a request sent ``sends`` times, first at loop time ``first_at``, goes out
+    again: while its retries last, and after them while the devguide's waits for them would
+    still run (``RetryPolicy.give_up_s``): a shorter wait re-sends more often in that time,
+    it never gives up sooner."""
+    retries = peer.retries(policy)
+    if sends <= retries:
+        return True
+    elapsed = asyncio.get_running_loop().time() - first_at
+    return elapsed < policy.give_up_s(retries, peer.link_loss(), item)
 
 
 class TransferFailed(Exception):
@@ -192,10 +291,7 @@ class PeerLink(Protocol):
 
     codec: Codec
 
-    def timeout(self, spec_s: float) -> float: ...
     def rto(self) -> float: ...
-    def rtt_sample(self, rtt_s: float) -> None: ...
-    def spurious_resend(self, wait_s: float) -> None: ...
 
 
 class TransferPeer(Protocol):
@@ -207,6 +303,9 @@ class TransferPeer(Protocol):
     last_item_sent_at: float
 
     def target(self) -> tuple[int, int]: ...
+    def wait_s(self, policy: RetryPolicy, tries: int, item: bool) -> float: ...
+    def rtt_sample(self, rtt_s: float) -> None: ...
+    def spurious_resend(self, wait_s: float) -> None: ...
     def send(self, msg: Any) -> None: ...
     def send_item(self, items: tuple[MissionItem, ...], seq: int) -> None: ...
     def send_frame(self, packet: bytes) -> None: ...
@@ -214,3 +313,4 @@ class TransferPeer(Protocol):
     def retries(self, policy: RetryPolicy) -> int: ...
     def stall_s(self, policy: RetryPolicy) -> float: ...
     def link_loss(self) -> float: ...
+    def clean_link(self) -> bool: ...

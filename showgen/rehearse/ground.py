@@ -167,7 +167,7 @@ class FlightVehicle(LinkVehicle):
             finally:
                 self.pending.pop(command, None)
             if attempt == 0:
-                self.link.rtt_sample(self._loop.time() - sent_at)  # Karn: first sends only
+                self.rtt_sample(self._loop.time() - sent_at)  # Karn: first sends only
             if result == mavlink.MAV_RESULT_ACCEPTED:
                 return True, "accepted"
             name = mavlink.enums["MAV_RESULT"].get(result)
