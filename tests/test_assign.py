@@ -144,6 +144,71 @@ def test_multiscale_equals_dense(case: str) -> None:
         assert res.method.startswith("multiscale")
 
 
+def hex_disk(n: int, spacing_m: float, z_m: float) -> np.ndarray:
+    """The n points of a hex lattice nearest its centre, horizontal at z_m."""
+    side = int(np.ceil(np.sqrt(3.0 * n))) + 4
+    a, b = np.meshgrid(np.arange(-side, side + 1), np.arange(-side, side + 1))
+    pts = np.c_[((a + 0.5 * (b % 2)) * spacing_m).ravel(), (b * spacing_m * 0.75**0.5).ravel()]
+    pts = pts[np.argsort(np.hypot(pts[:, 0], pts[:, 1]), kind="stable")[:n]]
+    return np.c_[pts + [40.0, 60.0], np.full(n, z_m)]
+
+
+@pytest.mark.parametrize("case", ["random", "lattices", "sparse"])
+def test_shortest_path_phases_equal_dense(case: str) -> None:
+    """The phases alone: an optimum of the graph (dense scipy's cost) and duals feasible on
+    every edge, tight on it — on random points, on two lattices (ties everywhere) and on
+    a sparse graph that holds a perfect matching."""
+    from showgen.assign.phases import shortest_path_phases
+
+    rng = np.random.default_rng(21)
+    n = 240
+    if case == "lattices":
+        p, q = launch_grid(12, 20)[:, :2], hex_disk(n, 2.0, 0.0)[:, :2]
+    else:
+        p, q = rng.normal(size=(n, 2)), rng.normal(size=(n, 2)) + 0.3
+    c = cdist(p, q, "sqeuclidean")
+    c /= c.max()
+    if case == "sparse":  # 8 random edges a row and a hidden perfect matching
+        keep = np.zeros_like(c, dtype=bool)
+        keep[np.arange(n)[:, None], rng.integers(0, n, (n, 8))] = True
+        keep[np.arange(n), rng.permutation(n)] = True
+        c = np.where(keep, c, np.inf)
+    u = c.min(axis=1)  # feasible duals: u the row minima, v = 0
+    rows, cols = np.nonzero(np.isfinite(c))
+    reduced = c[rows, cols] - u[rows]
+    indptr = np.searchsorted(rows, np.arange(n + 1))
+    x, du, dv, _, phases = shortest_path_phases(indptr, cols, reduced, n, min_share=0.0)
+    assert is_permutation(x) and 0 < phases < n
+    r, k = linear_sum_assignment(c)
+    assert c[np.arange(n), x].sum() == pytest.approx(c[r, k].sum(), rel=1e-12)
+    slack = reduced - du[rows] - dv[cols]
+    assert slack.min() > -1e-14
+    assert np.abs(slack[cols == x[rows]]).max() < 1e-14
+    if case == "lattices":  # crowded free rows: the phases stop, for the caller to finish
+        x, *_, phases = shortest_path_phases(indptr, cols, reduced, 60)
+        assert (x < 0).sum() > 100 and phases < 5
+
+
+@pytest.mark.parametrize("max_phases", [60, 2])
+def test_multiscale_by_phases_equals_dense(
+    max_phases: int, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    """Every level by the phases (``PHASES_MIN_N`` lowered), or by lapmod from their duals
+    when they run out: square launch grid -> hex disk (both 2 m, horizontal), certified,
+    dense scipy's cost."""
+    from showgen.assign import multiscale
+
+    monkeypatch.setattr(multiscale, "PHASES_MIN_N", 1)
+    monkeypatch.setattr(multiscale, "MAX_PHASES", max_phases)
+    start, goal = launch_grid(30, 40), hex_disk(1200, 2.0, 100.0)
+    res = assign(start, goal, "squared")
+    assert res.method.startswith("multiscale sparse shortest-path phases"), res.method
+    assert res.certificate["optimal"], res.certificate
+    assert res.cost == pytest.approx(dense_optimum(start, goal, "squared"), rel=1e-10)
+    solvers = {lv.get("solver") for lv in res.certificate["levels"] if "edges" in lv}
+    assert solvers == {"phases" if max_phases == 60 else "phases, then lapmod"}, solvers
+
+
 def layered_grid(side: int, layers: int = 2) -> np.ndarray:
     """A launch grid at takeoff height, grid neighbours on different layers (2 m apart)."""
     g = launch_grid(side, side)

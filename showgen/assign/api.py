@@ -42,6 +42,7 @@ from showgen.assign.multiscale import (
     graph_row_duals,
     point_groups,
     solve_on_graph,
+    solver_name,
 )
 from showgen.assign.structure import SquaredFrame, sort_assignment, squared_frame
 from showgen.assign.transport import TransportError, solve_grouped
@@ -177,7 +178,7 @@ def _solve_squared(
                 "levels": solver.levels,
             }
             method = (
-                f"multiscale sparse lap.lapmod in {frame.rank}-D shared coordinates"
+                f"multiscale sparse {solver_name(n)} in {frame.rank}-D shared coordinates"
                 f"{', goals to starts' if swap else ''}, certified over all pairs (exact), "
                 f"{solver.rounds + 1} sparse solve(s)"
             )
@@ -264,7 +265,8 @@ def _solve_distance(
         "levels": solver.levels,
     }
     method = (
-        "multiscale sparse lap.lapmod, candidates and pricing by exhaustive chunked search, "
+        f"multiscale sparse {solver_name(n)}, candidates and pricing by exhaustive chunked "
+        "search, "
         f"certified over all pairs (exact), {solver.rounds + 1} sparse solve(s)"
     )
     return solver.x, u, v, method, cert
@@ -308,7 +310,7 @@ def _solve_bottleneck(
     exact = "exact" if proof["exact"] else "NOT proven: upper bound, see lower_bound_m"
     method = (
         f"bottleneck threshold search, sparse + KD-tree Hall-set checks ({exact}) + "
-        "sparse lap.lapmod min sum d^2 within it, certified over all allowed pairs"
+        f"sparse {solver_name(n)} min sum d^2 within it, certified over all allowed pairs"
     )
     cert = {**cert, "certifies": "min sum d^2 among flights no longer than longest_m"}
     return a, u, v, method, {**cert, "full_checks": checks, "bottleneck": proof}

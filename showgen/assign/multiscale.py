@@ -13,14 +13,20 @@ exhaustive chunked searches where the KD-tree trick below needs squares.
    spacings on random sets: measured 450x the local cost scale, and lapmod 10x slower.
 3. Candidates: the lowest reduced costs of each start (``K_CANDIDATES``; ``K_COARSE`` on
    coarse levels) and, at full size, of each goal, found exactly by a KD-tree on points
-   lifted by one coordinate: |(p, 0) - (q, sqrt(M - v))|^2 = c(p, q) - v + M; plus every
+   lifted by one coordinate, |(p, 0) - (q, sqrt(M - v))|^2 = c(p, q) - v + M
+   (``LiftedTree``: one fit and tree per dual, queried as often as needed); plus every
    pair between matched coarse groups, whose block matching is an explicit perfect
    matching inside the graph — checked, since ``lap.lapmod`` hangs or answers with
    non-edges on graphs without one.
-4. ``lap.lapmod`` on the reduced costs (>= 0), duals by Bellman–Ford (``duals``).
+4. Solve the reduced costs (>= 0) on that graph: levels of ``PHASES_MIN_N`` points or
+   more by shortest-path phases (``phases``: Hopcroft–Karp on the tight edges, then
+   multi-source Dijkstra dual moves, an optimum and its duals at once), smaller ones by
+   ``lap.lapmod`` with duals by Bellman–Ford (``duals``; capped on coarse levels).
 5. Price all pairs with the lifted KD-tree; starts with a violated pair bring their best
    pairs in; solve again. ``showgen.assign.api`` then checks the certificate over all N^2
    pairs in the original coordinates and feeds any violated starts back (``add_starts``).
+
+Each level's facts (size, edges, seconds, "solver" and "phases") go to ``levels``.
 """
 
 from __future__ import annotations
@@ -37,11 +43,19 @@ from scipy.spatial.distance import cdist
 
 from showgen.assign.dense import solve_dense
 from showgen.assign.duals import matching_duals
+from showgen.assign.phases import shortest_path_phases
 
 DENSE_MAX = 32  # levels at most this size are solved dense
 K_CANDIDATES = 12  # lowest reduced costs kept per start and per goal
 KD_PRICING_ROUNDS = 5  # lifted KD-tree pricing rounds before the full certificate
 COARSE_BF_PASSES = 150  # Bellman–Ford passes on coarse levels (their duals only seed)
+# levels of this many points or more are solved by shortest-path phases (``phases``), the
+# smaller by lapmod: at 5,000 (square launch grid -> hex disk, both 2 m) lapmod and the
+# Bellman–Ford duals took 0.14 s, the phases 0.06 s (16 of them); 1,000 - 3,000 drones,
+# the same time within the noise, and lapmod keeps the smaller shows' assignments as they
+# were (the two pick different optima where several cost the same)
+PHASES_MIN_N = 4000
+MAX_PHASES = 60  # then lapmod finishes from the phases' duals (at most 25 seen, 5k - 16k)
 K_COARSE_DISTANCE = 16  # distance duals spread less well: measured 10.5 -> 5.9 s at 5k
 # the same on the coarser levels, which seed the duals: at 8 a coarse level's restricted
 # optimum can miss its true optimum and spread bad duals (16,000 disk -> rings, 1 input order
@@ -126,7 +140,9 @@ def _quadratic_fit(x: np.ndarray, f: np.ndarray) -> tuple[np.ndarray, np.ndarray
     n, d = x.shape
     iu = np.triu_indices(d)
     feats = np.hstack([x[:, iu[0]] * x[:, iu[1]], x, np.ones((n, 1))])
-    coef, *_ = np.linalg.lstsq(feats, f, rcond=None)
+    # the normal equations (a few columns): lstsq on the n rows took 2 ms a fit, 19 fits a
+    # 5,000-drone solve; any fit is exact for the queries, it only keeps them local
+    coef, *_ = np.linalg.lstsq(feats.T @ feats, feats.T @ f, rcond=None)
     quad = np.zeros((d, d))
     quad[iu] = coef[: len(iu[0])]
     quad = (quad + quad.T) / 2.0  # off-diagonal terms were fitted once, shared by (k, l), (l, k)
@@ -136,10 +152,8 @@ def _quadratic_fit(x: np.ndarray, f: np.ndarray) -> tuple[np.ndarray, np.ndarray
     return quad, coef[len(iu[0]) : len(iu[0]) + d], float(coef[-1])
 
 
-def _lifted_best(
-    points: np.ndarray, others: np.ndarray, dual: np.ndarray, k: int
-) -> tuple[np.ndarray, np.ndarray]:
-    """For each point p: the k others o with the lowest |p - o|^2 - dual_o, and those values.
+class LiftedTree:
+    """The others o lifted for ``best``: one fit and one KD-tree for any number of queries.
 
     Exact: with dual = o^T A o + a.o + b + r(o) (a quadratic fit, I - A = V diag(l) V^T
     positive definite) |p - o|^2 - dual = |o' - p'|^2 - r(o) + (a term of p alone), where
@@ -147,27 +161,36 @@ def _lifted_best(
     makes that a Euclidean nearest-neighbour query. The fit only keeps the KD-tree's
     queries local; the values returned are computed directly.
     """
-    quad, lin, const = _quadratic_fit(others, dual)
-    lam, vec = np.linalg.eigh(np.eye(others.shape[1]) - quad)
-    root = np.sqrt(lam)
-    resid = dual - (np.einsum("ij,jk,ik->i", others, quad, others) + others @ lin + const)
-    top = float(resid.max())
-    o_t = np.hstack([(others @ vec) * root, np.sqrt(np.maximum(top - resid, 0.0))[:, None]])
-    p_t = np.hstack([((points + lin / 2.0) @ vec) / root, np.zeros((len(points), 1))])
-    k = min(k, len(others))
-    # big leaves: the lifted queries sit far from the surface (measured 0.67 -> 0.42 s)
-    _, idx = cKDTree(o_t, leafsize=64).query(p_t, k=k, workers=WORKERS)
-    idx = idx.reshape(len(points), k).astype(np.int64)
-    diff = points[:, None, :] - others[idx]
-    vals = np.einsum("ijk,ijk->ij", diff, diff) - dual[idx]
-    order = np.argsort(vals, axis=1, kind="stable")
-    return np.take_along_axis(idx, order, axis=1), np.take_along_axis(vals, order, axis=1)
+
+    def __init__(self, others: np.ndarray, dual: np.ndarray) -> None:
+        quad, lin, const = _quadratic_fit(others, dual)
+        lam, vec = np.linalg.eigh(np.eye(others.shape[1]) - quad)
+        root = np.sqrt(lam)
+        resid = dual - (np.einsum("ij,jk,ik->i", others, quad, others) + others @ lin + const)
+        top = float(resid.max())
+        lift = np.sqrt(np.maximum(top - resid, 0.0))[:, None]
+        self.others, self.dual = others, dual
+        self._shift, self._axes = lin / 2.0, vec / root
+        # big leaves: the lifted queries sit far from the surface (measured 0.67 -> 0.42 s)
+        self._tree = cKDTree(np.hstack([(others @ vec) * root, lift]), leafsize=64)
+
+    def best(self, points: np.ndarray, k: int) -> tuple[np.ndarray, np.ndarray]:
+        """For each point p: the k others o with the lowest |p - o|^2 - dual_o, and those
+        values, lowest first."""
+        p_t = np.hstack([(points + self._shift) @ self._axes, np.zeros((len(points), 1))])
+        k = min(k, len(self.others))
+        _, idx = self._tree.query(p_t, k=k, workers=WORKERS)
+        idx = idx.reshape(len(points), k).astype(np.int64)
+        diff = points[:, None, :] - self.others[idx]
+        vals = np.einsum("ijk,ijk->ij", diff, diff) - self.dual[idx]
+        order = np.argsort(vals, axis=1, kind="stable")
+        return np.take_along_axis(idx, order, axis=1), np.take_along_axis(vals, order, axis=1)
 
 
 def _brute_best(
     points: np.ndarray, others: np.ndarray, dual: np.ndarray, k: int, metric: str
 ) -> tuple[np.ndarray, np.ndarray]:
-    """``_lifted_best`` for any cdist metric, by exhaustive search in chunks of rows."""
+    """``LiftedTree.best`` for any cdist metric, by exhaustive search in chunks of rows."""
     n = len(points)
     k = min(k, len(others))
     idx = np.empty((n, k), dtype=np.int64)
@@ -334,12 +357,13 @@ class SparseAssignment:
         self.x, self.u, self.v, self.keys = self._level(self.p, self.q)
         self.kd_rounds = self._price_kd() if metric == "sqeuclidean" else 0
 
-    def _best(
-        self, points: np.ndarray, others: np.ndarray, dual: np.ndarray, k: int
-    ) -> tuple[np.ndarray, np.ndarray]:
+    def _ranker(
+        self, others: np.ndarray, dual: np.ndarray
+    ) -> Callable[[np.ndarray, int], tuple[np.ndarray, np.ndarray]]:
+        """best(points, k): the k others with the lowest c(p, o) - dual_o for each point."""
         if self.metric == "sqeuclidean":
-            return _lifted_best(points, others, dual, k)
-        return _brute_best(points, others, dual, k, self.metric)
+            return LiftedTree(others, dual).best
+        return lambda points, k: _brute_best(points, others, dual, k, self.metric)
 
     def _level(
         self, p: np.ndarray, q: np.ndarray
@@ -355,18 +379,18 @@ class SparseAssignment:
         t0 = time.perf_counter()
         # spread: v_j = min_I |P_I - q_j|^2 - U_I, the c-transform of the coarse start duals
         # at the fine goals (exact at the coarse goals); then u = its c-transform, v again
-        v = self._best(q, coarse_p, c_u, 1)[1][:, 0]
+        v = self._ranker(coarse_p, c_u)(q, 1)[1][:, 0]
         coarse_k = K_COARSE if self.metric == "sqeuclidean" else K_COARSE_DISTANCE
         k = K_CANDIDATES if n == self.n else coarse_k
         groups = self.groups if n == self.n else point_groups(p, k)
         row_keys, lowest = _group_pairs(
-            groups, np.arange(len(groups.counts)), k, n, lambda pts, w: self._best(pts, q, v, w)
+            groups, np.arange(len(groups.counts)), k, n, self._ranker(q, v)
         )
         u = lowest[groups.of]
         arange = np.arange(n)
         parts = [row_keys]
         if COL_CANDIDATES or (n == self.n and TOP_COL):
-            col_idx, col_val = self._best(q, groups.points, lowest, k)
+            col_idx, col_val = self._ranker(groups.points, lowest)(q, k)
             v = col_val[:, 0].copy()
             # goal j pairs with one member of each of its best groups: the (j mod m)-th,
             # so a group's goals spread over its members
@@ -380,11 +404,13 @@ class SparseAssignment:
         if not _contains(keys, arange * n + proof):
             raise SparseSolveError("candidate graph lost its perfect matching")
         t1 = time.perf_counter()
-        x, u, v = self._solve(p, q, keys, u, v)
+        facts: dict = {}
+        x, u, v = self._solve(p, q, keys, u, v, facts)
         self.levels.append(
             {
                 "n": n,
                 "edges": int(len(keys)),
+                **facts,
                 "candidates_s": round(t1 - t0, 4),
                 "solve_s": round(time.perf_counter() - t1, 4),
             }
@@ -392,24 +418,29 @@ class SparseAssignment:
         return x, u, v, keys
 
     def _solve(
-        self, p: np.ndarray, q: np.ndarray, keys: np.ndarray, u: np.ndarray, v: np.ndarray
+        self,
+        p: np.ndarray,
+        q: np.ndarray,
+        keys: np.ndarray,
+        u: np.ndarray,
+        v: np.ndarray,
+        facts: dict | None = None,
     ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         cap = None if len(p) == self.n else COARSE_BF_PASSES
-        return solve_on_graph(p, q, keys, u, v, self.metric, cap)
+        return solve_on_graph(p, q, keys, u, v, self.metric, cap, facts)
 
     def _price_kd(self) -> int:
         """Price every pair with the lifted KD-tree; bring violated pairs in and re-solve."""
         n, k = self.n, K_CANDIDATES
         for rnd in range(KD_PRICING_ROUNDS):
             # a violated pair (i, j) shows in start i's minimum: one query finds them all
-            row_val = _lifted_best(self.p, self.q, self.v, 1)[1]
+            tree = LiftedTree(self.q, self.v)
+            row_val = tree.best(self.p, 1)[1]
             bad_rows = np.nonzero(row_val[:, 0] < self.u - PRICE_TOL)[0]
             if len(bad_rows) == 0:
                 return rnd
             sel = np.unique(self.groups.of[bad_rows])
-            keys, _ = _group_pairs(
-                self.groups, sel, k, n, lambda pts, w: _lifted_best(pts, self.q, self.v, w)
-            )
+            keys, _ = _group_pairs(self.groups, sel, k, n, tree.best)
             self._grow(keys)
         return KD_PRICING_ROUNDS
 
@@ -456,23 +487,42 @@ def solve_on_graph(
     v: np.ndarray,
     metric: str,
     max_passes: int | None = None,
+    facts: dict | None = None,
 ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """Optimum on the sparse graph ``keys`` (sorted i * n + j) and its duals.
 
-    (u, v) must be feasible on the graph; ``lap.lapmod`` solves the reduced costs (>= 0)
-    and Bellman–Ford turns them into duals tight on the answer (approximate if capped by
-    ``max_passes``). Raises SparseSolveError if lapmod answers outside the graph.
+    (u, v) must be feasible on the graph. From ``PHASES_MIN_N`` rows, shortest-path phases
+    (``phases``) solve the reduced costs (>= 0): the optimum and duals tight on it; if they
+    stop first (``MAX_PHASES``, or too little progress), lapmod finishes from their duals.
+    Below, or then,
+    ``lap.lapmod`` solves them and Bellman–Ford turns them into duals tight on the answer
+    (approximate if capped by ``max_passes``). ``facts`` (if given) gets "solver" and
+    "phases". Raises SparseSolveError if lapmod answers outside the graph.
     """
     n = len(p)
     rows, cols = np.divmod(keys, n)
     reduced = np.maximum(_edge_costs(p, q, rows, cols, metric) - u[rows] - v[cols], 0.0)
     indptr = np.searchsorted(rows, np.arange(n + 1))
+    facts = {} if facts is None else facts
+    if n >= PHASES_MIN_N:
+        x, du, dv, rest, phases = shortest_path_phases(indptr, cols, reduced, MAX_PHASES)
+        facts["phases"] = phases
+        if (x >= 0).all():
+            facts["solver"] = "phases"
+            return x, u + du, v + dv
+        u, v, reduced = u + du, v + dv, rest
+    facts["solver"] = "phases, then lapmod" if n >= PHASES_MIN_N else "lapmod"
     x, _ = lapmod(n, reduced, indptr, cols, return_cost=False)
     x = np.asarray(x, dtype=np.int64)
     if not _contains(keys, np.arange(n) * n + x):
         raise SparseSolveError("lapmod returned a pair outside the candidate graph")
     du, dv, _ = matching_duals(rows, cols, reduced, x, eps=PRICE_TOL * 1e-3, max_passes=max_passes)
     return x, u + du, v + dv
+
+
+def solver_name(n: int) -> str:
+    """How ``solve_on_graph`` solves a graph of n rows, for the methods' descriptions."""
+    return "shortest-path phases" if n >= PHASES_MIN_N else "lap.lapmod"
 
 
 def _sorted_unique(keys: np.ndarray) -> np.ndarray:
