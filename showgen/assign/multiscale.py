@@ -65,6 +65,7 @@ PRICE_TOL = 1e-12  # violations below this (normalised units, costs ~1) are roun
 COL_CANDIDATES = False  # goal-side candidates on coarse levels too
 TOP_COL = True  # goal-side candidates on the full-size level
 WORKERS = 2  # KD-tree query threads (the machine has 2 cores)
+THREADED_QUERY = 10_000  # queries of fewer points x k run in this thread (see LiftedTree.best)
 GROUP_TOL = 1e-9  # starts this close (normalised units) count as one point for candidates
 GROUP_RANK_BUDGET = 200  # ranked goals held for grouping, per start (else no grouping)
 GROUP_SHARED = 4  # ranked goals every member of a group pairs with
@@ -179,7 +180,8 @@ class LiftedTree:
         values, lowest first."""
         p_t = np.hstack([(points + self._shift) @ self._axes, np.zeros((len(points), 1))])
         k = min(k, len(self.others))
-        _, idx = self._tree.query(p_t, k=k, workers=WORKERS)
+        workers = WORKERS if len(points) * k >= THREADED_QUERY else 1
+        _, idx = self._tree.query(p_t, k=k, workers=workers)
         idx = idx.reshape(len(points), k).astype(np.int64)
         diff = points[:, None, :] - self.others[idx]
         vals = np.einsum("ijk,ijk->ij", diff, diff) - self.dual[idx]
