@@ -131,7 +131,7 @@ class Vehicle:
         value as before: stretched to the network's RTO and its needless-re-send floor
         (``NetworkLink.timeout``). After, the policy's shorter wait (never under its floor),
         held up only by that needless-re-send floor."""
-        rto = self.rtt.rto()
+        rto = self.rtt.rto(policy.floor_s)
         loss = self.link_loss()
         if item:
             wait = policy.item_wait_s(tries, loss, rto)

@@ -28,10 +28,13 @@ class RttEstimator:
     """One vehicle's round trip, as RFC 6298 estimates a TCP peer's (section 2).
 
     The first sample R sets SRTT = R and RTTVAR = R/2; each later one RTTVAR = 3/4 RTTVAR +
-    1/4 |SRTT - R|, then SRTT = 7/8 SRTT + 1/8 R; RTO = SRTT + max(G, 4 RTTVAR), G the loop
-    clock's granularity, at most ``RTO_MAX_S``. RFC 6298's 1 s lower bound is not taken:
-    ``RetryPolicy.floor_s`` bounds the waits instead (see there). Only samples from exchanges
-    sent once are given (Karn's rule: a re-sent request's answer may be the first one's)."""
+    1/4 |SRTT - R|, then SRTT = 7/8 SRTT + 1/8 R; RTO = SRTT + max(G, 4 RTTVAR), at most
+    ``RTO_MAX_S``. G is the clock's granularity (1 ms, the loop's timers) unless the caller
+    gives a coarser one: the vehicles' waits take ``RetryPolicy.floor_s`` (a loaded machine's
+    scheduling delay is the granularity of an answer), so even a link whose round trip never
+    varies (a radio's fixed latency) is waited for that much longer than it takes. RFC 6298's
+    1 s lower bound is not taken (the floor is). Only samples from exchanges sent once are
+    given (Karn's rule: a re-sent request's answer may be the first one's)."""
 
     __slots__ = ("srtt", "rttvar", "samples")
 
@@ -52,11 +55,12 @@ class RttEstimator:
             self.srtt = 0.875 * srtt + 0.125 * rtt_s
         self.samples += 1
 
-    def rto(self) -> float | None:
-        """The retransmission timeout (s), None before the first sample."""
+    def rto(self, granularity_s: float = _CLOCK_GRANULARITY_S) -> float | None:
+        """The retransmission timeout (s) for a clock granularity G of ``granularity_s``;
+        None before the first sample."""
         if self.srtt is None:
             return None
-        return min(self.RTO_MAX_S, self.srtt + max(_CLOCK_GRANULARITY_S, 4 * self.rttvar))
+        return min(self.RTO_MAX_S, self.srtt + max(granularity_s, 4 * self.rttvar))
 
 
 @dataclass(frozen=True)
@@ -75,12 +79,12 @@ class RetryPolicy:
     on). The parameter protocol gives no value; PARAM_SET waits the default timeout here.
 
     So each wait is the devguide's until the vehicle has shown its round trip, then the
-    round trip's retransmission timeout (RFC 6298, ``RttEstimator``) where that is shorter:
-    ``min(devguide, max(floor_s, RTO))``. ``floor_s`` (40 ms) sits above a loaded machine's
-    scheduling delays: on this project's 2-core machine with four CPU-bound processes beside
-    the fleet, 0.08 % of loopback answers took longer than 40 ms (0.15 % longer than 30 ms,
-    none longer than 93 ms), and a re-send that was needless costs one duplicate the vehicle
-    ignores. Past half the retries the wait doubles (``item_wait_s``, ``step_wait_s``), from
+    round trip's retransmission timeout (RFC 6298, ``RttEstimator``, with ``floor_s`` as its
+    granularity G) where that is shorter: ``min(devguide, max(floor_s, RTO))``. ``floor_s``
+    (40 ms) sits above a loaded machine's scheduling delays: on this project's 2-core machine
+    with four CPU-bound processes beside the fleet, 0.08 % of loopback answers took longer
+    than 40 ms (0.15 % longer than 30 ms, none longer than 93 ms), and a re-send that was
+    needless costs one duplicate the vehicle ignores. Past half the retries the wait doubles (``item_wait_s``, ``step_wait_s``), from
     the adapted base, never longer than the devguide's wait would be then. A shorter wait
     never makes a step give up sooner: it re-sends until both its retries and the time the
     devguide's waits would take for them (``give_up_s``) are used.

@@ -62,6 +62,10 @@ class DroneResult:
     fence_items: int | None = None
     notes: list[str] = field(default_factory=list)
     retries_by_step: dict[str, int] = field(default_factory=dict)
+    # the vehicle's retransmission timeout at the end (RFC 6298, from ``rtt_samples`` round
+    # trips; None: none measured): its waits were min(the devguide's, this), at least the floor
+    rto_s: float | None = None
+    rtt_samples: int = 0
 
     @property
     def verified(self) -> bool:
@@ -82,6 +86,8 @@ class DroneResult:
             "restarts": self.restarts,
             "invalid_sequence": self.invalid_sequence,
             "retries_by_step": dict(self.retries_by_step),
+            "rto_ms": None if self.rto_s is None else round(self.rto_s * 1e3, 1),
+            "rtt_samples": self.rtt_samples,
             "notes": list(self.notes),
         }
 
@@ -297,6 +303,8 @@ async def _run_drone(
             res.invalid_sequence = st.invalid_sequence
             res.notes = list(st.notes)
             res.retries_by_step = dict(st.retries_by_step)
+            res.rto_s = vehicle.rtt.rto(policy.floor_s)
+            res.rtt_samples = vehicle.rtt.samples
     return res
 
 
