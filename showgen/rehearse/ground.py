@@ -10,6 +10,7 @@ Everything recorded is what crossed the UDP socket; nothing is read from the veh
 from __future__ import annotations
 
 import asyncio
+import itertools
 from collections.abc import Callable
 from dataclasses import dataclass, field
 from typing import Any
@@ -24,6 +25,7 @@ from ..link.wire import Codec, mavlink
 
 COPTER_MODE_GUIDED = 4
 MAX_COMMAND_WAIT_S = 4.0  # the longest wait for one COMMAND_ACK
+_POLICY = RetryPolicy()  # the link's waits: its floor, how much faster a vehicle must prove
 HEARD_TIMEOUT_S = 15.0  # a vehicle silent this long (wall) after the upload is not commanded
 COPTER_MODE_AUTO = 3
 # what the rehearsal reads on top of the link's heartbeat and mission protocol
@@ -133,7 +135,9 @@ class FlightVehicle(LinkVehicle):
         a lost ACK must not make us send MISSION_START twice). (ok, what happened).
 
         ``retries`` None: as many as the loss measured on this vehicle's packets needs
-        (the link's RetryPolicy), at least 10."""
+        (the link's RetryPolicy), at least 10. Each wait is ``command_wait_s``; once the
+        retries are used, re-sent while the waits of ``timeout_s`` would still run (a
+        vehicle that answers fast is waited for less, and given up no sooner)."""
         if retries is None:
             retries = max(10, RetryPolicy().retries_at(self.link_loss()))
         if not self.heard.is_set():
@@ -144,7 +148,13 @@ class FlightVehicle(LinkVehicle):
                 return False, f"nothing heard from it for {HEARD_TIMEOUT_S:g} s"
         p = tuple(float(v) for v in params) + (0.0,) * (7 - len(params))
         last = "no COMMAND_ACK"
-        for attempt in range(retries + 1):
+        first_at = self._loop.time()
+        tries = 0
+        for attempt in itertools.count():
+            if attempt > retries and (
+                self._loop.time() - first_at >= self._command_patience_s(timeout_s, retries)
+            ):
+                break
             if done is not None and done():
                 return True, "state confirms it"
             if give_up is not None and give_up():
@@ -154,12 +164,10 @@ class FlightVehicle(LinkVehicle):
             ts = self.sysid
             tc = self.compid if self.compid is not None else mavlink.MAV_COMP_ID_AUTOPILOT1
             # confirmation counts the re-sends, as the command protocol asks
-            self.send(mavlink.MAVLink_command_long_message(ts, tc, command, attempt, *p))
+            self.send(mavlink.MAVLink_command_long_message(ts, tc, command, min(attempt, 255), *p))
+            tries += 1
             sent_at = self._loop.time()
-            # a loaded fleet answers late: wait as long as its measured round trips say
-            # (the link's RFC 6298 estimate, never less than timeout_s), doubling with each
-            # re-send (RFC 6298 backoff) so a fleet seconds behind is not flooded
-            wait = min(MAX_COMMAND_WAIT_S, self.link.timeout(timeout_s) * 2.0**attempt)
+            wait = self.command_wait_s(timeout_s, attempt)
             try:
                 result = await asyncio.wait_for(asyncio.shield(fut), wait)
             except TimeoutError:
@@ -178,7 +186,29 @@ class FlightVehicle(LinkVehicle):
         if done is not None and done():
             return True, "state confirms it"
         text = f"; vehicle says {self.tel.texts[-1]!r}" if self.tel.texts else ""
-        return False, f"{last} after {attempt + 1} tries{text}"
+        return False, f"{last} after {tries} tries{text}"
+
+    def command_wait_s(self, timeout_s: float, attempt: int) -> float:
+        """How long to wait for the COMMAND_ACK of the send numbered ``attempt`` (0: the
+        first), doubling with each re-send (RFC 6298's backoff: a fleet seconds behind is not
+        flooded), at most MAX_COMMAND_WAIT_S: ``timeout_s`` stretched to the network's RTO
+        (a loaded fleet answers late) until this vehicle has shown a shorter round trip,
+        then ``min(timeout_s, max(floor, its RTO))`` as the link's waits (``RetryPolicy``),
+        never longer than before."""
+        factor = 2.0 ** min(attempt, 16)  # 2**16 x any base is past the 4 s ceiling
+        before = min(MAX_COMMAND_WAIT_S, self.link.timeout(timeout_s) * factor)
+        rto = self.rtt.rto(_POLICY.floor_s)
+        if rto is None or rto >= timeout_s:
+            return before
+        base = max(_POLICY.adapted_s(timeout_s, rto), self.link.resend_floor_s)
+        return min(before, base * factor)
+
+    def _command_patience_s(self, timeout_s: float, retries: int) -> float:
+        """What ``retries`` re-sends take at the waits of ``timeout_s`` (today's)."""
+        return sum(
+            min(MAX_COMMAND_WAIT_S, self.link.timeout(timeout_s) * 2.0 ** min(a, 16))
+            for a in range(retries + 1)
+        )
 
 
 class Ground:
