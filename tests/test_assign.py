@@ -209,6 +209,24 @@ def test_multiscale_by_phases_equals_dense(
     assert solvers == {"phases" if max_phases == 60 else "phases, then lapmod"}, solvers
 
 
+@pytest.mark.parametrize("k", [4, 2])
+def test_certificate_first_then_pricing_stays_exact(
+    k: int, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    """Too few candidates: the first certificate fails, the KD-tree pricing brings the
+    violated pairs in (up to its rounds; then ``add_starts``), the last one holds."""
+    from showgen.assign import multiscale
+
+    monkeypatch.setattr(multiscale, "K_CANDIDATES", k)
+    monkeypatch.setattr(multiscale, "TOP_COL", False)
+    rng = np.random.default_rng(11)
+    start, goal = jittered_grid_plane(1501, rng), disk_in_plane(1501, rng)
+    res = assign(start, goal, "squared")
+    cert = res.certificate
+    assert cert["optimal"] and cert["kd_pricing_rounds"] > 0 and cert["full_checks"] >= 2
+    assert res.cost == pytest.approx(dense_optimum(start, goal, "squared"), rel=1e-10)
+
+
 def layered_grid(side: int, layers: int = 2) -> np.ndarray:
     """A launch grid at takeoff height, grid neighbours on different layers (2 m apart)."""
     g = launch_grid(side, side)

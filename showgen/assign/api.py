@@ -150,13 +150,17 @@ def _solve_squared(
             )
             if grouped is not None:
                 return grouped
+            # the certificate first, the KD-tree pricing only after it fails: the pricing
+            # found violated pairs in 3 of 40 solves (5,000 - 16,000 drones) and cost
+            # 0.015 s in each at 5,000 (the certificate 0.04 s)
             if swap:
-                solver = SparseAssignment(frame.q, frame.p, groups=goal_groups)
+                solver = SparseAssignment(frame.q, frame.p, groups=goal_groups, price=False)
                 s_pts, g_pts = goal, start
             else:
-                solver = SparseAssignment(frame.p, frame.q, groups=start_groups)
+                solver = SparseAssignment(frame.p, frame.q, groups=start_groups, price=False)
                 s_pts, g_pts = start, goal
             checks = 0
+            priced = False
             while True:
                 u, v = frame.original_duals(
                     *((solver.v, solver.u) if swap else (solver.u, solver.v))
@@ -167,6 +171,10 @@ def _solve_squared(
                 checks += 1
                 if cert["optimal"] or len(violated) == 0 or checks >= MAX_PRICING_ROUNDS:
                     break
+                if not priced:
+                    priced = True
+                    if solver.price():
+                        continue
                 solver.add_starts(violated)
             a = np.argsort(solver.x) if swap else solver.x
             cert = {

@@ -22,9 +22,10 @@ exhaustive chunked searches where the KD-tree trick below needs squares.
    more by shortest-path phases (``phases``: Hopcroft–Karp on the tight edges, then
    multi-source Dijkstra dual moves, an optimum and its duals at once), smaller ones by
    ``lap.lapmod`` with duals by Bellman–Ford (``duals``; capped on coarse levels).
-5. Price all pairs with the lifted KD-tree; starts with a violated pair bring their best
-   pairs in; solve again. ``showgen.assign.api`` then checks the certificate over all N^2
-   pairs in the original coordinates and feeds any violated starts back (``add_starts``).
+5. Price all pairs with the lifted KD-tree (``price``); starts with a violated pair bring
+   their best pairs in; solve again. ``showgen.assign.api`` checks the certificate over all
+   N^2 pairs in the original coordinates (first: it prices only when that fails) and
+   feeds any violated starts back (``add_starts``).
 
 Each level's facts (size, edges, seconds, "solver" and "phases") go to ``levels``.
 """
@@ -338,8 +339,9 @@ class SparseAssignment:
     ``metric`` "sqeuclidean" (c = |p - q|^2: normalised sets, lifted KD-tree candidates
     and pricing) or "euclidean" (c = |p - q|: candidates by exhaustive chunked search).
     ``x``, ``u``, ``v`` hold the optimal assignment on the candidate graph and its duals;
-    starts whose duals some pair violates can be fed back with ``add_starts`` until a
-    certificate over all pairs holds.
+    with ``price`` (squared only) the lifted KD-tree prices every pair first (``price``,
+    else the caller may); starts whose duals some pair violates can be fed back with
+    ``add_starts`` until a certificate over all pairs holds.
     """
 
     def __init__(
@@ -348,6 +350,7 @@ class SparseAssignment:
         q: np.ndarray,
         metric: str = "sqeuclidean",
         groups: PointGroups | None = None,
+        price: bool = True,
     ) -> None:
         self.p = np.ascontiguousarray(p, dtype=float)
         self.q = np.ascontiguousarray(q, dtype=float)
@@ -357,7 +360,9 @@ class SparseAssignment:
         self.rounds = 0
         self.groups = point_groups(self.p) if groups is None else groups  # of p, if given
         self.x, self.u, self.v, self.keys = self._level(self.p, self.q)
-        self.kd_rounds = self._price_kd() if metric == "sqeuclidean" else 0
+        self.kd_rounds = 0
+        if price and metric == "sqeuclidean":
+            self.price()
 
     def _ranker(
         self, others: np.ndarray, dual: np.ndarray
@@ -431,8 +436,14 @@ class SparseAssignment:
         cap = None if len(p) == self.n else COARSE_BF_PASSES
         return solve_on_graph(p, q, keys, u, v, self.metric, cap, facts)
 
+    def price(self) -> int:
+        """Price every pair with the lifted KD-tree (squared only); bring violated pairs in
+        and re-solve, up to ``KD_PRICING_ROUNDS`` times. Returns the re-solves."""
+        rounds = self._price_kd()
+        self.kd_rounds += rounds
+        return rounds
+
     def _price_kd(self) -> int:
-        """Price every pair with the lifted KD-tree; bring violated pairs in and re-solve."""
         n, k = self.n, K_CANDIDATES
         for rnd in range(KD_PRICING_ROUNDS):
             # a violated pair (i, j) shows in start i's minimum: one query finds them all
