@@ -82,18 +82,21 @@ class RetryPolicy:
     round trip's retransmission timeout (RFC 6298, ``RttEstimator``, with ``floor_s`` as its
     granularity G) where that is shorter: ``min(devguide, max(floor_s, RTO))``. ``floor_s``
     (40 ms) sits above a loaded machine's scheduling delays: on this project's 2-core machine
-    with four CPU-bound processes beside the fleet, 0.08 % of loopback answers took longer
-    than 40 ms (0.15 % longer than 30 ms, none longer than 93 ms), and a re-send that was
-    needless costs one duplicate the vehicle ignores. Past half the retries the wait doubles (``item_wait_s``, ``step_wait_s``), from
-    the adapted base, never longer than the devguide's wait would be then. A shorter wait
-    never makes a step give up sooner: it re-sends until both its retries and the time the
-    devguide's waits would take for them (``give_up_s``) are used.
+    with four CPU-bound processes beside a 20-vehicle fleet, 99.9 % of 22,500 loopback
+    answers came within 31 ms, 0.09 % took longer than 40 ms, and those spread out to
+    126 ms (0.09 % past 50 ms, 0.01 % past 100 ms: a higher floor saves few re-sends); a
+    re-send that was needless costs one duplicate the vehicle ignores. Past half the retries
+    the wait doubles (``item_wait_s``, ``step_wait_s``) from the adapted base, never longer
+    than the devguide's wait would be then. A shorter wait never makes a step give up
+    sooner: it re-sends until both its retries and the time the devguide's waits would take
+    for them (``give_up_s``) are used. One wait is not adapted: after the vehicle NACKed our
+    re-sent item (it has it), its own re-request moves the upload on, not our re-sends.
 
     ``retries`` is the devguide's 5 on a clean link. On a lossy one (the loss measured from
     the gaps in the vehicle's MAVLink packet sequence numbers) a step gets as many retries as
     make its failure less likely than ``step_failure`` (at most ``max_retries``): 30 % loss
     each way needs 20, where 5 would fail one step in 57. A vehicle that answers nothing
-    on a clean link still fails after 5.
+    on a clean link is still given up after the devguide's 5 retries' time.
     ``restarts``: after a step used up its retries, the whole transfer starts again (keeping
     what a download already holds) — only if the failed attempt made progress.
     """
