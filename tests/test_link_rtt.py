@@ -253,3 +253,26 @@ def test_a_radio_like_round_trip_is_waited_for(tmp_path: Path) -> None:
         assert r.rto_s is not None and 0.12 < r.rto_s < 0.6, r.rto_s
         assert r.retries <= 3, r.retries_by_step
         assert not math.isnan(r.time_s)
+
+
+def test_a_late_nack_of_an_earlier_resend_does_not_slow_the_next_item() -> None:
+    async def main() -> None:
+        v = _vehicle()
+        for _ in range(10):
+            v.rtt_sample(0.0005)
+        steps = _upload_steps(v, _items(4), MISSION, POLICY, -1)
+        steps.send(None)
+        steps.send(_request(0))
+        steps.send(None)  # item 0 re-sent too soon: the vehicle had it
+        fast = steps.send(_request(1))  # its request crossed our re-send; item 1 out once
+        assert fast == pytest.approx(POLICY.floor_s, abs=0.005)
+        # the vehicle's NACK of our needless copy of item 0 arrives now: item 1 still waits
+        # the fast item wait, not the default one meant for an item the vehicle holds
+        after = steps.send(_ack(mavlink.MAV_MISSION_INVALID_SEQUENCE))
+        assert after == pytest.approx(fast, abs=0.005)
+        assert v.stats.invalid_sequence == 1
+        steps.send(None)  # item 1 re-sent; a NACK now says the vehicle holds it
+        held = steps.send(_ack(mavlink.MAV_MISSION_INVALID_SEQUENCE))
+        assert held >= POLICY.timeout_s - 0.01
+
+    asyncio.run(main())

@@ -214,10 +214,13 @@ def _upload_steps(
                 # ArduPilot's answer to an item it did not request (our re-send crossed
                 # its next request): recoverable, the vehicle requests again.
                 peer.stats.invalid_sequence += 1
-                if tries > 0 and peer.clean_link():
-                    # it had the item and nothing is being lost: we re-sent too soon
-                    peer.spurious_resend(wait)
-                nacked = True
+                if tries > 0:
+                    if peer.clean_link():
+                        # it had the item and nothing is being lost: we re-sent too soon
+                        peer.spurious_resend(wait)
+                    nacked = True
+                # else the item now awaiting its answer went out once, as requested: the
+                # NACK is a late one, of an earlier item's re-send (the request crossed it)
                 continue
             name = mission_result_name(result)
             if result in _RESTARTABLE_RESULTS:
