@@ -48,7 +48,7 @@ from showgen.assign.phases import shortest_path_phases
 
 DENSE_MAX = 32  # levels at most this size are solved dense
 K_CANDIDATES = 12  # lowest reduced costs kept per start and per goal
-KD_PRICING_ROUNDS = 5  # lifted KD-tree pricing rounds before the full certificate
+KD_PRICING_ROUNDS = 5  # lifted KD-tree pricing rounds (re-solves) before a full certificate
 COARSE_BF_PASSES = 150  # Bellman–Ford passes on coarse levels (their duals only seed)
 # levels of this many points or more are solved by shortest-path phases (``phases``), the
 # smaller by lapmod: at 5,000 (square launch grid -> hex disk, both 2 m) lapmod and the
@@ -66,7 +66,9 @@ PRICE_TOL = 1e-12  # violations below this (normalised units, costs ~1) are roun
 COL_CANDIDATES = False  # goal-side candidates on coarse levels too
 TOP_COL = True  # goal-side candidates on the full-size level
 WORKERS = 2  # KD-tree query threads (the machine has 2 cores)
-THREADED_QUERY = 10_000  # queries of fewer points x k run in this thread (see LiftedTree.best)
+# queries of fewer points x k run in the calling thread: starting two threads costs more
+# there (5,000 drones, median of 15 solves: 0.308 s with threads for every query, 0.273)
+THREADED_QUERY = 10_000
 GROUP_TOL = 1e-9  # starts this close (normalised units) count as one point for candidates
 GROUP_RANK_BUDGET = 200  # ranked goals held for grouping, per start (else no grouping)
 GROUP_SHARED = 4  # ranked goals every member of a group pairs with
