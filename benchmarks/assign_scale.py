@@ -231,6 +231,7 @@ def main() -> None:
             f"(target >= 20x); costs equal to dense everywhere: "
             f"{all(r['equal'] for r in dense_n)}"
         )
+    print(f"load average at the end {os.getloadavg()[0]:.2f} (2 cores shared: compare in one run)")
     print(json.dumps({"assign_scale": rows}, default=float))
 
 
