@@ -334,8 +334,8 @@ class NetworkLink:
     def rtt_sample(self, rtt_s: float) -> None:
         """One request -> answer time of any vehicle here (never of a re-sent request:
         Karn's rule; in uploads only answers faster than the vehicle's own re-request, which
-        would pose as one): the network's estimate, the one vehicles without samples of
-        their own wait by, and the needless-re-send floor's decay."""
+        would pose as one): the network's estimate (a vehicle without samples of its own
+        waits the devguide's value stretched to it), and the needless-re-send floor's decay."""
         self._rtt.sample(rtt_s)
         if self._floor_s > 0.0 and rtt_s < self._floor_s / 4:
             self._floor_s *= 0.98
