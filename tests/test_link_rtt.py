@@ -276,3 +276,28 @@ def test_a_late_nack_of_an_earlier_resend_does_not_slow_the_next_item() -> None:
         assert held >= POLICY.timeout_s - 0.01
 
     asyncio.run(main())
+
+
+def test_a_needless_resend_on_a_clean_link_teaches_the_rto_its_round_trip() -> None:
+    # RFC 4015's response to a spurious retransmission: on a link that loses nothing, the
+    # NACK of our copy proves the first send arrived, so the late answer is its round trip
+    async def main() -> None:
+        v = _vehicle()
+        v.rx_packets = 60  # 60 packets heard, none missing: a clean link
+        for _ in range(10):
+            v.rtt_sample(0.0005)
+        steps = _upload_steps(v, _items(4), MISSION, POLICY, -1)
+        steps.send(None)
+        steps.send(_request(0))
+        before = v.rtt.samples
+        steps.send(None)  # item 0 re-sent after the floor
+        await asyncio.sleep(0.06)  # its answer comes 60 ms after the first send
+        steps.send(_request(1))  # answered: a re-sent exchange, no sample yet (Karn)
+        assert v.rtt.samples == before
+        steps.send(_ack(mavlink.MAV_MISSION_INVALID_SEQUENCE))  # the NACK of our copy
+        assert v.rtt.samples == before + 1
+        assert v.rtt.srtt is not None and v.rtt.srtt > 0.005  # 1/8 of the 60 ms sample
+        assert v.link.spurious == 1
+        assert v.link.resend_floor_s == pytest.approx(2 * POLICY.floor_s, abs=0.01)
+
+    asyncio.run(main())

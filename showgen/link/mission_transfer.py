@@ -101,6 +101,11 @@ def _upload_steps(
     # awaiting its successor, or MISSION_COUNT (not a restart's: the last attempt's
     # requests may still be on their way)
     sent_at: float | None = loop.time() if best < 0 else None
+    first_at: float | None = sent_at  # when that message first went out (re-sends or not)
+    resent_after = 0.0  # the wait after which it was last re-sent
+    # (round trip from the first send, the wait that was too short) of the exchange before,
+    # answered after a re-send: a NACK of the copy on a clean link shows the re-send needless
+    late: tuple[float, float] | None = None
     nacked = False  # the vehicle NACKed our re-send: it has the item, wait for its request
     strikes = 0  # MAV_MISSION_ERROR / CANCELLED NACKs since the last request
     first_nack = ""
@@ -167,6 +172,7 @@ def _upload_steps(
                 peer.stats.acked = False
                 peer.stats.notes.append(f"no MISSION_ACK after the last {kind} item")
                 return
+            resent_after = wait
             resend()
             continue
         mtype = msg.get_type()
@@ -182,6 +188,9 @@ def _upload_steps(
             if new:
                 if sent_at is not None and loop.time() - sent_at < _UPLOAD_SAMPLE_MAX_S:
                     peer.rtt_sample(loop.time() - sent_at)
+                late = None
+                if tries > 0 and first_at is not None:
+                    late = (loop.time() - first_at, resent_after)
                 highest = seq
                 tries = 0
                 stall_at = loop.time() + peer.stall_s(policy)
@@ -192,6 +201,7 @@ def _upload_steps(
             peer.send_item(items, seq)
             last_sent = seq
             sent_at = loop.time() if new else None  # Karn: an item sent before gives none
+            first_at = sent_at
         elif mtype == "MISSION_ACK":
             if msg.mission_type != mission_type:
                 continue
@@ -219,8 +229,18 @@ def _upload_steps(
                         # it had the item and nothing is being lost: we re-sent too soon
                         peer.spurious_resend(wait)
                     nacked = True
-                # else the item now awaiting its answer went out once, as requested: the
-                # NACK is a late one, of an earlier item's re-send (the request crossed it)
+                elif late is not None and peer.clean_link():
+                    # the item now awaiting its answer went out once, as requested: the NACK
+                    # is of our copy of the one before, whose answer crossed it. On a link
+                    # that loses nothing the first send got through, so its late answer is
+                    # its round trip (RFC 4015's response to a spurious re-send: the RTO
+                    # learns it), and the re-send was needless.
+                    rtt, too_short = late
+                    late = None
+                    if rtt < _UPLOAD_SAMPLE_MAX_S:
+                        peer.rtt_sample(rtt)
+                    peer.spurious_resend(too_short)
+                # (else, on a lossy link, a late NACK of an earlier copy, passed over)
                 continue
             name = mission_result_name(result)
             if result in _RESTARTABLE_RESULTS:
